@@ -23,7 +23,7 @@ from catsim_core.fem.model import (
     tangent_stiffness,
 )
 from catsim_core.ocl.layout import OclModel, build_line
-from catsim_core.pantograph import LumpedPantograph, build_pantograph
+from catsim_core.pantograph import PantographModel, build_pantograph
 from catsim_core.scenario import Scenario
 from catsim_core.solver.newmark import NewmarkConstants
 from catsim_core.solver.statics import StaticSolution, static_equilibrium
@@ -65,7 +65,7 @@ class Model:
         Static axial force of the contact wire elements.
     support_uz : ndarray (n_sup,) int
         Reduced vertical DOF of the contact wire at each support (steady arm).
-    pantographs : tuple[LumpedPantograph, ...]
+    pantographs : tuple[PantographModel, ...]
     pantograph_offset_m : ndarray (n_p,)
     newmark : NewmarkConstants
     rayleigh_mass_1_s, rayleigh_stiffness_s : float
@@ -91,7 +91,7 @@ class Model:
     contact_lengths_m: np.ndarray
     contact_tension_N: np.ndarray
     support_uz: np.ndarray
-    pantographs: tuple[LumpedPantograph, ...]
+    pantographs: tuple[PantographModel, ...]
     pantograph_offset_m: np.ndarray
     newmark: NewmarkConstants
     rayleigh_mass_1_s: float

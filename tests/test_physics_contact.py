@@ -204,7 +204,7 @@ def test_initial_gap_is_the_geometric_gap_between_strip_and_deflected_wire(en503
     model, _, state = en50318
     F0 = model.pantographs[0].static_uplift_N
     alpha = model.scenario.pantographs[0].contact_stiffness_N_m
-    half = model.pantographs[0].collector_width_m / 2
+    half = model.pantographs[0].working_half_width_m
     x_p = model.pantograph_x_m(0)[0]
     dofs = model.contact_dofs[:, :3]
     wire = model.contact_static_m + np.where(dofs >= 0, state.u[np.maximum(dofs, 0)], 0.0)

@@ -211,7 +211,7 @@ class LinearizedStepper:
         # pantograph effective matrices
         self.pan_s_inv = []
         for p in model.pantographs:
-            sp_ = p.stiffness + nm.c1 * p.damping + nm.c0 * np.diag(p.mass_kg)
+            sp_ = p.stiffness + nm.c1 * p.damping + nm.c0 * p.mass_kg
             self.pan_s_inv.append(np.linalg.inv(sp_))
 
     # ----------------------------------------------------------------------------------------------
@@ -316,7 +316,7 @@ class LinearizedStepper:
         rotated lever from the base point (``base_height_m``) and turns the strip with it.
         """
         dx, dy, roll, pitch, yaw = pose
-        half = 0.5 * self.model.pantographs[pan].collector_width_m
+        half = self.model.pantographs[pan].working_half_width_m
         if pose == _NO_POSE:
             return np.array([x_p, -half, z_head]), np.array([x_p, half, z_head])
         # columns of R = Rz(yaw) Ry(pitch) Rx(roll) for the strip axis (Y) and the lever (Z), in scalars:
@@ -392,7 +392,7 @@ class LinearizedStepper:
             sc = m.scenario.pantographs[i]
             uplift = pan.static_uplift_N + sc.aero_lift_N(m.scenario.operation.speed_km_h) + inp.lift_N
             f = pan.force(uplift, inp.base_dz_m, inp.base_vz_m_s)
-            rhs = (f + pan.mass_kg * (nm.c0 * st.q[i] + nm.c2 * st.qd[i] + nm.c3 * st.qdd[i])
+            rhs = (f + pan.mass_kg @ (nm.c0 * st.q[i] + nm.c2 * st.qd[i] + nm.c3 * st.qdd[i])
                    + pan.damping @ (nm.c1 * st.q[i] + nm.c4 * st.qd[i] + nm.c5 * st.qdd[i]))
             q_star.append(self.pan_s_inv[i] @ rhs)
             s_inv0.append(self.pan_s_inv[i][:, 0])
