@@ -114,3 +114,47 @@ def find_contact_pairs(
         pairs.append(nearest[1])
     pairs.sort(key=lambda p: p.gap_m)
     return pairs
+
+
+class WireIndex:
+    """Spatial index of contact-wire elements in plan, for the contact search of every step.
+
+    The static plan bounding box of each element, padded by ``pad_m`` (more than the wire ever moves), is
+    registered in a uniform grid of ``cell_m`` cells; a query returns the elements whose padded box overlaps
+    the query box. Built once per model; immutable.
+
+    Parameters
+    ----------
+    ends_m : ndarray (n_e, 2, 3)
+        Static end positions of the elements (m).
+    cell_m, pad_m : float
+    """
+
+    def __init__(self, ends_m: np.ndarray, cell_m: float = 2.0, pad_m: float = 0.5):
+        lo = ends_m[:, :, :2].min(axis=1) - pad_m
+        hi = ends_m[:, :, :2].max(axis=1) + pad_m
+        self._lo, self._hi, self._cell = lo, hi, cell_m
+        cells: dict[tuple[int, int], list[int]] = {}
+        i_lo = np.floor(lo / cell_m).astype(int)
+        i_hi = np.floor(hi / cell_m).astype(int)
+        for e in range(len(ends_m)):
+            for ix in range(i_lo[e, 0], i_hi[e, 0] + 1):
+                for iy in range(i_lo[e, 1], i_hi[e, 1] + 1):
+                    cells.setdefault((ix, iy), []).append(e)
+        self._cells = {k: np.array(v, int) for k, v in cells.items()}
+
+    def candidates(self, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray:
+        """Sorted indices of the elements whose padded plan box overlaps ``[box_lo, box_hi]`` (x, y), (k,)."""
+        c = self._cell
+        found = []
+        for ix in range(math.floor(box_lo[0] / c), math.floor(box_hi[0] / c) + 1):
+            for iy in range(math.floor(box_lo[1] / c), math.floor(box_hi[1] / c) + 1):
+                hit = self._cells.get((ix, iy))
+                if hit is not None:
+                    found.append(hit)
+        if not found:
+            return np.zeros(0, int)
+        e = np.unique(np.concatenate(found)) if len(found) > 1 else found[0]
+        keep = ((self._lo[e, 0] <= box_hi[0]) & (self._hi[e, 0] >= box_lo[0])
+                & (self._lo[e, 1] <= box_hi[1]) & (self._hi[e, 1] >= box_lo[1]))
+        return e[keep]

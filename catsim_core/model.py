@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from catsim_core.contact import WireIndex
 from catsim_core.fem import beam
 from catsim_core.fem.model import (
     DOF_PER_NODE,
@@ -65,6 +66,19 @@ class Model:
         Static axial force of the contact wire elements.
     support_uz : ndarray (n_sup,) int
         Reduced vertical DOF of the contact wire at each support (steady arm).
+    line_names : tuple of str
+        Name of every OCL of the model.
+    wire_dofs : ndarray (n_e, 2, 3) int
+        Reduced translation DOFs of both end nodes of every contact-wire element of every OCL (-1 where
+        constrained).
+    wire_static_m : ndarray (n_e, 2, 3)
+        Static end positions of those elements (m).
+    wire_line : ndarray (n_e,) int
+        Index into ``line_names`` of each element.
+    wire_lengths_m, wire_tension_N : ndarray (n_e,)
+        Static length and axial force of each element.
+    wire_index : WireIndex
+        Plan index of the elements for the contact search.
     pantographs : tuple[PantographModel, ...]
     pantograph_offset_m : ndarray (n_p,)
     newmark : NewmarkConstants
@@ -91,6 +105,13 @@ class Model:
     contact_lengths_m: np.ndarray
     contact_tension_N: np.ndarray
     support_uz: np.ndarray
+    line_names: tuple[str, ...]
+    wire_dofs: np.ndarray
+    wire_static_m: np.ndarray
+    wire_line: np.ndarray
+    wire_lengths_m: np.ndarray
+    wire_tension_N: np.ndarray
+    wire_index: WireIndex
     pantographs: tuple[PantographModel, ...]
     pantograph_offset_m: np.ndarray
     newmark: NewmarkConstants
@@ -139,7 +160,7 @@ class Model:
             make up the point's displacement along ``normal``.
         """
         w = np.concatenate([(1.0 - s) * normal, s * normal])
-        dofs = np.concatenate([self.contact_dofs[element, :3], self.contact_dofs[element + 1, :3]])
+        dofs = self.wire_dofs[element].ravel()
         keep = dofs >= 0
         return dofs[keep], w[keep]
 
@@ -151,7 +172,26 @@ class Model:
         contact compliance removes the element-passing ripple (a force fluctuation at V / h) that the chord
         interpolation alone would give.
         """
-        return s * (1.0 - s) * self.contact_lengths_m[element] / self.contact_tension_N[element]
+        return s * (1.0 - s) * self.wire_lengths_m[element] / self.wire_tension_N[element]
+
+    def wire_point_m(self, element: int, s: float, u: np.ndarray) -> np.ndarray:
+        """Position of the point at ``s`` on a contact-wire element's chord, displaced by ``u`` (m), (3,)."""
+        d = self.wire_dofs[element]
+        disp = np.where(d >= 0, u[np.maximum(d, 0)], 0.0)
+        x = self.wire_static_m[element] + disp
+        return (1.0 - s) * x[0] + s * x[1]
+
+    def pantograph_base(self, pan: int, x_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Base point of pantograph ``pan`` at ``x_m`` along its track and the track frame there.
+
+        Returns
+        -------
+        point_m : ndarray (3,)
+            The base point (roof) at ``base_height_m`` above rail (m).
+        frame : ndarray (3, 3)
+            Columns: running, lateral (left), vertical directions of the (canted) track.
+        """
+        return np.array([x_m, 0.0, self.pantographs[pan].base_height_m]), np.eye(3)
 
 
 def build_model(scenario: Scenario) -> Model:
@@ -176,6 +216,10 @@ def build_model(scenario: Scenario) -> Model:
     contact_dofs = reduced[DOF_PER_NODE * cn[:, None] + np.arange(6)]
     contact_static = st.positions_m[cn] + static.u.reshape(-1, DOF_PER_NODE)[cn, :3]
     lengths, frames = beam.element_frames(contact_static[:-1], contact_static[1:])
+    cb_nodes = st.beams.nodes[ocl.contact_beams]
+    wire_dofs = reduced[DOF_PER_NODE * cb_nodes[:, :, None] + np.arange(3)]
+    node_static = st.positions_m + static.u.reshape(-1, DOF_PER_NODE)[:, :3]
+    wire_static = node_static[cb_nodes]
     pans = tuple(build_pantograph(p) for p in scenario.pantographs)
     return Model(
         scenario=scenario,
@@ -197,6 +241,13 @@ def build_model(scenario: Scenario) -> Model:
         contact_lengths_m=lengths,
         contact_tension_N=beam_axial_forces(st, static.u)[ocl.contact_beams],
         support_uz=reduced[DOF_PER_NODE * cn[ocl.support_station] + 2],
+        line_names=(scenario.line.name,),
+        wire_dofs=wire_dofs,
+        wire_static_m=wire_static,
+        wire_line=np.zeros(len(cb_nodes), int),
+        wire_lengths_m=np.linalg.norm(wire_static[:, 1] - wire_static[:, 0], axis=1),
+        wire_tension_N=beam_axial_forces(st, static.u)[ocl.contact_beams],
+        wire_index=WireIndex(wire_static, pad_m=0.3),
         pantographs=pans,
         pantograph_offset_m=np.array([p.offset_m for p in scenario.pantographs]),
         newmark=NewmarkConstants(scenario.solver.time_step_s, scenario.solver.newmark_beta,

@@ -84,13 +84,14 @@ def test_initial_state_takes_the_initial_base_roll() -> None:
     st = stepper.initial_state(roll)
     assert st.contact_force_N[0] == pytest.approx(120.0)
     # the strip found with the rolled pose sits F0 (1/alpha + in-element kink) inside the wire's chord
-    pair = stepper._search(0, model.pantograph_x_m(0)[0], st.u, st.head_reference_m[0], roll[0].pose())
+    lever = st.head_reference_m[0] - sc.pantographs[0].base_height_m
+    q0 = st.q[0]
+    (pair,) = stepper._search(0, model.pantograph_x_m(0)[0], st.u, q0, lever, roll[0].pose())
     kink = model.contact_local_compliance(pair.element, pair.s)
     assert -pair.gap_m == pytest.approx(120.0 * (1.0 / 5.0e4 + kink), rel=1e-6)
-    level = stepper._search(0, model.pantograph_x_m(0)[0], st.u, st.head_reference_m[0], PantographInputs().pose())
+    (level,) = stepper._search(0, model.pantograph_x_m(0)[0], st.u, q0, lever, PantographInputs().pose())
     # the rolled strip is moved sideways by lever * sin(phi) (lever: base point to head), so the wire crosses
     # it that much further along: Y = -width/2 + r width
-    lever = st.head_reference_m[0] - sc.pantographs[0].base_height_m
     shift = (pair.r - level.r) * sc.pantographs[0].collector_width_m
     assert shift == pytest.approx(lever * math.sin(0.01), rel=2e-3)
     for _ in range(50):

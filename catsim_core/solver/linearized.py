@@ -43,6 +43,7 @@ from threadpoolctl import ThreadpoolController
 
 from catsim_core.contact import find_contact_pairs
 from catsim_core.model import Model
+from catsim_core.pantograph import STRIP
 from catsim_core.solver.banded import BandedCholesky
 
 
@@ -95,15 +96,29 @@ class StepperState:
         Pantograph displacement, velocity, acceleration (from the static position).
     slack : ndarray (n_d,) bool
         Dropper clamps that are slack.
+    pairs : dict
+        Contact law state of every contact pair of the last step, keyed by ``(pantograph, line, part)``:
+        ``(in_contact, penetrating, force_N)``.
+    stoppers : list of ndarray (n_s,) bool
+        Engaged stoppers of each pantograph.
     in_contact, penetrating : ndarray (n_p,) bool
-        Contact law states of each pantograph.
-    contact_force_N, gap_m : ndarray (n_p,)
+        Whether any pair of each pantograph is in contact / penetrating.
+    contact_force_N : ndarray (n_p,)
+        Total contact force on each pantograph (N).
+    gap_m : ndarray (n_p,)
+        Smallest gap of each pantograph's pairs (m; NaN without a pair).
     contact_point_m : ndarray (n_p, 3)
-        Position of the contact point on the wire (NaN when no wire crosses the strip).
+        Position of the contact point carrying the largest force (the nearest pair's without force;
+        NaN when no wire crosses the panhead).
+    line_force_N, line_height_m, line_gap_m : ndarray (n_p, n_lines)
+        Contact force, contact point height and gap per pantograph and OCL (NaN height and gap when the
+        OCL's contact wire does not cross the panhead).
+    part_force_N : ndarray (n_p, n_lines, 2)
+        Contact force per pantograph, OCL and kind of panhead part (0: strips, 1: horns).
     head_height_m : ndarray (n_p,)
-        Height of each collector strip (m).
+        Height of each panhead reference point (top of the strips) above rail (m).
     head_reference_m : ndarray (n_p,)
-        Strip height in the pantograph's static position (``q = 0``), fixed at the start of the run (m).
+        That height in the pantograph's static position (``q = 0``), fixed at the start of the run (m).
     history : dict of ndarray
         Stepper-specific vectors carried between steps (the nonlinear mode's force corrections).
     ks_u, ks_v, ks_a : ndarray (n,)
@@ -120,11 +135,17 @@ class StepperState:
     qd: list[np.ndarray]
     qdd: list[np.ndarray]
     slack: np.ndarray
+    pairs: dict[tuple[int, int, int], tuple[bool, bool, float]]
+    stoppers: list[np.ndarray]
     in_contact: np.ndarray
     penetrating: np.ndarray
     contact_force_N: np.ndarray
     gap_m: np.ndarray
     contact_point_m: np.ndarray
+    line_force_N: np.ndarray
+    line_height_m: np.ndarray
+    line_gap_m: np.ndarray
+    part_force_N: np.ndarray
     head_height_m: np.ndarray
     head_reference_m: np.ndarray
     ks_u: np.ndarray
@@ -138,15 +159,31 @@ class StepperState:
         return StepperState(
             self.step, self.u.copy(), self.v.copy(), self.a.copy(),
             [x.copy() for x in self.q], [x.copy() for x in self.qd], [x.copy() for x in self.qdd],
-            self.slack.copy(), self.in_contact.copy(), self.penetrating.copy(),
+            self.slack.copy(), dict(self.pairs), [x.copy() for x in self.stoppers],
+            self.in_contact.copy(), self.penetrating.copy(),
             self.contact_force_N.copy(), self.gap_m.copy(), self.contact_point_m.copy(),
-            self.head_height_m.copy(), self.head_reference_m.copy(), self.ks_u.copy(), self.ks_v.copy(), self.ks_a.copy(),
-            dict(self.counters), {k: v.copy() for k, v in self.history.items()}, list(self.poses),
+            self.line_force_N.copy(), self.line_height_m.copy(), self.line_gap_m.copy(), self.part_force_N.copy(),
+            self.head_height_m.copy(), self.head_reference_m.copy(), self.ks_u.copy(), self.ks_v.copy(),
+            self.ks_a.copy(), dict(self.counters), {k: v.copy() for k, v in self.history.items()}, list(self.poses),
         )
 
 
 class ContactSearchError(RuntimeError):
-    """A pantograph left the modelled contact wire."""
+    """A pantograph left the modelled contact wires."""
+
+
+@dataclass(frozen=True)
+class _Pair:
+    """A contact-wire element crossing a panhead contact element in projection (paper, section 3.1)."""
+
+    line: int
+    part: int
+    element: int
+    s: float
+    pan_element: int
+    r: float
+    normal: np.ndarray
+    gap_m: float
 
 
 @dataclass(frozen=True)
@@ -154,16 +191,31 @@ class _Contact:
     """A contact pair frozen for one step."""
 
     pan: int
-    element: int
-    s: float
-    r: float
-    normal: np.ndarray
+    key: tuple[int, int, int]
+    pair: _Pair
     dofs: np.ndarray
     weights: np.ndarray
+    a: np.ndarray
     search_penetration_m: float
     start: int
     z: np.ndarray
-    z_head: float
+
+    @property
+    def element(self) -> int:
+        return self.pair.element
+
+    @property
+    def s(self) -> float:
+        return self.pair.s
+
+    @property
+    def normal(self) -> np.ndarray:
+        return self.pair.normal
+
+
+# Pairs whose gap exceeds this at the start of a step cannot close within it (relative speeds stay far
+# below 50 m/s) and are left out of the step's unknowns unless they were in contact.
+_REACH_M = 0.05
 
 
 class LinearizedStepper:
@@ -213,6 +265,7 @@ class LinearizedStepper:
         for p in model.pantographs:
             sp_ = p.stiffness + nm.c1 * p.damping + nm.c0 * p.mass_kg
             self.pan_s_inv.append(np.linalg.inv(sp_))
+        self._part_kind = [[0 if kind == STRIP else 1 for _name, kind in p.parts] for p in model.pantographs]
 
     # ----------------------------------------------------------------------------------------------
     def _forward_window(self, dofs: np.ndarray, weights: np.ndarray) -> tuple[int, np.ndarray]:
@@ -238,14 +291,17 @@ class LinearizedStepper:
         return min(int(1.2 * length) + self.kd, self.factor.n)
 
     # ----------------------------------------------------------------------------------------------
+    # ----------------------------------------------------------------------------------------------
     def initial_state(self, inputs: list[PantographInputs] | None = None) -> StepperState:
         """Line in static equilibrium pressed by every pantograph's static uplift, pantographs at rest.
 
         ``inputs`` give the base poses at t = 0 (default: nominal); lift and base heave are taken to
         start from zero.
 
-        The line's initial deflection solves ``K u_0 = sum_c b_c F_0`` so the run starts without the
-        transient of a pantograph landing on an undeflected wire.
+        The line's initial deflection solves ``K u_0 = sum_c b_c F_c`` so the run starts without the
+        transient of a pantograph landing on an undeflected wire. The static uplift is shared equally by
+        the pairs that touch the lowest wire over the panhead (one for the lumped strip, one per strip for
+        a panhead with two strips); the dynamics settle the true shares within the first steps.
         """
         with self._one_thread():
             return self._initial_state(inputs)
@@ -253,105 +309,137 @@ class LinearizedStepper:
     def _initial_state(self, inputs: list[PantographInputs] | None) -> StepperState:
         m = self.model
         n_p = len(m.pantographs)
+        n_l = len(m.line_names)
         k_full = (m.k_struct + self.k_clamp).tocsc()
         x0 = m.pantograph_x_m(0)
         poses = [inp.pose() for inp in inputs] if inputs is not None else [_NO_POSE] * n_p
+        q = [np.zeros(p.n_dof) for p in m.pantographs]
+        zero = np.zeros(self.n)
+
+        def touching(i: int, u: np.ndarray, lever: float) -> list[_Pair]:
+            pairs = self._search(i, x0[i], u, q[i], lever, poses[i])
+            if not pairs:
+                raise ContactSearchError(f"pantograph {i + 1} has no contact wire over its panhead at its start "
+                                         f"position {x0[i]:.2f} m")
+            low = min(p.gap_m for p in pairs)
+            return [p for p in pairs if p.gap_m <= low + 1e-3]
+
+        # the lever (base point to head reference) that puts the strips on the lowest wire; found by
+        # iteration because the wire deflects under the uplift and a rotated base moves the head with it
+        levers = np.zeros(n_p)
+        shares: list[list[_Pair]] = []
+        for i in range(n_p):
+            first = touching(i, zero, 0.0)
+            levers[i] = min(p.gap_m / p.normal[2] for p in first)
+            shares.append(touching(i, zero, levers[i]))
         load = np.zeros(self.n)
-        pairs = []
-        # first guess of the head heights (the lever of base rotations): the static wire height
-        head_ref = m.contact_static_m[np.searchsorted(m.contact_x_m, x0), 2].copy()
         for i, pan in enumerate(m.pantographs):
-            pair = self._search(i, x0[i], np.zeros(self.n), head_ref[i], poses[i])
-            if pair is None:
-                raise ContactSearchError(f"pantograph {i + 1} does not touch the contact wire at its start position {x0[i]:.2f} m")
-            pairs.append(pair)
-            dofs, w = m.contact_element_vector(pair.element, pair.s, pair.normal)
-            load[dofs] += w * pan.static_uplift_N
+            for p in shares[i]:
+                dofs, w = m.contact_element_vector(p.element, p.s, p.normal)
+                load[dofs] += w * pan.static_uplift_N / len(shares[i])
         u0 = spla.spsolve(k_full, load)
-        # the strip sits F0 (1/alpha + in-element kink) inside the deflected wire at the contact point; the
-        # lever of a rotated base depends on the head height itself, so the height is found by iteration
+        pair_state: dict[tuple[int, int, int], tuple[bool, bool, float]] = {}
         for i, pan in enumerate(m.pantographs):
             alpha = m.scenario.pantographs[i].contact_stiffness_N_m
+            f_share = pan.static_uplift_N / len(shares[i])
             for _ in range(5):
-                pair = self._search(i, x0[i], u0, head_ref[i], poses[i])
-                if pair is None:
-                    raise ContactSearchError(f"pantograph {i + 1} does not touch the contact wire at its start "
-                                             f"position {x0[i]:.2f} m")
-                compliance = m.contact_local_compliance(pair.element, pair.s) + 1.0 / alpha
-                # gap = wire - strip along the normal; move the strip so that -gap = F0 * compliance
-                change = (-pair.gap_m - pan.static_uplift_N * compliance) / pair.normal[2]
-                head_ref[i] -= change
+                found = touching(i, u0, levers[i])
+                low = min(found, key=lambda p: p.gap_m)
+                compliance = m.contact_local_compliance(low.element, low.s) + 1.0 / alpha
+                # gap = wire - strip along the normal; move the head so that -gap = F * compliance
+                change = (-low.gap_m - f_share * compliance) / low.normal[2]
+                levers[i] -= change
                 if abs(change) < 1e-12:
                     break
-            pairs[i] = pair
-        q = [np.zeros(p.n_dof) for p in m.pantographs]
+            for p in shares[i]:
+                pair_state[(i, p.line, p.part)] = (True, False, f_share)
+        head_ref = levers + np.array([p.base_height_m for p in m.pantographs])
         st = StepperState(
             step=0, u=u0, v=np.zeros(self.n), a=np.zeros(self.n),
             q=q, qd=[x.copy() for x in q], qdd=[x.copy() for x in q],
             slack=np.zeros(len(m.clamp_top), bool),
+            pairs=pair_state,
+            stoppers=[np.zeros(p.n_stoppers, bool) for p in m.pantographs],
             in_contact=np.ones(n_p, bool), penetrating=np.zeros(n_p, bool),
             contact_force_N=np.array([p.static_uplift_N for p in m.pantographs]),
-            gap_m=np.array([-p.static_uplift_N / s.contact_stiffness_N_m for p, s in zip(m.pantographs, m.scenario.pantographs)]),
-            contact_point_m=np.array([self._wire_point(p.element, p.s, u0) for p in pairs]),
+            gap_m=np.array([-p.static_uplift_N / len(sh) / s.contact_stiffness_N_m
+                            for p, s, sh in zip(m.pantographs, m.scenario.pantographs, shares)]),
+            contact_point_m=np.array([m.wire_point_m(sh[0].element, sh[0].s, u0) for sh in shares]),
+            line_force_N=np.zeros((n_p, n_l)), line_height_m=np.full((n_p, n_l), np.nan),
+            line_gap_m=np.full((n_p, n_l), np.nan), part_force_N=np.zeros((n_p, n_l, 2)),
             head_height_m=head_ref.copy(),
             head_reference_m=head_ref,
             ks_u=m.k_struct @ u0, ks_v=np.zeros(self.n), ks_a=np.zeros(self.n),
             counters={"active_set_iterations": 0, "dropper_retries": 0},
             poses=poses,
         )
+        for i, sh in enumerate(shares):
+            for p in sh:
+                st.line_force_N[i, p.line] += st.contact_force_N[i] / len(sh)
+                st.part_force_N[i, p.line, self._part_kind[i][p.part]] += st.contact_force_N[i] / len(sh)
+                st.line_height_m[i, p.line] = m.wire_point_m(p.element, p.s, u0)[2]
+                st.line_gap_m[i, p.line] = st.gap_m[i]
         return st
 
-    def _wire_point(self, element: int, s: float, u: np.ndarray) -> np.ndarray:
-        """Position of a point on a contact wire element's chord (m): static position plus displacement."""
-        m = self.model
-        x = (1.0 - s) * m.contact_static_m[element] + s * m.contact_static_m[element + 1]
-        d = m.contact_dofs[element:element + 2, :3]
-        disp = np.where(d >= 0, u[np.maximum(d, 0)], 0.0)
-        return x + (1.0 - s) * disp[0] + s * disp[1]
+    def _head_frame(self, pan: int, x_p: float, lever: float,
+                    pose: tuple[float, float, float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+        """Head reference point in the static position and the pantograph frame's axes, in global axes.
 
-    def _strip(self, pan: int, x_p: float, z_head: float, pose: tuple[float, float, float, float, float]):
-        """End points of the collector strip of pantograph ``pan`` (m), each shape (3,).
-
-        The strip lies across the track at the head, ``z_head`` high; the base pose moves the head by the
-        rotated lever from the base point (``base_height_m``) and turns the strip with it.
+        The base point follows the track (position and canted frame at ``x_p``); the base pose moves it
+        by ``dx, dy`` in the track frame and rotates the pantograph about it by ``Rz(yaw) Ry(pitch)
+        Rx(roll)``, which moves the head by the rotated lever and turns the panhead with it.
         """
+        base, frame = self.model.pantograph_base(pan, x_p)
         dx, dy, roll, pitch, yaw = pose
-        half = self.model.pantographs[pan].working_half_width_m
         if pose == _NO_POSE:
-            return np.array([x_p, -half, z_head]), np.array([x_p, half, z_head])
-        # columns of R = Rz(yaw) Ry(pitch) Rx(roll) for the strip axis (Y) and the lever (Z), in scalars:
-        # this runs every step of a run with base motion
-        cr, sr, cp, sp_, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
-                                   math.cos(yaw), math.sin(yaw))
-        ry = (cy * sp_ * sr - sy * cr, sy * sp_ * sr + cy * cr, cp * sr)
-        rz = (cy * sp_ * cr + sy * sr, sy * sp_ * cr - cy * sr, cp * cr)
-        lever = z_head - self.model.scenario.pantographs[pan].base_height_m
-        cx, cy_, cz = x_p + dx + lever * rz[0], dy + lever * rz[1], z_head + lever * (rz[2] - 1.0)
-        ax, ay, az = half * ry[0], half * ry[1], half * ry[2]
-        return np.array([cx - ax, cy_ - ay, cz - az]), np.array([cx + ax, cy_ + ay, cz + az])
+            rot = frame
+        else:
+            cr, sr, cp, sp_, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
+                                       math.cos(yaw), math.sin(yaw))
+            r_pose = np.array([[cy * cp, cy * sp_ * sr - sy * cr, cy * sp_ * cr + sy * sr],
+                               [sy * cp, sy * sp_ * sr + cy * cr, sy * sp_ * cr - cy * sr],
+                               [-sp_, cp * sr, cp * cr]])
+            rot = frame @ r_pose
+            base = base + frame[:, 0] * dx + frame[:, 1] * dy
+        return base + rot[:, 2] * lever, rot
 
-    def _search(self, pan: int, x_p: float, u: np.ndarray, z_head: float,
-                pose: tuple[float, float, float, float, float] = _NO_POSE):
-        """Contact pair of pantograph ``pan`` at ``x_p``, strip ``z_head`` high, wire displaced by ``u``."""
+    def _head_nodes(self, pan: int, origin: np.ndarray, rot: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Global positions of the panhead's contact nodes displaced by ``q`` (m), (n_nodes, 3)."""
+        p = self.model.pantographs[pan]
+        d = p.node_dofs
+        local = p.nodes_m + np.where(d >= 0, q[np.maximum(d, 0)], 0.0)
+        return origin + local @ rot.T
+
+    def _search(self, pan: int, x_p: float, u: np.ndarray, q: np.ndarray, lever: float,
+                pose: tuple[float, float, float, float, float] = _NO_POSE) -> list[_Pair]:
+        """Contact pairs of pantograph ``pan`` at ``x_p``: one per OCL and panhead part that cross in plan.
+
+        Every contact-wire element near the panhead is tried against every panhead contact element
+        (strips and horns); of the crossings of one wire with one part the nearest is kept (a crossing at
+        a shared node is found by both elements).
+        """
         m = self.model
-        a, b = self._strip(pan, x_p, z_head, pose)
-        # candidates: elements within reach of the strip (nodes move far less than an element length)
-        x_lo, x_hi = min(a[0], b[0]), max(a[0], b[0])
-        lo = max(int(np.searchsorted(m.contact_x_m, x_lo - 0.3)) - 1, 0)
-        hi = min(int(np.searchsorted(m.contact_x_m, x_hi + 0.3)) + 1, len(m.contact_x_m) - 1)
-        if hi - lo < 1:
-            return None
-        nodes = np.arange(lo, hi + 1)
-        tdofs = m.contact_dofs[nodes, :3]
-        disp = np.where(tdofs >= 0, u[np.maximum(tdofs, 0)], 0.0)
-        xw = m.contact_static_m[nodes] + disp
-        pairs = find_contact_pairs(xw[:-1], xw[1:], a, b)
-        if not pairs:
-            return None
-        p = pairs[0]
-        return type(p)(p.element + lo, p.s, p.r, p.normal, p.gap_m)
+        p = m.pantographs[pan]
+        origin, rot = self._head_frame(pan, x_p, lever, pose)
+        nodes = self._head_nodes(pan, origin, rot, q)
+        cand = m.wire_index.candidates(nodes[:, :2].min(axis=0), nodes[:, :2].max(axis=0))
+        if len(cand) == 0:
+            return []
+        d = m.wire_dofs[cand]
+        ends = m.wire_static_m[cand] + np.where(d >= 0, u[np.maximum(d, 0)], 0.0)
+        lines = m.wire_line[cand]
+        best: dict[tuple[int, int], _Pair] = {}
+        for line in np.unique(lines) if len(self.model.line_names) > 1 else (0,):
+            sel = np.flatnonzero(lines == line) if len(self.model.line_names) > 1 else slice(None)
+            wa, wb, elems = ends[sel, 0], ends[sel, 1], cand[sel]
+            for e, (na, nb) in enumerate(p.elements):
+                for c in find_contact_pairs(wa, wb, nodes[na], nodes[nb])[:1]:
+                    key = (int(line), int(p.element_part[e]))
+                    if key not in best or c.gap_m < best[key].gap_m:
+                        best[key] = _Pair(int(line), int(p.element_part[e]), int(elems[c.element]), c.s, e, c.r,
+                                          c.normal, c.gap_m)
+        return list(best.values())
 
-    # ----------------------------------------------------------------------------------------------
     def step(self, st: StepperState, inputs: list[PantographInputs]) -> StepperState:
         """Advance ``st`` by one time step in place and return it."""
         with self._one_thread():
@@ -386,7 +474,7 @@ class LinearizedStepper:
         nm = m.newmark
         n_next = st.step + 1
         x_next = m.pantograph_x_m(n_next)
-        q_star, s_inv0 = [], []
+        q_star = []
         for i, pan in enumerate(m.pantographs):
             inp = inputs[i]
             sc = m.scenario.pantographs[i]
@@ -395,85 +483,123 @@ class LinearizedStepper:
             rhs = (f + pan.mass_kg @ (nm.c0 * st.q[i] + nm.c2 * st.qd[i] + nm.c3 * st.qdd[i])
                    + pan.damping @ (nm.c1 * st.q[i] + nm.c4 * st.qd[i] + nm.c5 * st.qdd[i]))
             q_star.append(self.pan_s_inv[i] @ rhs)
-            s_inv0.append(self.pan_s_inv[i][:, 0])
 
         contacts: list[_Contact] = []
-        for i in range(len(m.pantographs)):
-            z_head = st.head_reference_m[i] + st.q[i][0]
-            pair = self._search(i, x_next[i], st.u, z_head, inputs[i].pose())
-            if pair is None:
-                if not (m.contact_x_m[0] < x_next[i] < m.contact_x_m[-1]):
-                    raise ContactSearchError(
-                        f"pantograph {i + 1} at {x_next[i]:.2f} m has left the modelled line "
-                        f"[{m.contact_x_m[0]:.1f}, {m.contact_x_m[-1]:.1f}] m")
-                continue
-            dofs, w = m.contact_element_vector(pair.element, pair.s, pair.normal)
-            start, z = self._forward_window(dofs, w)
-            contacts.append(_Contact(i, pair.element, pair.s, pair.r, pair.normal, dofs, w, -pair.gap_m, start, z,
-                                     z_head))
+        moved: list[float] = []
+        for i, pan in enumerate(m.pantographs):
+            lever = st.head_reference_m[i] - pan.base_height_m
+            pose = inputs[i].pose()
+            pairs = self._search(i, x_next[i], st.u, st.q[i], lever, pose)
+            if not pairs and m.wire_index.candidates(*self._head_box(i, x_next[i], lever, pose)).size == 0:
+                raise ContactSearchError(
+                    f"pantograph {i + 1} at {x_next[i]:.2f} m has no contact wire over its panhead: it has left "
+                    "the modelled lines")
+            rot = None
+            for pair in pairs:
+                key = (i, pair.line, pair.part)
+                if pair.gap_m > _REACH_M and key not in st.pairs:
+                    continue
+                if rot is None:
+                    origin, rot = self._head_frame(i, x_next[i], lever, pose)
+                a = pan.point_operator(pair.pan_element, pair.r).T @ (rot.T @ pair.normal)
+                dofs, w = m.contact_element_vector(pair.element, pair.s, pair.normal)
+                start, z = self._forward_window(dofs, w)
+                contacts.append(_Contact(i, key, pair, dofs, w, a, -pair.gap_m, start, z))
+                shift = 0.0
+                if pose != st.poses[i]:
+                    # the base moved the panhead during the step: that motion is approach, so the previous
+                    # penetration is taken with the panhead point where the previous pose had it
+                    o_old, r_old = self._head_frame(i, x_next[i], lever, st.poses[i])
+                    na, nb = pan.elements[pair.pan_element]
+                    new = self._head_nodes(i, origin, rot, st.q[i])
+                    old = self._head_nodes(i, o_old, r_old, st.q[i])
+                    shift = float(pair.normal @ ((1 - pair.r) * (new[na] - old[na]) + pair.r * (new[nb] - old[nb])))
+                moved.append(shift)
 
         dt = m.dt
-        nz = np.array([c.normal[2] for c in contacts])
+        n_c = len(contacts)
         local = np.array([m.contact_local_compliance(c.element, c.s) for c in contacts])
-        base = np.empty(len(contacts))
-        rate_const = np.empty(len(contacts))
+        base = np.empty(n_c)
+        rate_const = np.empty(n_c)
         for k, c in enumerate(contacts):
             i = c.pan
-            base[k] = c.search_penetration_m + nz[k] * (q_star[i][0] - st.q[i][0]) + c.weights @ st.u[c.dofs]
+            base[k] = c.search_penetration_m + c.a @ (q_star[i] - st.q[i]) + c.weights @ st.u[c.dofs]
             # Penetration rate: the change over the step caused by the motion of the two bodies,
             # (x_r(n+1) - x_r(n)) / dt with x_r(n) taken at the new contact point (the wire kinked by the
             # previous force), so sliding along the discretised wire does not count as approach.
-            before = c.search_penetration_m
-            if inputs[i].pose() != st.poses[i]:
-                # the base moved the strip during the step: that motion is approach, so the previous
-                # penetration is taken with the strip point where the previous pose had it
-                a_new, b_new = self._strip(i, x_next[i], c.z_head, inputs[i].pose())
-                a_old, b_old = self._strip(i, x_next[i], c.z_head, st.poses[i])
-                moved = (a_new - a_old) + c.r * ((b_new - a_new) - (b_old - a_old))
-                before -= float(c.normal @ moved)
-            previous = before - st.contact_force_N[i] * local[k]
+            previous = c.search_penetration_m - moved[k] - st.pairs.get(c.key, (False, False, 0.0))[2] * local[k]
             rate_const[k] = -previous / dt
+        # pantograph compliances between the unknowns that act on a pantograph: contacts, then stoppers
+        stop_pan = np.concatenate([np.full(p.n_stoppers, i, int) for i, p in enumerate(m.pantographs)]).astype(int)
+        n_st = len(stop_pan)
+        vectors = [c.a for c in contacts] + [m.pantographs[i].stopper_w[j] for i in range(len(m.pantographs))
+                                             for j in range(m.pantographs[i].n_stoppers)]
+        owner = np.concatenate([np.array([c.pan for c in contacts], int), stop_pan])
+        pan_c = np.zeros((n_c + n_st, n_c + n_st))
+        for i in range(len(m.pantographs)):
+            idx = np.flatnonzero(owner == i)
+            if len(idx):
+                v = np.array([vectors[k] for k in idx])
+                pan_c[np.ix_(idx, idx)] = v @ self.pan_s_inv[i] @ v.T
+        stop_star = np.array([m.pantographs[i].stopper_w[j] @ q_star[i] for i in range(len(m.pantographs))
+                              for j in range(m.pantographs[i].n_stoppers)])
         return _StepProblem(
             step=n_next,
             poses=[inp.pose() for inp in inputs],
             contacts=contacts,
             q_star=q_star,
-            s_inv0=s_inv0,
             delta_base=base,
             rate_const=rate_const,
             local=local,
-            point_compliance=np.array([nz[k] ** 2 * s_inv0[c.pan][0] for k, c in enumerate(contacts)]) + local,
+            pan_compliance=pan_c,
             alpha=np.array([m.scenario.pantographs[c.pan].contact_stiffness_N_m for c in contacts]),
             beta=np.array([m.scenario.pantographs[c.pan].contact_damping_Ns_m for c in contacts]),
-            in_contact=np.array([st.in_contact[c.pan] for c in contacts], bool),
-            penetrating=np.array([st.penetrating[c.pan] for c in contacts], bool),
+            in_contact=np.array([st.pairs.get(c.key, (False,))[0] for c in contacts], bool),
+            penetrating=np.array([st.pairs.get(c.key, (False, False))[1] for c in contacts], bool),
+            stop_excess=stop_star - (np.concatenate([p.stopper_limit_m for p in m.pantographs]) if n_st else 0.0),
+            stop_k=np.concatenate([p.stopper_stiffness_N_m for p in m.pantographs]) if n_st else np.zeros(0),
+            stop_engaged=np.concatenate(st.stoppers) if n_st else np.zeros(0, bool),
         )
+
+    def _head_box(self, pan: int, x_p: float, lever: float, pose) -> tuple[np.ndarray, np.ndarray]:
+        origin, rot = self._head_frame(pan, x_p, lever, pose)
+        nodes = self._head_nodes(pan, origin, rot, np.zeros(self.model.pantographs[pan].n_dof))
+        return nodes[:, :2].min(axis=0), nodes[:, :2].max(axis=0)
 
     def _solve_step(self, prob: _StepProblem, rhs: np.ndarray, slack: np.ndarray, in_c: np.ndarray,
                     pen: np.ndarray, counters: dict, *, frozen: bool) -> _StepSolution:
-        """Solve ``S u = rhs + B nu`` with the contact and clamp laws.
+        """Solve ``S u = rhs + B nu`` with the contact, clamp and stopper laws.
 
         ``frozen=False``: exact, the active sets are iterated until consistent. ``frozen=True``: the given
-        states are used as they are (one Newton iteration of the nonlinear mode); the returned states are
-        the ones the solution implies, for the caller's check.
+        contact and clamp states are used as they are (one Newton iteration of the nonlinear mode); the
+        returned states are the ones the solution implies, for the caller's check. Stoppers act on the
+        pantographs alone and are always iterated to consistency.
         """
         m = self.model
         dt = m.dt
         contacts = prob.contacts
+        n_c = len(contacts)
+        n_st = len(prob.stop_k)
         y0 = _forward(self._ab, rhs)
         delta_star = prob.delta_base - np.array([c.z @ y0[c.start:c.start + len(c.z)] for c in contacts])
         for _retry in range(len(slack) + 2):
             sl = np.flatnonzero(slack)
+            n_sl = len(sl)
             windows = [(c.start, c.z) for c in contacts] + [(int(self.clamp_start[j]), self.clamp_z[j]) for j in sl]
-            gram = _gram(windows)
+            n_u = n_c + n_sl + n_st
+            h = np.zeros((n_u, n_u))
+            h[:n_c + n_sl, :n_c + n_sl] = _gram(windows)
+            on_pan = np.concatenate([np.arange(n_c), n_c + n_sl + np.arange(n_st)]).astype(int)
+            h[np.ix_(on_pan, on_pan)] += prob.pan_compliance
+            h[np.arange(n_c), np.arange(n_c)] += prob.local
             t_star = np.array([
                 m.clamp_static_N[j] + m.clamp_stiffness_N_m[j]
                 * (self.clamp_z[j] @ y0[self.clamp_start[j]:self.clamp_start[j] + len(self.clamp_z[j])])
                 for j in sl
             ])
-            nu, delta, new_in, new_pen, _touch = _solve_laws(
-                gram, delta_star, prob.rate_const, prob.point_compliance, prob.alpha, prob.beta, dt, t_star,
-                m.clamp_stiffness_N_m[sl], in_c, pen, counters, frozen=frozen)
+            nu, delta, new_in, new_pen, _touch, engaged = _solve_laws(
+                h, delta_star, prob.rate_const, prob.alpha, prob.beta, dt, t_star, m.clamp_stiffness_N_m[sl],
+                prob.stop_excess, prob.stop_k, in_c, pen, prob.stop_engaged, counters, frozen=frozen)
             y = y0.copy()
             for (start, z), val in zip(windows, nu):
                 y[start:start + len(z)] += val * z
@@ -484,18 +610,18 @@ class LinearizedStepper:
                 total = rhs.copy()
                 for k, c in enumerate(contacts):
                     total[c.dofs] += nu[k] * c.weights
-                mu = nu[len(contacts):]
+                mu = nu[n_c:n_c + n_sl]
                 np.add.at(total, m.clamp_top[sl], -mu)
                 np.add.at(total, m.clamp_messenger[sl], mu)
-                return _StepSolution(u_new, nu, delta, new_in, new_pen, slack, new_slack, total)
+                return _StepSolution(u_new, nu, delta, new_in, new_pen, slack, new_slack, total, engaged)
             slack = new_slack
             in_c, pen = new_in, new_pen
             counters["dropper_retries"] = counters.get("dropper_retries", 0) + 1
         raise RuntimeError("the set of slack droppers does not settle within a step")
 
     def _finish(self, st: StepperState, prob: _StepProblem, sol: _StepSolution) -> None:
-        st.poses = list(prob.poses)
         """Newmark update of line and pantographs, and the step's outputs."""
+        st.poses = list(prob.poses)
         m = self.model
         nm = m.newmark
         du = sol.u - st.u
@@ -520,28 +646,59 @@ class LinearizedStepper:
             st.ks_v = nm.velocity(dks, st.ks_v, st.ks_a)
         st.ks_u = ks_u
         st.slack = sol.slack
-        force = np.zeros(len(m.pantographs))
+
+        n_p = len(m.pantographs)
+        n_c = len(prob.contacts)
+        loads = [np.zeros(p.n_dof) for p in m.pantographs]
+        st.contact_force_N = np.zeros(n_p)
         st.gap_m[:] = np.nan
         st.contact_point_m[:] = np.nan
         st.in_contact[:] = False
         st.penetrating[:] = False
-        normal_z = np.ones(len(m.pantographs))
+        st.line_force_N[:] = 0.0
+        st.part_force_N[:] = 0.0
+        st.line_height_m[:] = np.nan
+        st.line_gap_m[:] = np.nan
+        best = np.full(n_p, -np.inf)
+        pairs: dict[tuple[int, int, int], tuple[bool, bool, float]] = {}
         for k, c in enumerate(prob.contacts):
-            force[c.pan] = sol.nu[k]
-            st.in_contact[c.pan] = sol.in_contact[k]
-            st.penetrating[c.pan] = sol.penetrating[k]
-            st.gap_m[c.pan] = -sol.delta[k]
-            st.contact_point_m[c.pan] = self._wire_point(c.element, c.s, sol.u) + sol.nu[k] * prob.local[k] * c.normal
-            normal_z[c.pan] = c.normal[2]
-        for i in range(len(m.pantographs)):
-            q_new = prob.q_star[i] - normal_z[i] * force[i] * prob.s_inv0[i]
+            i, f = c.pan, float(sol.nu[k])
+            loads[i] += c.a * f
+            pairs[c.key] = (bool(sol.in_contact[k]), bool(sol.penetrating[k]), f)
+            st.contact_force_N[i] += f
+            st.in_contact[i] |= bool(sol.in_contact[k])
+            st.penetrating[i] |= bool(sol.penetrating[k])
+            gap = -float(sol.delta[k])
+            point = m.wire_point_m(c.element, c.s, sol.u) + f * prob.local[k] * c.normal
+            line = c.pair.line
+            st.line_force_N[i, line] += f
+            st.part_force_N[i, line, self._part_kind[i][c.pair.part]] += f
+            if not gap >= st.gap_m[i]:
+                st.gap_m[i] = gap
+            if not gap >= st.line_gap_m[i, line]:
+                st.line_gap_m[i, line] = gap
+                st.line_height_m[i, line] = point[2]
+            # the reported contact point: the one with the largest force, else the nearest
+            rank = f if f > 0.0 else -1e6 - gap
+            if rank > best[i]:
+                best[i] = rank
+                st.contact_point_m[i] = point
+        st.pairs = pairs
+        offset = n_c + (len(sol.nu) - n_c - len(prob.stop_k))
+        j = 0
+        for i, pan in enumerate(m.pantographs):
+            ns = pan.n_stoppers
+            if ns:
+                loads[i] += pan.stopper_w.T @ sol.nu[offset + j:offset + j + ns]
+                st.stoppers[i] = sol.stop_engaged[j:j + ns].copy()
+                j += ns
+            q_new = prob.q_star[i] - self.pan_s_inv[i] @ loads[i]
             dq = q_new - st.q[i]
             qdd_new = nm.acceleration(dq, st.qd[i], st.qdd[i])
             st.qd[i] = nm.velocity(dq, st.qd[i], st.qdd[i])
             st.qdd[i] = qdd_new
             st.q[i] = q_new
-            st.head_height_m[i] = st.head_reference_m[i] + q_new[0]
-        st.contact_force_N = force
+            st.head_height_m[i] = st.head_reference_m[i] + q_new[pan.head_dof]
         st.step = prob.step
 
     def clamp_tension_N(self, st: StepperState) -> np.ndarray:
@@ -551,70 +708,83 @@ class LinearizedStepper:
         return np.maximum(t, 0.0)
 
 
-def _solve_laws(gram, delta_star, rate_const, point_compliance, alpha, beta, dt, t_star, kc, in_c, pen, counters,
-                *, frozen: bool = False):
-    """Active-set solution of the contact and slack-clamp laws for one step.
+def _solve_laws(h, delta_star, rate_const, alpha, beta, dt, t_star, kc, stop_excess, stop_k, in_c, pen, engaged,
+                counters, *, frozen: bool = False):
+    """Active-set solution of the contact, slack-clamp and stopper laws for one step.
 
-    Unknowns ``nu = [lambda (contacts), mu (slack clamps)]``. Contact ``c`` has penetration
-    ``delta_c = delta*_c - (G nu)_c - p_c lambda_c`` and rate ``delta_c / dt + e_c``; its force is
+    Unknowns ``nu = [lambda (contacts), mu (slack clamps), sigma (stoppers)]`` and the compliance ``H``
+    between them (line, pantograph and in-element parts). Contact ``c`` has penetration
+    ``delta_c = delta*_c - (H nu)_c`` and rate ``delta_c / dt + e_c``; its force is
     ``alpha delta + beta rate`` while in contact and penetrating, ``alpha delta`` while in contact and
-    separating, 0 without contact. A slack clamp carries the correction ``mu_j = T_j = T*_j + k_j (G nu)_j``.
+    separating, 0 without contact. A slack clamp carries the correction ``mu_j = T*_j + k_j (H nu)_j``.
+    A stopper carries ``sigma_s = k_s (d*_s - d_lim - (H nu)_s)`` while engaged, 0 otherwise.
 
-    The law jumps at ``delta = 0`` when the strip approaches (``beta rate > 0``), so the active-set iteration
-    can cycle between "in" and "out"; the consistent answer is then the touching state ``delta = 0`` with
-    ``0 <= lambda <= beta rate``, which is solved for directly.
+    The contact law jumps at ``delta = 0`` when the strip approaches (``beta rate > 0``), so the active-set
+    iteration can cycle between "in" and "out"; the consistent answer is then the touching state
+    ``delta = 0`` with ``0 <= lambda <= beta rate``, which is solved for directly.
 
     Returns
     -------
-    nu, delta, in_contact, penetrating, touching
+    nu, delta, in_contact, penetrating, touching, stoppers engaged
     """
     n_c = len(delta_star)
     n_sl = len(t_star)
-    n_u = n_c + n_sl
+    n_st = len(stop_k)
+    n_u = n_c + n_sl + n_st
+    s0 = n_c + n_sl
     touch = np.zeros(n_c, bool)
     seen: set[bytes] = set()
     nu = np.zeros(n_u)
     delta = delta_star.copy()
-    for _it in range(4 * n_c + 10):
+    for _it in range(4 * (n_c + n_st) + 10):
         counters["active_set_iterations"] = counters.get("active_set_iterations", 0) + 1
         kappa = np.where(in_c, alpha + np.where(pen, beta / dt, 0.0), 0.0)
         eps = np.where(in_c & pen, beta * rate_const, 0.0)
         a_mat = np.zeros((n_u, n_u))
         rhs = np.zeros(n_u)
         # contact rows: lambda - kappa delta(nu) = eps
-        a_mat[:n_c, :] = kappa[:, None] * gram[:n_c, :]
-        a_mat[np.arange(n_c), np.arange(n_c)] += 1.0 + kappa * point_compliance
+        a_mat[:n_c, :] = kappa[:, None] * h[:n_c, :]
+        a_mat[np.arange(n_c), np.arange(n_c)] += 1.0
         rhs[:n_c] = eps + kappa * delta_star
         # touching rows: delta(nu) = 0
         for c in np.flatnonzero(touch):
-            a_mat[c, :] = gram[c, :]
-            a_mat[c, c] += point_compliance[c]
+            a_mat[c, :] = h[c, :]
             rhs[c] = delta_star[c]
         # slack clamp rows: mu - T(nu) = 0
-        a_mat[n_c:, :] = -kc[:, None] * gram[n_c:, :]
+        a_mat[n_c:s0, :] = -kc[:, None] * h[n_c:s0, :]
         a_mat[n_c + np.arange(n_sl), n_c + np.arange(n_sl)] += 1.0
-        rhs[n_c:] = t_star
+        rhs[n_c:s0] = t_star
+        # stopper rows: sigma + k (H nu) = k d* while engaged, sigma = 0 otherwise
+        if n_st:
+            ke = np.where(engaged, stop_k, 0.0)
+            a_mat[s0:, :] = ke[:, None] * h[s0:, :]
+            a_mat[s0 + np.arange(n_st), s0 + np.arange(n_st)] += 1.0
+            rhs[s0:] = ke * stop_excess
         nu = np.asarray(np.linalg.solve(a_mat, rhs), dtype=float) if n_u else rhs
+        new_eng = (stop_excess - h[s0:, :] @ nu > 0.0) if n_st else engaged
         if touch.any():
             cap = beta * np.maximum(rate_const, 0.0)
             nu[:n_c][touch] = np.clip(nu[:n_c][touch], 0.0, cap[touch])
-            delta = delta_star - gram[:n_c, :] @ nu - point_compliance * nu[:n_c]
+            delta = delta_star - h[:n_c, :] @ nu
             delta[touch] = 0.0
-            return nu, delta, touch | in_c, pen & ~touch, touch
-        delta = delta_star - gram[:n_c, :] @ nu - point_compliance * nu[:n_c]
+            return nu, delta, touch | in_c, pen & ~touch, touch, new_eng
+        delta = delta_star - h[:n_c, :] @ nu
         rate = delta / dt + rate_const
         new_in = delta > 0.0
         new_pen = new_in & (rate > 0.0)
         if frozen:
-            return nu, delta, new_in, new_pen, touch
-        if np.array_equal(new_in, in_c) and np.array_equal(new_pen, pen):
-            return nu, delta, in_c, pen, touch
-        key = new_in.tobytes() + new_pen.tobytes()
+            if np.array_equal(new_eng, engaged):
+                return nu, delta, new_in, new_pen, touch, engaged
+            engaged = new_eng
+            continue
+        if np.array_equal(new_in, in_c) and np.array_equal(new_pen, pen) and np.array_equal(new_eng, engaged):
+            return nu, delta, in_c, pen, touch, engaged
+        key = new_in.tobytes() + new_pen.tobytes() + np.asarray(new_eng).tobytes()
         if key in seen:
             touch = new_in != in_c
             counters["touching_steps"] = counters.get("touching_steps", 0) + 1
         seen.add(key)
-        in_c, pen = new_in, new_pen
+        in_c, pen, engaged = new_in, new_pen, new_eng
     raise RuntimeError("contact active-set iteration did not settle")
 
 
@@ -626,15 +796,17 @@ class _StepProblem:
     poses: list[tuple[float, float, float, float, float]]
     contacts: list[_Contact]
     q_star: list[np.ndarray]
-    s_inv0: list[np.ndarray]
     delta_base: np.ndarray
     rate_const: np.ndarray
     local: np.ndarray
-    point_compliance: np.ndarray
+    pan_compliance: np.ndarray
     alpha: np.ndarray
     beta: np.ndarray
     in_contact: np.ndarray
     penetrating: np.ndarray
+    stop_excess: np.ndarray
+    stop_k: np.ndarray
+    stop_engaged: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -647,6 +819,7 @@ class _StepSolution:
     slack: np.ndarray
     new_slack: np.ndarray
     rhs: np.ndarray  # S u = rhs, nonlinear forces included
+    stop_engaged: np.ndarray
 
 
 def _forward(ab: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -671,3 +844,4 @@ def _gram(windows: list[tuple[int, np.ndarray]]) -> np.ndarray:
             if hi > lo:
                 g[i, j] = g[j, i] = zi[lo - si:hi - si] @ zj[lo - sj:hi - sj]
     return g
+
