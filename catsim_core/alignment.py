@@ -187,7 +187,47 @@ class CantElement:
 
 @dataclass(frozen=True, kw_only=True)
 class TrackParams:
-    """A track: plan elements, vertical profile and cant, all measured along s from ``origin_m``."""
+    """A track: plan elements, vertical profile and cant, all measured along s from ``origin_m``.
+
+    The vertical and cant elements, when given, must cover the horizontal length (any excess is unused).
+    As a TOML table (here ``[track]``; arrays of tables for the elements)::
+
+        [track]
+        name = "curve R1000"
+        origin_m = [0.0, 0.0, 0.0]
+        heading_deg = 0.0
+        vertical_curve_radius_m = 10000.0
+        cant_reference_m = 1.5
+
+        [[track.horizontal]]
+        kind = "straight"
+        length_m = 200.0
+        [[track.horizontal]]
+        kind = "clothoid"
+        length_m = 100.0
+        end_radius_m = 1000.0          # start_radius_m absent: from straight
+        [[track.horizontal]]
+        kind = "circle"
+        length_m = 300.0
+        radius_m = 1000.0              # positive: curves to the left
+
+        [[track.vertical]]
+        length_m = 300.0
+        gradient_permille = 0.0
+        [[track.vertical]]
+        length_m = 300.0
+        gradient_permille = 10.0
+
+        [[track.cant]]
+        length_m = 200.0               # no cant on the straight
+        [[track.cant]]
+        length_m = 100.0               # ramp along the clothoid
+        end_cant_m = 0.1
+        [[track.cant]]
+        length_m = 300.0
+        start_cant_m = 0.1
+        end_cant_m = 0.1
+    """
 
     name: str = param("track", doc="name of the track")
     origin_m: tuple[float, float, float] = param((0.0, 0.0, 0.0), unit="m",

@@ -100,7 +100,7 @@ def test_transition_curve_alignment_is_g1_and_curvature_continuous():
     h = 1e-3
     dp = (a.point(s + h) - a.point(s - h))[:, :2] / (2 * h)
     heading = a.heading_rad(s)
-    np.testing.assert_allclose(dp, np.column_stack([np.cos(heading), np.sin(heading)]), rtol=0, atol=1e-8)
+    np.testing.assert_allclose(dp, np.column_stack([np.cos(heading), np.sin(heading)]), rtol=0, atol=1e-9)
 
 
 def test_toml_table_loads_and_track_length_is_the_sum():
@@ -298,3 +298,32 @@ def test_other_checks_name_the_field():
     err = load_error({"horizontal": [{"kind": "straight", "length_m": 100.0}],
                       "cant": [{"length_m": 50.0, "end_cant_m": 0.1}, {"length_m": 50.0}]})
     assert err.key == "cant[1].start_cant_m"
+
+
+def test_plan_accuracy_over_five_km_against_adaptive_quadrature():
+    from scipy.integrate import quad
+
+    elements = [("straight", 500.0, 0.0, 0.0), ("clothoid", 150.0, 0.0, 1 / 800), ("circle", 600.0, 1 / 800, 1 / 800),
+                ("clothoid", 250.0, 1 / 800, -1 / 1500), ("circle", 1200.0, -1 / 1500, -1 / 1500),
+                ("clothoid", 200.0, -1 / 1500, 0.0), ("straight", 1000.0, 0.0, 0.0), ("clothoid", 100.0, 0.0, 1 / 300),
+                ("circle", 900.0, 1 / 300, 1 / 300), ("clothoid", 100.0, 1 / 300, 0.0)]
+    rows = []
+    for kind, length, k0, k1 in elements:
+        row = {"kind": kind, "length_m": length}
+        if kind == "circle":
+            row["radius_m"] = 1 / k0
+        elif kind == "clothoid":
+            row |= {"start_radius_m": 1 / k0 if k0 else 0.0, "end_radius_m": 1 / k1 if k1 else 0.0}
+        rows.append(row)
+    a = build({"heading_deg": 10.0, "horizontal": rows})
+    assert a.length_m == 5000.0
+    xy, theta = np.zeros(2), math.radians(10.0)
+    for (_, length, k0, k1), s0 in zip(elements, a.horizontal_starts_m, strict=True):
+        def heading(u, theta=theta, k0=k0, k1=k1, length=length):
+            return theta + k0 * u + (k1 - k0) * u**2 / (2 * length)
+        np.testing.assert_allclose(a.point(s0)[:2], xy, rtol=0, atol=1e-9)
+        assert a.heading_rad(s0) == pytest.approx(theta, abs=1e-12)
+        xy = xy + [quad(lambda u, f=heading: math.cos(f(u)), 0.0, length, epsabs=1e-11, epsrel=1e-13, limit=200)[0],
+                   quad(lambda u, f=heading: math.sin(f(u)), 0.0, length, epsabs=1e-11, epsrel=1e-13, limit=200)[0]]
+        theta = heading(length)
+    np.testing.assert_allclose(a.point(a.length_m)[:2], xy, rtol=0, atol=1e-9)
