@@ -241,7 +241,7 @@ def _write_plots(out: Path, scenario: Scenario, result: SimulationResult) -> lis
     window = scenario.output
     x = history["pan1.position_m"]
     name = scenario.pantographs[0].name
-    title = f"{scenario.line.name}: {name}, {scenario.operation.speed_km_h:g} km/h"
+    title = f"{scenario.main_line.name}: {name}, {scenario.operation.speed_km_h:g} km/h"
     force = history["pan1.contact_force_N"]
     filtered = lowpass_zero_phase(force, scenario.solver.time_step_s, window.filter_cutoff_Hz)
     mask = (x >= window.statistics_start_m) & (x <= window.statistics_end_m)
@@ -257,11 +257,11 @@ def _write_plots(out: Path, scenario: Scenario, result: SimulationResult) -> lis
         plotting.plot_profile(out / "static_profile.png", profile["station_x_m"], {
             "static (gravity, tensions)": profile["contact_wire_height_m"],
         }, ylabel="contact wire height above rail (m)",
-            title=f"{scenario.line.name}: static contact wire (largest deviation from the design height "
+            title=f"{scenario.main_line.name}: static contact wire (largest deviation from the design height "
                   f"{1e3 * _design_deviation_m(profile):.1f} mm)"),
         plotting.plot_profile(out / "elasticity.png", profile["elasticity_x_m"], {
             "static uplift per unit force": profile["elasticity_mm_N"],
-        }, ylabel="elasticity (mm/N)", title=f"{scenario.line.name}: elasticity along the central span"),
+        }, ylabel="elasticity (mm/N)", title=f"{scenario.main_line.name}: elasticity along the central span"),
     ]
 
 

@@ -32,7 +32,7 @@ def elasticity_along_span(model: Model, span: int | None = None, spacing_m: floa
     elasticity_m_N : ndarray (k,)
         Static uplift per unit upward force (m/N).
     """
-    line = model.scenario.line
+    line = model.scenario.main_line
     if span is None:
         span = line.n_spans // 2
     x0 = span * line.span_length_m

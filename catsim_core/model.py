@@ -23,7 +23,9 @@ from catsim_core.fem.model import (
     spring_clamp_forces,
     tangent_stiffness,
 )
-from catsim_core.ocl.layout import OclModel, build_line
+from catsim_core.alignment import Alignment
+from catsim_core.ocl.layout import OclModel
+from catsim_core.ocl.network import Network, build_network, track_alignments
 from catsim_core.pantograph import PantographModel, build_pantograph
 from catsim_core.scenario import Scenario
 from catsim_core.solver.newmark import NewmarkConstants
@@ -79,6 +81,13 @@ class Model:
         Static length and axial force of each element.
     wire_index : WireIndex
         Plan index of the elements for the contact search.
+    network : Network
+        Every OCL's index sets in the merged structure, and the crossing clamps.
+    track : Alignment
+        The track the pantographs run on.
+    track_frame : ndarray (3, 3) or None
+        Its constant frame when it is straight, level and without cant (the alignment is then not
+        evaluated every step).
     pantographs : tuple[PantographModel, ...]
     pantograph_offset_m : ndarray (n_p,)
     newmark : NewmarkConstants
@@ -112,6 +121,9 @@ class Model:
     wire_lengths_m: np.ndarray
     wire_tension_N: np.ndarray
     wire_index: WireIndex
+    network: Network
+    track: Alignment
+    track_frame: np.ndarray | None
     pantographs: tuple[PantographModel, ...]
     pantograph_offset_m: np.ndarray
     newmark: NewmarkConstants
@@ -191,13 +203,21 @@ class Model:
         frame : ndarray (3, 3)
             Columns: running, lateral (left), vertical directions of the (canted) track.
         """
-        return np.array([x_m, 0.0, self.pantographs[pan].base_height_m]), np.eye(3)
+        frame = self.track_frame
+        if frame is not None:
+            origin = self.track.params.origin_m
+            return (np.array([origin[0], origin[1], origin[2]]) + frame[:, 0] * x_m
+                    + frame[:, 2] * self.pantographs[pan].base_height_m), frame
+        frame = self.track.frame(x_m)
+        return self.track.point(x_m) + frame[:, 2] * self.pantographs[pan].base_height_m, frame
 
 
 def build_model(scenario: Scenario) -> Model:
-    """Lay out the line, find its static equilibrium and assemble the operators."""
-    ocl = build_line(scenario.line, scenario.environment, scenario.solver.element_length_m)
-    st = ocl.structure
+    """Lay out the lines, find their static equilibrium and assemble the operators."""
+    network = build_network(scenario)
+    track = track_alignments(scenario)[scenario.operation.track or scenario.main_line.track]
+    ocl = network.lines[0]
+    st = network.structure
     ops = beam_operators(st)
     static = static_equilibrium(st, ops)
     free = st.free_dofs()
@@ -205,7 +225,7 @@ def build_model(scenario: Scenario) -> Model:
     reduced[free] = np.arange(len(free))
     mass = lumped_mass_diagonal(st, ops)[free]
 
-    clamps = ocl.dropper_clamps
+    clamps = np.concatenate([ln.dropper_clamps for ln in network.lines])
     slack = np.zeros(len(st.springs.node_a), bool)
     slack[clamps] = True
     k_struct = tangent_stiffness(st, ops, static.u, slack=slack)[free][:, free].tocsr()
@@ -216,7 +236,8 @@ def build_model(scenario: Scenario) -> Model:
     contact_dofs = reduced[DOF_PER_NODE * cn[:, None] + np.arange(6)]
     contact_static = st.positions_m[cn] + static.u.reshape(-1, DOF_PER_NODE)[cn, :3]
     lengths, frames = beam.element_frames(contact_static[:-1], contact_static[1:])
-    cb_nodes = st.beams.nodes[ocl.contact_beams]
+    all_beams = np.concatenate([ln.contact_beams for ln in network.lines])
+    cb_nodes = st.beams.nodes[all_beams]
     wire_dofs = reduced[DOF_PER_NODE * cb_nodes[:, :, None] + np.arange(3)]
     node_static = st.positions_m + static.u.reshape(-1, DOF_PER_NODE)[:, :3]
     wire_static = node_static[cb_nodes]
@@ -241,12 +262,15 @@ def build_model(scenario: Scenario) -> Model:
         contact_lengths_m=lengths,
         contact_tension_N=beam_axial_forces(st, static.u)[ocl.contact_beams],
         support_uz=reduced[DOF_PER_NODE * cn[ocl.support_station] + 2],
-        line_names=(scenario.line.name,),
+        line_names=tuple(ln.key for ln in scenario.ocls),
         wire_dofs=wire_dofs,
         wire_static_m=wire_static,
-        wire_line=np.zeros(len(cb_nodes), int),
+        wire_line=np.concatenate([np.full(len(ln.contact_beams), k) for k, ln in enumerate(network.lines)]),
         wire_lengths_m=np.linalg.norm(wire_static[:, 1] - wire_static[:, 0], axis=1),
-        wire_tension_N=beam_axial_forces(st, static.u)[ocl.contact_beams],
+        wire_tension_N=beam_axial_forces(st, static.u)[all_beams],
+        network=network,
+        track=track,
+        track_frame=_constant_frame(track),
         wire_index=WireIndex(wire_static, pad_m=0.3),
         pantographs=pans,
         pantograph_offset_m=np.array([p.offset_m for p in scenario.pantographs]),
@@ -256,3 +280,12 @@ def build_model(scenario: Scenario) -> Model:
         rayleigh_stiffness_s=ocl.rayleigh_stiffness_s,
         speed_m_s=scenario.operation.speed_m_s,
     )
+
+
+def _constant_frame(track: Alignment) -> np.ndarray | None:
+    """The track's frame if it is the same everywhere (straight, level, no cant), else None."""
+    p = track.params
+    if (all(e.kind == "straight" for e in p.horizontal) and all(v.gradient_permille == 0.0 for v in p.vertical)
+            and all(c.start_cant_m == 0.0 and c.end_cant_m == 0.0 for c in p.cant)):
+        return np.asarray(track.frame(0.0), float)
+    return None

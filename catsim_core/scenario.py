@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -20,6 +21,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from catsim_core import wires
+from catsim_core.alignment import TrackParams
 from catsim_core.params import (
     ParameterError,
     apply_overrides,
@@ -41,6 +43,7 @@ __all__ = [
     "SpeedWarning",
     "SupportParams",
     "WireParams",
+    "CrossingParams",
     "bundled_scenario",
     "load_scenario",
 ]
@@ -115,9 +118,25 @@ class SupportParams:
 
 @dataclass(frozen=True, kw_only=True)
 class LineParams:
-    """The overhead contact line on straight track: a simple catenary."""
+    """An overhead contact line (OCL): a simple catenary along a track.
+
+    Supports stand every ``span_length_m`` along the track from ``start_m``. The contact wire is registered
+    at each support at a lateral offset from the track centre line (the stagger, alternating +/- by
+    default, or one value per support in ``stagger_at_supports_m``) and runs in straight chords between
+    registration points in plan, so on a curve its offset from the track varies by the chord's versine.
+    Heights are above rail level at the support, vertical.
+    """
 
     name: str = param("line", doc="name of the line")
+    track: str = param("", doc="name of the [[tracks]] entry the line follows; empty: the first track "
+                               "(a straight track along X when there are none)")
+    start_m: float = param(0.0, unit="m", min=0.0, doc="position of the first support along the track")
+    stagger_at_supports_m: tuple[float, ...] = param((), unit="m",
+                                                     doc="contact wire offset from the track centre at each "
+                                                         "support (+ left); empty: +/- stagger_m alternating")
+    height_at_supports_m: tuple[float, ...] = param((), unit="m",
+                                                    doc="contact wire height above rail at each support; "
+                                                        "empty: contact_wire_height_m everywhere")
     n_spans: int = param(unit="-", min=1, max=200, doc="number of spans")
     span_length_m: float = param(unit="m", min=5.0, max=150.0, doc="span length")
     contact_wire_height_m: float = param(unit="m", min=3.0, max=8.0, doc="contact wire height at the supports above rail level")
@@ -141,7 +160,24 @@ class LineParams:
     def length_m(self) -> float:
         return self.n_spans * self.span_length_m
 
+    @property
+    def key(self) -> str:
+        """The name as used in result and variable names: runs of other characters than letters, digits,
+        '_' and '-' become '_'."""
+        return re.sub(r"[^A-Za-z0-9_-]+", "_", self.name).strip("_") or "line"
+
     def check(self) -> None:
+        for key in ("stagger_at_supports_m", "height_at_supports_m"):
+            values = getattr(self, key)
+            if values and len(values) != self.n_spans + 1:
+                raise parameter_error(key, list(values), "m", f"one value per support: n_spans + 1 = "
+                                      f"{self.n_spans + 1} values")
+        for k, y in enumerate(self.stagger_at_supports_m):
+            if abs(y) > 2.0:
+                raise parameter_error(f"stagger_at_supports_m[{k}]", y, "m", "-2 .. 2")
+        for k, h in enumerate(self.height_at_supports_m):
+            if not 3.0 <= h <= 8.0:
+                raise parameter_error(f"height_at_supports_m[{k}]", h, "m", "3 .. 8")
         pos = self.dropper.positions_m
         if pos[0] <= 0.0 or pos[-1] >= self.span_length_m:
             bad = pos[0] if pos[0] <= 0.0 else pos[-1]
@@ -157,6 +193,22 @@ class LineParams:
             raise parameter_error("damping_frequencies_Hz", list(f), "Hz", "two frequencies 0 < f1 < f2")
         if self.presag_m >= self.system_height_m / 2:
             raise parameter_error("presag_m", self.presag_m, "m", f"< system_height_m / 2 = {self.system_height_m / 2}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class CrossingParams:
+    """A crossing clamp: where two OCLs' contact wires cross in plan, a spring joins them (paper, 4.2)."""
+
+    line_a: str = param(doc="name of the first OCL")
+    line_b: str = param(doc="name of the second OCL")
+    near_m: float | None = param(None, unit="m", doc="approximate position of the crossing along line_a's "
+                                                      "track; empty: the first crossing")
+    stiffness_N_m: tuple[float, ...] = param((1.0e6, 1.0e6, 1.0e6), unit="N/m",
+                                             doc="clamp spring along X, Y, Z [estimate: a rigid fitting]")
+
+    def check(self) -> None:
+        if len(self.stiffness_N_m) != 3 or min(self.stiffness_N_m) <= 0.0:
+            raise parameter_error("stiffness_N_m", list(self.stiffness_N_m), "N/m", "three values > 0")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -210,6 +262,7 @@ class OperationParams:
     """The train's run."""
 
     speed_km_h: float = param(unit="km/h", min=0.0, min_exclusive=True, max=600.0, doc="train speed")
+    track: str = param("", doc="track the train runs on; empty: the first line's track")
     start_m: float = param(unit="m", min=0.0, doc="position of the leading pantograph at t = 0")
     end_m: float = param(unit="m", min=0.0, doc="position of the leading pantograph at the end of the run")
 
@@ -269,15 +322,60 @@ class OutputParams:
 class Scenario:
     """A complete simulation case."""
 
-    line: LineParams = param(doc="overhead contact line")
     pantographs: tuple[PantographParams, ...] = param(doc="pantographs, leading first")
     operation: OperationParams = param(doc="train run")
     output: OutputParams = param(doc="results and evaluation")
     environment: EnvironmentParams = field(default_factory=EnvironmentParams)
     solver: SolverParams = field(default_factory=SolverParams)
     description: str = param("", doc="what the scenario is and where its values come from")
+    line: LineParams | None = param(None, doc="the overhead contact line (one OCL); or give [[lines]]")
+    lines: tuple[LineParams, ...] = param((), doc="several OCLs in one 3D space (overlaps, crossings)")
+    tracks: tuple[TrackParams, ...] = param((), doc="track alignments; none: one straight track along X")
+    crossings: tuple[CrossingParams, ...] = param((), doc="crossing clamps between OCLs")
+
+    @property
+    def ocls(self) -> tuple[LineParams, ...]:
+        """Every OCL of the scenario, the main one first."""
+        return (self.line,) if self.line is not None else self.lines
+
+    @property
+    def main_line(self) -> LineParams:
+        """The first OCL: the one whose supports and spans the statistics report."""
+        return self.ocls[0]
+
+    def track_of(self, name: str) -> TrackParams | None:
+        """The [[tracks]] entry ``name`` (empty: the first), None when the scenario has no tracks."""
+        if not self.tracks:
+            return None
+        if not name:
+            return self.tracks[0]
+        for t in self.tracks:
+            if t.name == name:
+                return t
+        raise ParameterError(f"no track named {name!r}; tracks: {', '.join(t.name for t in self.tracks)}")
 
     def check(self) -> None:
+        if (self.line is None) == (len(self.lines) == 0):
+            raise parameter_error("line/lines", "both" if self.line is not None else "neither", "",
+                                  "either one [line] table or one or more [[lines]] tables")
+        names = [ln.name for ln in self.ocls]
+        if len({ln.key for ln in self.ocls}) != len(names):
+            raise parameter_error("lines[].name", names, "", "distinct names (also after replacing characters "
+                                  "other than letters, digits, '_' and '-' by '_')")
+        track_names = [t.name for t in self.tracks]
+        if len(set(track_names)) != len(track_names):
+            raise parameter_error("tracks[].name", track_names, "", "distinct names")
+        for k, ln in enumerate(self.ocls):
+            if ln.track and ln.track not in track_names:
+                raise parameter_error(f"lines[{k}].track", ln.track, "", "one of " + (", ".join(track_names) or
+                                                                                     "(no [[tracks]] given)"))
+        if self.operation.track and self.operation.track not in track_names:
+            raise parameter_error("operation.track", self.operation.track, "",
+                                  "one of " + (", ".join(track_names) or "(no [[tracks]] given)"))
+        for k, c in enumerate(self.crossings):
+            for key in ("line_a", "line_b"):
+                if getattr(c, key) not in names:
+                    raise parameter_error(f"crossings[{k}].{key}", getattr(c, key), "", "one of " + ", ".join(names))
         if len(self.pantographs) == 0:
             raise parameter_error("pantographs", [], "", "at least one [[pantographs]] table")
         if self.pantographs[0].offset_m != 0.0:
@@ -286,21 +384,31 @@ class Scenario:
         offsets = [p.offset_m for p in self.pantographs]
         if any(b <= a for a, b in itertools.pairwise(offsets)):
             raise parameter_error("pantographs[].offset_m", offsets, "m", "strictly increasing offsets")
-        length = self.line.length_m
+        main = self.main_line
+        track = self.track_of(self.operation.track or main.track)
+        length = main.length_m if track is None else track.length_m
         last = max(offsets)
         if self.operation.start_m - last < 0.0:
             raise parameter_error("operation.start_m", self.operation.start_m, "m",
                                   f">= the last pantograph's offset {last} m (every pantograph on the line)")
         if self.operation.end_m > length:
             raise parameter_error("operation.end_m", self.operation.end_m, "m",
-                                  f"<= the line length {length} m ({self.line.n_spans} spans)")
+                                  f"<= the line length {length} m ({main.n_spans} spans)" if track is None
+                                  else f"<= the length of track {track.name!r}, {length:g} m")
+        for k, ln in enumerate(self.ocls):
+            lt = self.track_of(ln.track)
+            if lt is not None and ln.start_m + ln.length_m > lt.length_m + 1e-9:
+                raise parameter_error(f"lines[{k}].n_spans", ln.n_spans, "",
+                                      f"start_m + n_spans * span_length_m <= the length of track {lt.name!r}, "
+                                      f"{lt.length_m:g} m")
         if self.output.statistics_end_m > self.operation.end_m or self.output.statistics_start_m < self.operation.start_m:
             raise parameter_error("output.statistics_start_m/statistics_end_m",
                                   [self.output.statistics_start_m, self.output.statistics_end_m], "m",
                                   f"inside the run [{self.operation.start_m}, {self.operation.end_m}] m")
-        if self.solver.element_length_m > self.line.span_length_m / 4:
+        shortest = min(ln.span_length_m for ln in self.ocls)
+        if self.solver.element_length_m > shortest / 4:
             raise parameter_error("solver.element_length_m", self.solver.element_length_m, "m",
-                                  f"<= span_length_m / 4 = {self.line.span_length_m / 4} m")
+                                  f"<= span_length_m / 4 = {shortest / 4} m")
         c = self.wave_speed_m_s
         v = self.operation.speed_m_s
         if v >= c:
@@ -311,7 +419,7 @@ class Scenario:
     @property
     def wave_speed_m_s(self) -> float:
         """Transverse wave speed of the contact wire, ``sqrt(T / rho_A)`` (m/s)."""
-        cw = self.line.contact_wire
+        cw = self.main_line.contact_wire
         return math.sqrt(cw.tension_N / cw.resolved().mass_per_length_kg_m)
 
     @property

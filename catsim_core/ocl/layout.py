@@ -38,7 +38,9 @@ from catsim_core.fem.model import (
     element_forces,
     lumped_mass_diagonal,
 )
+from catsim_core.alignment import Alignment, straight_track
 from catsim_core.ocl import formfinding
+from catsim_core.params import ParameterError
 from catsim_core.scenario import EnvironmentParams, LineParams
 
 GROUPS = ("contact_wire", "messenger", "dropper")
@@ -89,45 +91,74 @@ class OclModel:
         return self.contact_nodes[self.support_station]
 
 
-def _stations(line: LineParams, element_length_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Station positions, and the station indices of droppers and supports."""
+def _stations(line: LineParams, element_length_m: float, extra_m=()) -> tuple[np.ndarray, ...]:
+    """Station positions along the line (from its first support), span index, fraction of the span, and the
+    station indices of droppers and supports.
+
+    Every span gets stations at its supports, its droppers and at ``extra_m`` positions inside it (crossing
+    clamps), and at most ``element_length_m`` apart in between.
+    """
     span = line.span_length_m
-    local = [0.0, *line.dropper.positions_m, span]
-    pieces = []
-    for a, b in itertools.pairwise(local):
-        n = int(np.ceil((b - a) / element_length_m - 1e-9))
-        pieces.append(np.linspace(a, b, n + 1)[:-1])
-    one_span = np.concatenate(pieces)
-    x = np.concatenate([k * span + one_span for k in range(line.n_spans)] + [np.array([line.length_m])])
-    per_span = len(one_span)
-    n_drop = len(line.dropper.positions_m)
-    in_span = np.searchsorted(one_span, np.asarray(line.dropper.positions_m) - 1e-9)
-    dropper_station = (np.arange(line.n_spans)[:, None] * per_span + in_span[None, :]).ravel()
-    support_station = np.arange(line.n_spans + 1) * per_span
-    assert len(dropper_station) == line.n_spans * n_drop
-    return x, dropper_station, support_station
+    xs, spans, fracs, d_st, s_st = [], [], [], [], []
+    for k in range(line.n_spans):
+        marks = sorted({0.0, *line.dropper.positions_m, span,
+                        *(e - k * span for e in extra_m if k * span + 1e-6 < e < (k + 1) * span - 1e-6)})
+        s_st.append(len(xs))
+        for a, b in itertools.pairwise(marks):
+            if a in line.dropper.positions_m:
+                d_st.append(len(xs))
+            n = int(np.ceil((b - a) / element_length_m - 1e-9))
+            for local in np.linspace(a, b, n + 1)[:-1]:
+                xs.append(k * span + local)
+                spans.append(k)
+                fracs.append(local / span)
+    s_st.append(len(xs))
+    xs.append(line.length_m)
+    spans.append(line.n_spans - 1)
+    fracs.append(1.0)
+    return (np.array(xs), np.array(spans), np.array(fracs), np.array(d_st, int), np.array(s_st, int))
 
 
-def _stagger(x: np.ndarray, span: float, stagger: float) -> np.ndarray:
-    """Zig-zag lateral offset: +stagger at even supports, -stagger at odd ones, straight in between."""
-    k = np.floor(x / span)
-    frac = x / span - k
-    sign = np.where(k % 2 == 0, 1.0, -1.0)
-    return stagger * sign * (1.0 - 2.0 * frac)
+def registration_points(line: LineParams, alignment: Alignment) -> tuple[np.ndarray, np.ndarray]:
+    """Contact wire and messenger positions at every support (m), each (n_sup, 3).
+
+    The track's centre line at the support, moved sideways (horizontally, normal to the track) by the
+    stagger and up by the height above rail.
+    """
+    n_sup = line.n_spans + 1
+    s_sup = line.start_m + line.span_length_m * np.arange(n_sup)
+    sign = np.where(np.arange(n_sup) % 2 == 0, 1.0, -1.0)
+    stagger = np.array(line.stagger_at_supports_m) if line.stagger_at_supports_m else line.stagger_m * sign
+    m_stagger = stagger if line.messenger_stagger_m is None else line.messenger_stagger_m * sign
+    height = (np.array(line.height_at_supports_m) if line.height_at_supports_m
+              else np.full(n_sup, line.contact_wire_height_m))
+    centre = np.atleast_2d(alignment.point(s_sup))
+    lateral = alignment.frame(s_sup, cant=False)[:, :, 1]
+    up = np.array([0.0, 0.0, 1.0])
+    contact = centre + lateral * stagger[:, None] + up * height[:, None]
+    messenger = centre + lateral * m_stagger[:, None] + up * (height + line.system_height_m)[:, None]
+    return contact, messenger
 
 
 def build_line(
     line: LineParams,
     environment: EnvironmentParams,
     element_length_m: float,
+    alignment: Alignment | None = None,
+    extra_stations_m=(),
 ) -> OclModel:
-    """Lay out the line, find its design form and return the model (see module docstring)."""
+    """Lay out the line along ``alignment`` (default: straight along X), find its design form and return
+    the model (see module docstring). ``extra_stations_m``: positions along the line (from its first
+    support) that must be nodes, e.g. crossing clamps."""
     cw = line.contact_wire.resolved()
     ms = line.messenger.resolved()
     dr = line.dropper
     dw = wires.wire_type(dr.type)
     g = environment.gravity_m_s2
-    x, d_st, s_st = _stations(line, element_length_m)
+    if alignment is None:
+        alignment = Alignment.from_params(straight_track(line.start_m + line.length_m + 1.0))
+    x, span_of, frac, d_st, s_st = _stations(line, element_length_m, extra_stations_m)
+    reg_c, reg_m = registration_points(line, alignment)
     n_st = len(x)
     n_d = len(d_st)
     is_drop = np.zeros(n_st, bool)
@@ -141,20 +172,18 @@ def build_line(
     m_nodes = first + per_station - 1
     n_nodes = int(first[-1] + per_station[-1])
 
-    span = line.span_length_m
-    y_c = _stagger(x, span, line.stagger_m)
-    y_m = _stagger(x, span, line.stagger_m if line.messenger_stagger_m is None else line.messenger_stagger_m)
-    h_c = line.contact_wire_height_m
-    h_m = h_c + line.system_height_m
+    # straight chords in plan between registration points
+    f = frac[:, None]
+    plan_c = (1.0 - f) * reg_c[span_of, :2] + f * reg_c[span_of + 1, :2]
+    plan_m = (1.0 - f) * reg_m[span_of, :2] + f * reg_m[span_of + 1, :2]
     pos = np.zeros((n_nodes, 3))
-    pos[c_nodes, 0] = x
-    pos[m_nodes, 0] = x
-    pos[t_nodes, 0] = x[d_st]
-    pos[c_nodes, 1] = y_c
-    pos[m_nodes, 1] = y_m
-    pos[t_nodes, 1] = y_m[d_st]
-    pos[m_nodes, 2] = h_m
-    pos[t_nodes, 2] = h_m
+    pos[c_nodes, :2] = plan_c
+    pos[m_nodes, :2] = plan_m
+    pos[t_nodes, :2] = plan_m[d_st]
+    h_c = reg_c[:, 2]
+    h_m = reg_m[:, 2]
+    pos[m_nodes, 2] = (1.0 - frac) * h_m[span_of] + frac * h_m[span_of + 1]
+    pos[t_nodes, 2] = pos[m_nodes[d_st], 2]
 
     # Beams: contact wire, messenger, droppers.
     n_seg = n_st - 1
@@ -175,11 +204,12 @@ def build_line(
     point_mass[c_nodes[d_st], :3] += dr.contact_clamp_mass_kg
     point_mass[m_nodes[d_st], :3] += dr.messenger_clamp_mass_kg
 
-    s_c = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y_c)))])
-    s_m = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y_m)))])
+    s_c = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(plan_c, axis=0).T))])
+    s_m = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(plan_m, axis=0).T))])
     attach = np.sort(np.concatenate([d_st, s_st]))
-    x_in_span = x - np.floor(x / span + 1e-12) * span
-    z_attach = formfinding.design_contact_heights(x_in_span[attach], span, h_c, line.presag_m)
+    # design heights at the attachments: the chord between the support heights minus the pre-sag parabola
+    fa, ka = frac[attach], span_of[attach]
+    z_attach = formfinding.design_contact_heights(fa, 1.0, (1.0 - fa) * h_c[ka] + fa * h_c[ka + 1], line.presag_m)
     t_c = line.contact_wire.tension_N
     t_m = line.messenger.tension_N
 
@@ -201,9 +231,9 @@ def build_line(
         load_m = w[m_nodes].copy()
         load_m[d_st] += clamp_z
         z_m = np.empty(n_st)
-        for a, b in itertools.pairwise(s_st):
+        for k, (a, b) in enumerate(itertools.pairwise(s_st)):
             seg = slice(a, b + 1)
-            z_m[seg] = formfinding.string_heights(s_m[seg] - s_m[a], load_m[seg], h_m, h_m, t_m)
+            z_m[seg] = formfinding.string_heights(s_m[seg] - s_m[a], load_m[seg], h_m[k], h_m[k + 1], t_m)
         pos[c_nodes, 2] = z_c
         pos[m_nodes, 2] = z_m
         pos[t_nodes, 2] = z_m[d_st]
@@ -262,6 +292,14 @@ def build_line(
             if kind == "fixed":
                 fixed.append(DOF_PER_NODE * node)
             else:
+                # the balance weight pulls along X: the wire must end along X for that to be its axis
+                nxt = s_st[end] + (1 if end == 0 else -1)
+                d_end = pos[c_nodes[nxt] if node == c_nodes[s_st[end]] else m_nodes[nxt]] - pos[node]
+                if abs(d_end[1]) > 0.09 * abs(d_end[0]):
+                    raise ParameterError(
+                        f"{'termination_start' if end == 0 else 'termination_end'} = 'compensated': the wire "
+                        f"must end along the X axis (within 5 degrees) for its tensioning device, but it ends "
+                        f"at {np.degrees(np.arctan2(d_end[1], d_end[0])):.1f} degrees; use 'fixed' there")
                 # the tensioning device: a constant force along the line, no stiffness
                 external[DOF_PER_NODE * node] += preload[spring, 0]
                 preload[spring, 0] = 0.0
@@ -273,7 +311,7 @@ def build_line(
     w1, w2 = (2 * np.pi * f for f in line.damping_frequencies_Hz)
     return OclModel(
         structure=structure,
-        station_x_m=x,
+        station_x_m=line.start_m + x,
         contact_nodes=c_nodes,
         messenger_nodes=m_nodes,
         contact_beams=np.arange(n_seg),
