@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from catsim_core.alignment import Alignment
 from catsim_core.contact import WireIndex
 from catsim_core.fem import beam
 from catsim_core.fem.model import (
@@ -23,7 +24,6 @@ from catsim_core.fem.model import (
     spring_clamp_forces,
     tangent_stiffness,
 )
-from catsim_core.alignment import Alignment
 from catsim_core.ocl.layout import OclModel
 from catsim_core.ocl.network import Network, build_network, track_alignments
 from catsim_core.pantograph import PantographModel, build_pantograph

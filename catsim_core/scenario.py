@@ -32,6 +32,7 @@ from catsim_core.params import (
 )
 
 __all__ = [
+    "CrossingParams",
     "DropperParams",
     "EnvironmentParams",
     "LineParams",
@@ -43,7 +44,6 @@ __all__ = [
     "SpeedWarning",
     "SupportParams",
     "WireParams",
-    "CrossingParams",
     "bundled_scenario",
     "load_scenario",
 ]
@@ -173,8 +173,9 @@ class LineParams:
                 raise parameter_error(key, list(values), "m", f"one value per support: n_spans + 1 = "
                                       f"{self.n_spans + 1} values")
         for k, y in enumerate(self.stagger_at_supports_m):
-            if abs(y) > 2.0:
-                raise parameter_error(f"stagger_at_supports_m[{k}]", y, "m", "-2 .. 2")
+            if abs(y) > 3.0:
+                raise parameter_error(f"stagger_at_supports_m[{k}]", y, "m", "-3 .. 3 (out-of-running anchors "
+                                      "included)")
         for k, h in enumerate(self.height_at_supports_m):
             if not 3.0 <= h <= 8.0:
                 raise parameter_error(f"height_at_supports_m[{k}]", h, "m", "3 .. 8")
@@ -372,10 +373,10 @@ class Scenario:
         if self.operation.track and self.operation.track not in track_names:
             raise parameter_error("operation.track", self.operation.track, "",
                                   "one of " + (", ".join(track_names) or "(no [[tracks]] given)"))
-        for k, c in enumerate(self.crossings):
+        for k, cr in enumerate(self.crossings):
             for key in ("line_a", "line_b"):
-                if getattr(c, key) not in names:
-                    raise parameter_error(f"crossings[{k}].{key}", getattr(c, key), "", "one of " + ", ".join(names))
+                if getattr(cr, key) not in names:
+                    raise parameter_error(f"crossings[{k}].{key}", getattr(cr, key), "", "one of " + ", ".join(names))
         if len(self.pantographs) == 0:
             raise parameter_error("pantographs", [], "", "at least one [[pantographs]] table")
         if self.pantographs[0].offset_m != 0.0:

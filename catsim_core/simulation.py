@@ -156,6 +156,11 @@ class _Recorder:
         self.head = np.zeros((n, n_p))
         self.gap = np.zeros((n, n_p))
         self.pos = np.zeros((n, n_p))
+        n_l = len(model.line_names)
+        self.line_force = np.zeros((n, n_p, n_l))
+        self.line_height = np.zeros((n, n_p, n_l))
+        self.line_gap = np.zeros((n, n_p, n_l))
+        self.part_force = np.zeros((n, n_p, n_l, 2))
         self.uplift = np.zeros((n, len(model.support_uz)))
         self.dropper = np.zeros((n, len(model.clamp_top)))
         self.slack = np.zeros(n)
@@ -168,6 +173,10 @@ class _Recorder:
         self.head[n] = st.head_height_m
         self.gap[n] = st.gap_m
         self.pos[n] = m.pantograph_x_m(n)
+        self.line_force[n] = st.line_force_N
+        self.line_height[n] = st.line_height_m
+        self.line_gap[n] = st.line_gap_m
+        self.part_force[n] = st.part_force_N
         sup = m.support_uz
         self.uplift[n] = np.where(sup >= 0, st.u[np.maximum(sup, 0)], 0.0)
         self.dropper[n] = stepper.clamp_tension_N(st)
@@ -190,13 +199,28 @@ class _Recorder:
             add(f"{pan}.panhead_height_m", "m", f"{p.name}: collector strip height above rail", self.head[:, i])
             add(f"{pan}.gap_m", "m", f"{p.name}: wire minus strip along the contact normal (negative: penetration)",
                 self.gap[:, i])
+            if len(self.model.line_names) > 1 or self.part_force[:, i, :, 1].any():
+                for li, line in enumerate(self.model.line_names):
+                    w = f"{pan}.{line}"
+                    add(f"{w}.contact_force_N", "N", f"{p.name}: contact force on the {line} contact wire",
+                        self.line_force[:, i, li])
+                    add(f"{w}.strip_force_N", "N", f"{p.name}: part of it on the collector strips",
+                        self.part_force[:, i, li, 0])
+                    add(f"{w}.horn_force_N", "N", f"{p.name}: part of it on the horns", self.part_force[:, i, li, 1])
+                    add(f"{w}.contact_height_m", "m", f"{p.name}: height of the {line} wire where it crosses the "
+                        "panhead (NaN when it does not)", self.line_height[:, i, li])
+                    add(f"{w}.gap_m", "m", f"{p.name}: gap to the {line} wire (NaN when it does not cross the "
+                        "panhead)", self.line_gap[:, i, li])
         for k in range(self.uplift.shape[1]):
             add(f"support{k}.uplift_m", "m", f"contact wire uplift at support {k} (steady arm) from static",
                 self.uplift[:, k])
-        x_d = self.model.contact_x_m[self.model.ocl.dropper_station]
-        for j in range(self.dropper.shape[1]):
-            add(f"dropper{j}.force_N", "N", f"force in the dropper at {x_d[j]:.2f} m (0 when slack)",
-                self.dropper[:, j])
+        j = 0
+        for li, ln in enumerate(self.model.network.lines):
+            prefix = "" if li == 0 else f"{self.model.line_names[li]}."
+            for k, x_d in enumerate(ln.station_x_m[ln.dropper_station]):
+                add(f"{prefix}dropper{k}.force_N", "N", f"force in the dropper at {x_d:.2f} m (0 when slack)",
+                    self.dropper[:, j])
+                j += 1
         add("dropper.n_slack", "1", "number of slack droppers", self.slack)
         return TimeHistory(self.t, ch)
 
@@ -241,3 +265,34 @@ def static_profile(model: Model) -> dict:
         "dropper_length_m": model.ocl.dropper_length_m,
         "dropper_static_force_N": model.clamp_static_N,
     }
+
+
+def contact_intervals(model: Model, history: TimeHistory, *, min_duration_s: float = 0.0) -> list[dict]:
+    """Intervals during which a wire touches a panhead part, for every pantograph.
+
+    Returns
+    -------
+    list of dict
+        ``{"pantograph", "wire", "part", "start_s", "end_s"}`` with wire an OCL name and part ``"strip"``
+        or ``"horn"``, sorted by start time; intervals shorter than ``min_duration_s`` are left out.
+    """
+    t = history.t_s
+    out = []
+    for i, p in enumerate(model.scenario.pantographs):
+        for line in model.line_names:
+            for part in ("strip", "horn"):
+                name = f"pan{i + 1}.{line}.{part}_force_N"
+                if name in history.names:
+                    on = history[name] > 0.0
+                elif part == "strip" and len(model.line_names) == 1:
+                    on = history[f"pan{i + 1}.contact_force_N"] > 0.0
+                else:
+                    continue
+                edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]])))
+                for a, b in zip(edges[::2], edges[1::2]):
+                    start, end = float(t[a]), float(t[b - 1])
+                    if end - start >= min_duration_s:
+                        out.append({"pantograph": p.name, "wire": line, "part": part, "start_s": start,
+                                    "end_s": end})
+    out.sort(key=lambda d: (d["start_s"], d["wire"], d["part"]))
+    return out

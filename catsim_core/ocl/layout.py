@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from catsim_core import wires
+from catsim_core.alignment import Alignment, straight_track
 from catsim_core.fem.model import (
     DOF_PER_NODE,
     BeamSet,
@@ -38,7 +39,6 @@ from catsim_core.fem.model import (
     element_forces,
     lumped_mass_diagonal,
 )
-from catsim_core.alignment import Alignment, straight_track
 from catsim_core.ocl import formfinding
 from catsim_core.params import ParameterError
 from catsim_core.scenario import EnvironmentParams, LineParams
@@ -99,7 +99,11 @@ def _stations(line: LineParams, element_length_m: float, extra_m=()) -> tuple[np
     clamps), and at most ``element_length_m`` apart in between.
     """
     span = line.span_length_m
-    xs, spans, fracs, d_st, s_st = [], [], [], [], []
+    xs: list[float] = []
+    spans: list[int] = []
+    fracs: list[float] = []
+    d_st: list[int] = []
+    s_st: list[int] = []
     for k in range(line.n_spans):
         marks = sorted({0.0, *line.dropper.positions_m, span,
                         *(e - k * span for e in extra_m if k * span + 1e-6 < e < (k + 1) * span - 1e-6)})
