@@ -5,7 +5,9 @@
 - :mod:`.frame3d`: a 3D beam-element pantograph with linkage, panhead, strips, horns and stoppers.
 """
 
+from catsim_core.pantograph.frame3d import Frame3DParams, build_frame3d, bundled_frame3d, load_frame3d
 from catsim_core.pantograph.lumped import build_pantograph
 from catsim_core.pantograph.model import HORN, STRIP, PantographModel
 
-__all__ = ["HORN", "STRIP", "PantographModel", "build_pantograph"]
+__all__ = ["HORN", "STRIP", "Frame3DParams", "PantographModel", "build_frame3d", "build_pantograph",
+           "bundled_frame3d", "load_frame3d"]
