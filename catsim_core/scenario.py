@@ -223,9 +223,14 @@ class PantographParams:
 
     name: str = param("pantograph", doc="name")
     offset_m: float = param(0.0, unit="m", min=0.0, doc="distance behind the leading pantograph")
-    masses_kg: tuple[float, ...] = param(unit="kg", doc="masses, panhead first")
-    stiffnesses_N_m: tuple[float, ...] = param(unit="N/m", doc="stiffnesses, head suspension first, base last")
-    dampings_Ns_m: tuple[float, ...] = param(unit="N s/m", doc="dampings, same order as the stiffnesses")
+    model: Literal["lumped", "frame3d"] = param("lumped", doc="lumped-mass chain, or the 3D beam-element "
+                                                             "pantograph with horns and stoppers")
+    frame3d: str = param("", doc="3D pantograph parameter set: a bundled name (single_arm_conventional, "
+                                 "shinkansen) or a TOML file; for model = 'frame3d'")
+    masses_kg: tuple[float, ...] = param((), unit="kg", doc="masses, panhead first (lumped model)")
+    stiffnesses_N_m: tuple[float, ...] = param((), unit="N/m",
+                                               doc="stiffnesses, head suspension first, base last (lumped model)")
+    dampings_Ns_m: tuple[float, ...] = param((), unit="N s/m", doc="dampings, same order as the stiffnesses")
     static_uplift_N: float = param(unit="N", min=0.0, max=1000.0, doc="static uplift force")
     aero_lift_coefficients: tuple[float, ...] = param((0.0, 0.0, 0.0), unit="N, N/(km/h), N/(km/h)^2",
                                                       doc="aerodynamic lift c0 + c1 v + c2 v^2, v in km/h")
@@ -237,6 +242,14 @@ class PantographParams:
     provenance: str = param("", doc="where the values come from")
 
     def check(self) -> None:
+        if self.model == "frame3d":
+            if not self.frame3d:
+                raise parameter_error("frame3d", "", "", "a bundled 3D pantograph name (single_arm_conventional, "
+                                      "shinkansen) or a TOML file, for model = 'frame3d'")
+            if self.masses_kg:
+                raise parameter_error("masses_kg", list(self.masses_kg), "kg", "empty for model = 'frame3d' (the "
+                                      "3D pantograph has its own masses)")
+            return
         n = len(self.masses_kg)
         if n == 0:
             raise parameter_error("masses_kg", [], "kg", "at least one mass")
