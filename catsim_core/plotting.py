@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 if TYPE_CHECKING:
     from catsim_core.statistics import ContactForceStatistics
 
-__all__ = ["plot_contact_force", "plot_heights", "plot_profile", "plots_available"]
+__all__ = ["plot_contact_force", "plot_geometry", "plot_heights", "plot_profile", "plots_available"]
 
 _INSTALL_HINT = "plotting needs matplotlib; install it with: pip install 'catsim[plot]'"
 _DPI = 120
@@ -38,15 +38,21 @@ def plots_available() -> bool:
     return importlib.util.find_spec("matplotlib") is not None
 
 
-def _new_figure() -> tuple[Any, Any]:
-    """Return a (figure, axes) pair on an Agg canvas; ImportError with an install hint without matplotlib."""
+def _new_canvas(figsize_in: tuple[float, float] = _FIGSIZE_IN) -> Any:
+    """Return an empty figure on an Agg canvas; ImportError with an install hint without matplotlib."""
     try:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
     except ImportError as error:
         raise ImportError(_INSTALL_HINT) from error
-    figure = Figure(figsize=_FIGSIZE_IN, layout="constrained")
+    figure = Figure(figsize=figsize_in, layout="constrained")
     FigureCanvasAgg(figure)
+    return figure
+
+
+def _new_figure() -> tuple[Any, Any]:
+    """Return a (figure, axes) pair on an Agg canvas; ImportError with an install hint without matplotlib."""
+    figure = _new_canvas()
     return figure, figure.add_subplot()
 
 
@@ -64,6 +70,13 @@ def _as_1d(name: str, values: ArrayLike, n: int | None = None) -> NDArray[np.flo
     if array.ndim != 1 or (n is not None and array.size != n):
         expected = "(n,)" if n is None else f"({n},)"
         raise ValueError(f"{name} must have shape {expected}, got shape {array.shape}")
+    return array
+
+
+def _as_points(name: str, values: ArrayLike) -> NDArray[np.float64]:
+    array = np.asarray(values, dtype=np.float64)
+    if array.ndim != 2 or array.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (k, 3) (x, y, z in m), got shape {array.shape}")
     return array
 
 
@@ -228,3 +241,185 @@ def plot_profile(
         If ``profiles`` is empty or a profile does not have the shape of ``x_m``.
     """
     return _plot_lines(path, x_m, profiles, ylabel, title)
+
+
+_MM_PER_M = 1000.0
+_GEOMETRY_FIGSIZE_IN = (12.0, 10.0)
+# Lines of one OCL share a colour and differ by style; point sets differ by marker.
+_LINE_STYLES = ("-", "--", "-.", ":")
+_MARKERS = ("o", "s", "^", "D", "v", "P")
+# Smallest 3D box sides relative to the running direction: a 200 m line with 5 m of lateral and 1.5 m of
+# vertical extent would otherwise show as a flat needle.
+_MIN_BOX_LATERAL = 0.3
+_MIN_BOX_VERTICAL = 0.2
+# Keeps the widened projection of a flat box within the 3D panel of _GEOMETRY_FIGSIZE_IN.
+_BIRD_ZOOM = 1.6
+
+
+def _labelled(items: Sequence[tuple[str, ArrayLike]] | Mapping[str, ArrayLike]) -> list[tuple[str, ArrayLike]]:
+    pairs = items.items() if isinstance(items, Mapping) else items
+    return [(str(label), values) for label, values in pairs]
+
+
+def _extent(values: NDArray[np.float64]) -> float:
+    finite = values[np.isfinite(values)]
+    return float(finite.max() - finite.min()) if finite.size else 0.0
+
+
+def _box_aspect(points: NDArray[np.float64]) -> tuple[tuple[float, float, float], tuple[float, float]]:
+    """3D box sides (x = 1) for points of shape (k, 3) and the resulting exaggeration of y and z."""
+    extents = [_extent(points[:, axis]) for axis in range(3)]
+    if extents[0] == 0.0:
+        return (1.0, 1.0, 1.0), (1.0, 1.0)
+    sides = []
+    factors = []
+    for extent, smallest in zip(extents[1:], (_MIN_BOX_LATERAL, _MIN_BOX_VERTICAL), strict=True):
+        true_ratio = extent / extents[0]
+        side = min(max(true_ratio, smallest), 1.0)
+        sides.append(side)
+        factors.append(side / true_ratio if true_ratio > 0.0 else 1.0)
+    return (1.0, sides[0], sides[1]), (factors[0], factors[1])
+
+
+def plot_geometry(
+    path: str | os.PathLike[str],
+    wires: Sequence[tuple[str, ArrayLike]] | Mapping[str, ArrayLike],
+    *,
+    pantograph_path_m: ArrayLike | None = None,
+    contact_points: Sequence[tuple[str, ArrayLike]] | Mapping[str, ArrayLike] | None = None,
+    droppers: ArrayLike | None = None,
+    title: str = "",
+) -> Path:
+    """Plot the 3D line geometry in a bird's-eye, a top and a side view as one PNG.
+
+    The three views follow Koyama et al. (2021), Figs. 7-9: (a) a 3D view, (b) the plan x-y and (c) the
+    elevation x-z. The lateral and vertical extents of a line are tiny against its length, so no view has
+    an equal aspect: the top and side views scale each axis to its data, and the 3D box is stretched
+    laterally and vertically (the factors are printed in its title). Coordinates are x along the line,
+    y lateral (left), z height above rail; y is shown in m and z in mm.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Target PNG file; its folder must exist.
+    wires : sequence of (str, array_like of shape (k, 3)), or mapping of str to such arrays
+        Label and polyline (x, y, z in m) of each wire; k may differ between wires and NaN rows break the
+        line. The text before the first colon names the OCL: ``"main: contact wire"`` and
+        ``"main: messenger"`` share one colour and differ in line style.
+    pantograph_path_m : array_like, shape (k, 3), optional
+        Path of the panhead centre, x, y, z in m.
+    contact_points : sequence of (str, array_like of shape (m, 3)), or mapping, optional
+        Label and points (x, y, z in m) of each set of contact points, drawn as markers, e.g.
+        ``("side wire contact points", points)``; m may be 0 and NaN rows are skipped.
+    droppers : array_like, shape (n, 2, 3), optional
+        Dropper segments, the two ends' x, y, z in m, drawn as thin grey lines.
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+
+    Raises
+    ------
+    ImportError
+        If matplotlib is not installed.
+    ValueError
+        If ``wires`` is empty or an array does not have the shape given above.
+    """
+    lines = [(label, _as_points(f"wires[{label!r}]", xyz)) for label, xyz in _labelled(wires)]
+    if not lines:
+        raise ValueError("nothing to plot: wires is empty")
+    path_m = None if pantograph_path_m is None else _as_points("pantograph_path_m", pantograph_path_m)
+    point_sets = [
+        (label, _as_points(f"contact_points[{label!r}]", xyz)) for label, xyz in _labelled(contact_points or [])
+    ]
+    segments = None
+    if droppers is not None:
+        segments = np.asarray(droppers, dtype=np.float64)
+        if segments.ndim != 3 or segments.shape[1:] != (2, 3):
+            raise ValueError(
+                f"droppers must have shape (n, 2, 3) (two ends x, y, z in m), got shape {segments.shape}"
+            )
+
+    figure = _new_canvas(_GEOMETRY_FIGSIZE_IN)
+    try:
+        from matplotlib.collections import LineCollection
+        from matplotlib.ticker import MaxNLocator
+        from mpl_toolkits.mplot3d.art3d import Line3DCollection  # type: ignore[import-untyped]
+    except ImportError as error:
+        raise ImportError(_INSTALL_HINT) from error
+    grid = figure.add_gridspec(3, 1, height_ratios=(1.6, 1.0, 1.0))
+    bird = figure.add_subplot(grid[0], projection="3d")
+    top = figure.add_subplot(grid[1])
+    side = figure.add_subplot(grid[2], sharex=top)
+    scale = np.array([1.0, 1.0, _MM_PER_M])  # x, y in m; z in mm
+
+    if segments is not None and segments.size:
+        grey, thin = "0.55", 0.4
+        bird.add_collection3d(Line3DCollection(list(segments * scale), colors=grey, linewidths=thin))
+        top.add_collection(LineCollection(list(segments[:, :, [0, 1]]), colors=grey, linewidths=thin,
+                                          label="droppers"))
+        side.add_collection(LineCollection(list(segments[:, :, [0, 2]] * scale[[0, 2]]), colors=grey,
+                                           linewidths=thin))
+
+    colours: dict[str, str] = {}
+    styles_used: dict[str, int] = {}
+    for label, xyz in lines:
+        ocl = label.split(":", 1)[0].strip()
+        colour = colours.setdefault(ocl, f"C{len(colours) % 10}")
+        linestyle = _LINE_STYLES[styles_used.get(ocl, 0) % len(_LINE_STYLES)]
+        styles_used[ocl] = styles_used.get(ocl, 0) + 1
+        style = {"color": colour, "linestyle": linestyle, "linewidth": 1.0}
+        bird.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2] * _MM_PER_M, **style)
+        top.plot(xyz[:, 0], xyz[:, 1], label=label, **style)
+        side.plot(xyz[:, 0], xyz[:, 2] * _MM_PER_M, **style)
+
+    if path_m is not None:
+        style = {"color": "k", "linestyle": (0, (4, 2)), "linewidth": 1.0}
+        bird.plot(path_m[:, 0], path_m[:, 1], path_m[:, 2] * _MM_PER_M, **style)
+        top.plot(path_m[:, 0], path_m[:, 1], label="panhead centre", **style)
+        side.plot(path_m[:, 0], path_m[:, 2] * _MM_PER_M, **style)
+
+    for index, (label, xyz) in enumerate(point_sets):
+        style = {
+            "marker": _MARKERS[index % len(_MARKERS)], "color": f"C{(len(colours) + index) % 10}",
+            "edgecolors": "k", "linewidths": 0.4, "s": 22, "zorder": 3,
+        }
+        bird.scatter(xyz[:, 0], xyz[:, 1], xyz[:, 2] * _MM_PER_M, depthshade=False, **style)
+        top.scatter(xyz[:, 0], xyz[:, 1], label=label, **style)
+        side.scatter(xyz[:, 0], xyz[:, 2] * _MM_PER_M, **style)
+
+    everything = np.concatenate(
+        [xyz for _, xyz in lines] + [xyz for _, xyz in point_sets] + ([path_m] if path_m is not None else [])
+    )
+    box, (lateral, vertical) = _box_aspect(everything)
+    # mplot3d squares its axes, so a long, flat box fills little of the wide panel; the zoom widens it into
+    # the panel's free sides, and the artists must then not be clipped to the square.
+    bird.set_box_aspect(box, zoom=_BIRD_ZOOM)
+    for artist in (*bird.lines, *bird.collections):
+        artist.set_clip_on(False)
+        artist.set_in_layout(False)  # their extent before the first draw is not the zoomed one
+    bird.margins(0.02)
+    bird.set_proj_type("ortho")  # parallel projection, as a drawing: no depth foreshortening of x
+    bird.view_init(elev=22.0, azim=-70.0)
+    bird.set_xlabel("x (m)", labelpad=8.0)
+    bird.set_ylabel("y (m)", labelpad=8.0)
+    bird.set_zlabel("z (mm)", labelpad=8.0)
+    for axis in (bird.yaxis, bird.zaxis):
+        axis.set_major_locator(MaxNLocator(4))
+    bird.set_title(f"bird's-eye view (y stretched x{lateral:.3g}, z x{vertical:.3g})")
+    top.set_ylabel("y lateral (m)")
+    top.set_title("top view")
+    side.set_xlabel("x along the line (m)")
+    side.set_ylabel("z height (mm)")
+    side.set_title("side view")
+    for axes in (top, side):
+        axes.autoscale_view()  # collections added directly do not update the data limits' view
+        axes.grid(True, linewidth=0.3)
+    if title:
+        figure.suptitle(title)
+    figure.legend(*top.get_legend_handles_labels(), loc="outside right upper", fontsize="small")
+    return _save(figure, path)
+

@@ -64,6 +64,82 @@ def test_mismatched_trace_raises(tmp_path: Path) -> None:
         plotting.plot_heights(tmp_path / "h.png", np.arange(10.0), {"panhead": np.arange(9.0)})
 
 
+def _crossing_section(n_points: int = 2000) -> dict[str, np.ndarray]:
+    """Two OCLs over 200 m: the side track's contact wire crosses the main one at x = 120 m."""
+    x = np.linspace(0.0, 200.0, n_points)
+    phase = (x % 50.0) / 50.0
+    stagger = 0.2 * (1.0 - 2.0 * np.abs(2.0 * phase - 1.0))
+    sag = 4.0 * phase * (1.0 - phase)
+    y_side = 2.5 * (1.0 - x / 120.0)
+    lines = {
+        "main: contact wire": np.column_stack([x, stagger, np.full_like(x, 5.0)]),
+        "main: messenger": np.column_stack([x, stagger, 6.2 - sag]),
+        "side: contact wire": np.column_stack([x, y_side + stagger, np.full_like(x, 5.06)]),
+        "side: messenger": np.column_stack([x, y_side + stagger, 6.26 - sag]),
+    }
+    for name in ("side: contact wire", "side: messenger"):
+        lines[name][x > 170.0] = np.nan  # the side OCL ends: NaN rows must leave the line open
+    return lines
+
+
+def test_plot_geometry(tmp_path: Path) -> None:
+    lines = _crossing_section()
+    wires = list(lines.items())
+    # Ten lines of 2000 points, the size the function is meant to stay fast for.
+    wires += [(f"ocl{i}: contact wire", lines["main: contact wire"] + [0.0, 3.0 + i, 0.0]) for i in range(6)]
+    every_5_m = slice(None, None, 50)
+    droppers = np.stack([lines["main: contact wire"][every_5_m], lines["main: messenger"][every_5_m]], axis=1)
+    x = lines["main: contact wire"][:, 0]
+    pan = np.column_stack([x, np.clip(2.5 * (1.0 - x / 120.0), 0.0, None), np.full_like(x, 4.99)])
+    contact_points = [
+        ("main wire contact points", lines["main: contact wire"][x > 110.0][::40]),
+        ("side wire contact points", lines["side: contact wire"][x < 130.0][::40]),
+        ("horn contacts", np.empty((0, 3))),
+    ]
+
+    path = plotting.plot_geometry(
+        tmp_path / "geometry.png", wires, pantograph_path_m=pan, contact_points=contact_points,
+        droppers=droppers, title="crossing section",
+    )
+
+    assert path == tmp_path / "geometry.png"
+    _assert_png(path)
+
+
+def test_plot_geometry_accepts_a_mapping_and_nans(tmp_path: Path) -> None:
+    wire = _crossing_section(200)["side: contact wire"]
+    wire[50:60] = np.nan
+    points = {"contact": np.array([[10.0, 0.1, 5.0], [np.nan, np.nan, np.nan]])}
+    _assert_png(plotting.plot_geometry(tmp_path / "g.png", {"side: contact wire": wire}, contact_points=points))
+
+
+def test_box_aspect_stretches_flat_extents_to_the_minimum_sides() -> None:
+    # 200 m long, 5 m wide, 1.5 m high: both short sides are raised to their minimum.
+    points = np.array([[0.0, 0.0, 5.0], [200.0, 5.0, 6.5]])
+    sides, factors = plotting._box_aspect(points)
+    assert sides == pytest.approx((1.0, 0.3, 0.2))
+    assert factors == pytest.approx((0.3 / (5.0 / 200.0), 0.2 / (1.5 / 200.0)))
+
+
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [
+        ({"wires": [("main: contact wire", np.zeros((10, 2)))]},
+         r"wires\['main: contact wire'\] must have shape \(k, 3\).*got shape \(10, 2\)"),
+        ({"droppers": np.zeros((4, 3))}, r"droppers must have shape \(n, 2, 3\).*got shape \(4, 3\)"),
+        ({"pantograph_path_m": np.zeros(10)}, r"pantograph_path_m must have shape \(k, 3\)"),
+        ({"contact_points": [("horn contacts", np.zeros((3, 3, 1)))]},
+         r"contact_points\['horn contacts'\] must have shape \(k, 3\)"),
+        ({"wires": []}, "wires is empty"),
+    ],
+)
+def test_plot_geometry_wrong_shape_raises(tmp_path: Path, arguments: dict[str, object], message: str) -> None:
+    keywords: dict[str, object] = {"wires": [("main: contact wire", np.zeros((10, 3)))], **arguments}
+    with pytest.raises(ValueError, match=message):
+        plotting.plot_geometry(tmp_path / "g.png", **keywords)  # type: ignore[arg-type]
+    assert not (tmp_path / "g.png").exists()
+
+
 def test_import_does_not_load_matplotlib() -> None:
     root = Path(__file__).resolve().parents[1]
     code = "import sys, catsim_core.plotting, catsim_core.statistics, catsim_core.results; " \
