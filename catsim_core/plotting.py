@@ -26,7 +26,9 @@ from numpy.typing import ArrayLike, NDArray
 if TYPE_CHECKING:
     from catsim_core.statistics import ContactForceStatistics
 
-__all__ = ["plot_contact_force", "plot_geometry", "plot_heights", "plot_profile", "plots_available"]
+__all__ = [
+    "plot_contact_force", "plot_geometry", "plot_heights", "plot_profile", "plot_wire_histories", "plots_available",
+]
 
 _INSTALL_HINT = "plotting needs matplotlib; install it with: pip install 'catsim[plot]'"
 _DPI = 120
@@ -245,6 +247,7 @@ def plot_profile(
 
 _MM_PER_M = 1000.0
 _GEOMETRY_FIGSIZE_IN = (12.0, 10.0)
+_HISTORY_FIGSIZE_IN = (10.0, 8.0)
 # Lines of one OCL share a colour and differ by style; point sets differ by marker.
 _LINE_STYLES = ("-", "--", "-.", ":")
 _MARKERS = ("o", "s", "^", "D", "v", "P")
@@ -254,6 +257,8 @@ _MIN_BOX_LATERAL = 0.3
 _MIN_BOX_VERTICAL = 0.2
 # Keeps the widened projection of a flat box within the 3D panel of _GEOMETRY_FIGSIZE_IN.
 _BIRD_ZOOM = 1.6
+_HISTORY_KEYS = ("contact_height_m", "gap_m", "contact_force_N")
+_OPTIONAL_HISTORY_KEYS = ("horn_force_N",)
 
 
 def _labelled(items: Sequence[tuple[str, ArrayLike]] | Mapping[str, ArrayLike]) -> list[tuple[str, ArrayLike]]:
@@ -423,3 +428,95 @@ def plot_geometry(
     figure.legend(*top.get_legend_handles_labels(), loc="outside right upper", fontsize="small")
     return _save(figure, path)
 
+
+def plot_wire_histories(
+    path: str | os.PathLike[str],
+    t_s: ArrayLike,
+    wires: Mapping[str, Mapping[str, ArrayLike]],
+    *,
+    title: str = "",
+) -> Path:
+    """Plot contact height, gap and contact force per wire against time as one PNG of three panels.
+
+    The panels follow Koyama et al. (2021), Fig. 10, and share the time axis. A NaN sample (the wire does
+    not cross the panhead) leaves a gap in the trace instead of a drop to zero.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Target PNG file; its folder must exist.
+    t_s : array_like, shape (n,)
+        Time in s.
+    wires : mapping of str to mapping of str to array_like of shape (n,)
+        Wire label (legend entry) to its channels:
+
+        ``"contact_height_m"``
+            Height of the contact point above rail in m, plotted in mm.
+        ``"gap_m"``
+            Signed distance wire minus contact strip along the contact normal in m (negative:
+            penetration), plotted in mm.
+        ``"contact_force_N"``
+            Contact force in N.
+        ``"horn_force_N"`` (optional)
+            Contact force on the panhead horns in N; where it is positive the force panel is shaded in the
+            wire's colour.
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+
+    Raises
+    ------
+    ImportError
+        If matplotlib is not installed.
+    ValueError
+        If ``wires`` is empty, a wire lacks a channel or has an unknown one, or a channel does not have
+        the shape of ``t_s``.
+    """
+    time = _as_1d("t_s", t_s)
+    if not wires:
+        raise ValueError("nothing to plot: wires is empty")
+    allowed = _HISTORY_KEYS + _OPTIONAL_HISTORY_KEYS
+    histories: dict[str, dict[str, NDArray[np.float64]]] = {}
+    for label, channels in wires.items():
+        missing = [key for key in _HISTORY_KEYS if key not in channels]
+        unknown = [key for key in channels if key not in allowed]
+        if missing or unknown:
+            raise ValueError(
+                f"wires[{label!r}] has missing keys {missing} and unknown keys {unknown}; "
+                f"allowed are {list(allowed)}, the last optional, each of shape (n,)"
+            )
+        histories[label] = {
+            key: _as_1d(f"wires[{label!r}][{key!r}]", values, time.size) for key, values in channels.items()
+        }
+
+    figure = _new_canvas(_HISTORY_FIGSIZE_IN)
+    height, gap, force = figure.subplots(3, 1, sharex=True)
+    for index, (label, channels) in enumerate(histories.items()):
+        colour = f"C{index % 10}"
+        height.plot(time, channels["contact_height_m"] * _MM_PER_M, color=colour, linewidth=1.0, label=label)
+        gap.plot(time, channels["gap_m"] * _MM_PER_M, color=colour, linewidth=1.0)
+        force.plot(time, channels["contact_force_N"], color=colour, linewidth=1.0)
+        horn = channels.get("horn_force_N")
+        if horn is not None and np.any(horn > 0.0):
+            # step="mid" gives a lone sample of horn contact a band one sample wide instead of none.
+            force.fill_between(
+                time, 0.0, 1.0, where=horn > 0.0, step="mid", transform=force.get_xaxis_transform(),
+                color=colour, alpha=0.18, linewidth=0.0, label=f"{label}: horn contact",
+            )
+    gap.axhline(0.0, color="0.4", linewidth=0.6)
+    height.set_ylabel("contact height (mm)")
+    gap.set_ylabel("gap (mm)")
+    force.set_ylabel("contact force (N)")
+    force.set_xlabel("time (s)")
+    for axes in (height, gap, force):
+        axes.grid(True, linewidth=0.3)
+    height.legend(loc="best", fontsize="small")
+    if force.get_legend_handles_labels()[0]:
+        force.legend(loc="best", fontsize="small")
+    if title:
+        figure.suptitle(title)
+    return _save(figure, path)
