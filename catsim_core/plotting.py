@@ -429,6 +429,20 @@ def plot_geometry(
     return _save(figure, path)
 
 
+def _sample_cells(
+    time: NDArray[np.float64], mask: NDArray[np.bool_]
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Both edges of each sample's cell (midway to its neighbours) and the mask repeated for them, shape (2 n,).
+
+    Shading between these instead of between the samples gives a lone marked sample a band one cell wide
+    instead of none.
+    """
+    middles = 0.5 * (time[1:] + time[:-1])
+    starts = np.concatenate([time[:1], middles])
+    ends = np.concatenate([middles, time[-1:]])
+    return np.column_stack([starts, ends]).ravel(), np.repeat(mask, 2)
+
+
 def plot_wire_histories(
     path: str | os.PathLike[str],
     t_s: ArrayLike,
@@ -502,9 +516,9 @@ def plot_wire_histories(
         force.plot(time, channels["contact_force_N"], color=colour, linewidth=1.0)
         horn = channels.get("horn_force_N")
         if horn is not None and np.any(horn > 0.0):
-            # step="mid" gives a lone sample of horn contact a band one sample wide instead of none.
+            cell_edges_s, in_contact = _sample_cells(time, horn > 0.0)
             force.fill_between(
-                time, 0.0, 1.0, where=horn > 0.0, step="mid", transform=force.get_xaxis_transform(),
+                cell_edges_s, 0.0, 1.0, where=in_contact, transform=force.get_xaxis_transform(),
                 color=colour, alpha=0.18, linewidth=0.0, label=f"{label}: horn contact",
             )
     gap.axhline(0.0, color="0.4", linewidth=0.6)

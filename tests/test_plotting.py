@@ -166,6 +166,13 @@ def test_plot_wire_histories(tmp_path: Path) -> None:
     _assert_png(path)
 
 
+def test_sample_cells_give_a_lone_sample_its_cell() -> None:
+    t = np.array([0.0, 1.0, 2.0, 4.0])
+    edges, marked = plotting._sample_cells(t, np.array([False, True, False, False]))
+    assert edges.tolist() == [0.0, 0.5, 0.5, 1.5, 1.5, 3.0, 3.0, 4.0]
+    assert marked.tolist() == [False, False, True, True, False, False, False, False]
+
+
 def test_plot_wire_histories_with_a_wire_never_met(tmp_path: Path) -> None:
     t = np.linspace(0.0, 1.0, 100)
     never = {key: np.full(t.shape, np.nan) for key in ("contact_height_m", "gap_m", "contact_force_N")}
