@@ -176,6 +176,7 @@ def _run_summary(scenario_file: Path, overrides: list[str], scenario: Scenario,
         "overrides": overrides,
         "inputs": to_dict(scenario),
         "statistics": [s.as_dict() for s in result.statistics],
+        "contacts": result.contacts,
         "run": {
             "mode": scenario.solver.mode,
             "n_dof": result.n_dof,
@@ -245,7 +246,27 @@ def _write_plots(out: Path, scenario: Scenario, result: SimulationResult) -> lis
     force = history["pan1.contact_force_N"]
     filtered = lowpass_zero_phase(force, scenario.solver.time_step_s, window.filter_cutoff_Hz)
     mask = (x >= window.statistics_start_m) & (x <= window.statistics_end_m)
-    return [
+    extra = []
+    wire_channels = [n for n in history.names if n.startswith("pan1.") and n.endswith(".strip_force_N")]
+    if wire_channels:
+        lines = [n[len("pan1."):-len(".strip_force_N")] for n in wire_channels]
+        extra.append(plotting.plot_wire_histories(out / "wire_histories.png", history.t_s, {
+            line: {"contact_height_m": history[f"pan1.{line}.contact_height_m"],
+                   "gap_m": history[f"pan1.{line}.gap_m"],
+                   "contact_force_N": history[f"pan1.{line}.contact_force_N"],
+                   "horn_force_N": history[f"pan1.{line}.horn_force_N"]} for line in lines}, title=title))
+        geo = result.geometry
+        points = []
+        for line in lines:
+            # pan1.contact_x/y_m belong to the pair with the largest force: use them where this wire has it
+            f_line = history[f"pan1.{line}.contact_force_N"]
+            on = (f_line > 0.0) & (f_line >= history["pan1.contact_force_N"] - f_line)
+            pts = np.stack([history["pan1.contact_x_m"], history["pan1.contact_y_m"],
+                            history[f"pan1.{line}.contact_height_m"]], axis=1)[on]
+            points.append((f"contact points on {line}", pts[::20]))
+        extra.append(plotting.plot_geometry(out / "geometry.png", geo["wires"], droppers=geo["droppers"],
+                                            contact_points=points, title=title))
+    return extra + [
         plotting.plot_contact_force(out / "contact_force.png", history.t_s, force, filtered,
                                     stats=result.statistics[0].contact_force, window_mask=mask, title=title),
         plotting.plot_heights(out / "heights.png", x, {

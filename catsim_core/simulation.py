@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -87,6 +87,8 @@ class SimulationResult:
     n_dof: int
     counters: dict
     static_profile: dict
+    contacts: list = field(default_factory=list)
+    geometry: dict = field(default_factory=dict)
 
 
 ProgressCallback = Callable[[int, int], None]
@@ -139,6 +141,8 @@ def simulate(
         n_dof=model.n,
         counters=dict(st.counters),
         static_profile=static_profile(model),
+        contacts=contact_intervals(model, history),
+        geometry=static_geometry(model),
     )
 
 
@@ -296,3 +300,16 @@ def contact_intervals(model: Model, history: TimeHistory, *, min_duration_s: flo
                                     "end_s": end})
     out.sort(key=lambda d: (d["start_s"], d["wire"], d["part"]))
     return out
+
+
+def static_geometry(model: Model) -> dict:
+    """Static 3D geometry of every OCL for pictures: ``{"wires": [(label, (k, 3))], "droppers": (n, 2, 3)}`` (m)."""
+    st = model.network.structure
+    xyz = st.positions_m + model.static.u.reshape(-1, 6)[:, :3]
+    wires_out = []
+    drops = []
+    for name, ln in zip(model.line_names, model.network.lines):
+        wires_out.append((f"{name}: contact wire", xyz[ln.contact_nodes]))
+        wires_out.append((f"{name}: messenger", xyz[ln.messenger_nodes]))
+        drops.append(np.stack([xyz[ln.contact_nodes[ln.dropper_station]], xyz[ln.dropper_top_nodes]], axis=1))
+    return {"wires": wires_out, "droppers": np.concatenate(drops)}
