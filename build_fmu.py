@@ -1,14 +1,21 @@
-"""Build catsim's FMUs: ``python build_fmu.py [--dest dist]``.
+"""Build catsim's FMUs: ``python build_fmu.py [--dest dist] [--scenario FILE]``.
 
 Writes ``dist/CatenaryPantograph.fmu`` (catsim_core packed inside) and the two example FMUs of
-``co_sim_examples/``, ``dist/CarBody.fmu`` and ``dist/TunnelAero.fmu``. pythonfmu packs the sources; a
-post-build step then makes each modelDescription.xml honest (pythonfmu writes none of this):
+``co_sim_examples/``, ``dist/CarBody.fmu`` and ``dist/TunnelAero.fmu``.
+
+CatenaryPantograph's variables follow a scenario (``--scenario``, default the bundled EN 50318:2002 line):
+its pantographs (``pan1``, ``pan2``, ...) and OCLs (``pan1.<OCL>.contact_force`` ...). The build loads the
+scenario, builds its model and packs the layout (``catsim_fmu_layout.json``) and the scenario file itself
+(``catsim_default_scenario.toml``, the default of the ``scenario`` parameter) into the FMU's resources.
+
+pythonfmu packs the sources; a post-build step then makes each modelDescription.xml honest (pythonfmu writes
+none of this):
 
 - a deterministic GUID, the hash of the packaged sources, and no generationDateAndTime;
 - UnitDefinitions and ``unit`` (plus min, max, nominal where given) on every Real;
 - ModelStructure: Outputs with their direct input dependencies, InitialUnknowns for the calculated outputs;
-- a DefaultExperiment fitting the bundled EN 50318 line: start 0, stop = the time the leading pantograph
-  needs from ``start_m`` to ``end_m`` at the default speed, step 0.001 s.
+- a DefaultExperiment fitting the build's scenario: start 0, stop = the time the leading pantograph needs
+  from ``start_m`` to ``end_m`` at the default speed (300 km/h), step = the scenario's time step.
 
 The zip entries are written in sorted order with a fixed date, so a rebuild of unchanged sources gives an
 identical file. The pythonfmu binary never reads modelDescription.xml, so the rewrite is safe.
@@ -52,22 +59,62 @@ UNITS: dict[str, dict[str, int]] = {
 ZIP_DATE = (2020, 1, 1, 0, 0, 0)
 
 
-def default_experiment() -> dict[str, str]:
-    """Start, stop and step of the bundled EN 50318 passage at the default speed (300 km/h)."""
-    sys.path.insert(0, str(ROOT))
-    from catsim_core.scenario import bundled_scenario, load_scenario
+CATENARY = FMU_SRC / "catsim_catenary_pantograph_fmu.py"
 
-    sc = load_scenario(bundled_scenario("en50318_2002"), overrides=["operation.speed_km_h=300.0"])
+
+def default_scenario() -> Path:
+    """The bundled EN 50318:2002 scenario, the default of ``--scenario``."""
+    return ROOT / "catsim_core" / "scenarios" / "en50318_2002.toml"
+
+
+def default_experiment(scenario: Path) -> dict[str, str]:
+    """Start, stop and step of the scenario's passage at the FMU's default speed (300 km/h)."""
+    _core_on_path()
+    from catsim_core.scenario import load_scenario
+
+    sc = load_scenario(scenario, overrides=["operation.speed_km_h=300.0"])
     stop = (sc.operation.end_m - sc.operation.start_m) / sc.operation.speed_m_s
     return {"startTime": "0.0", "stopTime": repr(round(stop, 9)), "stepSize": repr(sc.solver.time_step_s)}
 
 
-def _load_specs(entry: Path):
-    """The ``VARIABLES`` tuple of an entry module (the builder has imported it already)."""
+def _core_on_path() -> None:
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+
+
+def _entry_module(entry: Path):
+    """An entry module (the builder has imported it already)."""
     for folder in (FMU_SRC, entry.parent):
         if str(folder) not in sys.path:
             sys.path.insert(0, str(folder))
-    return importlib.import_module(entry.stem).VARIABLES
+    return importlib.import_module(entry.stem)
+
+
+def _load_specs(entry: Path, layout=None):
+    """The variables of an entry module: ``variables(layout)`` of CatenaryPantograph, else ``VARIABLES``."""
+    module = _entry_module(entry)
+    return module.VARIABLES if layout is None else module.variables(layout)
+
+
+def scenario_layout(scenario: Path):
+    """The CatenaryPantograph layout of ``scenario``: its model's pantographs and OCLs."""
+    _core_on_path()
+    from catsim_core.model import build_model
+    from catsim_core.scenario import load_scenario
+
+    layout_cls = _entry_module(CATENARY).Layout
+    return layout_cls.of_model(build_model(load_scenario(scenario)), source=scenario.name)
+
+
+def _stage_layout(tmp: Path, scenario: Path):
+    """The layout and the scenario file, staged as resources; returns the layout and the staged files."""
+    module = _entry_module(CATENARY)
+    layout = scenario_layout(scenario)
+    folder = tmp / "layout"
+    folder.mkdir()
+    (folder / module.LAYOUT_FILE).write_text(layout.to_json(), encoding="utf-8")
+    shutil.copyfile(scenario, folder / module.DEFAULT_SCENARIO_FILE)
+    return layout, [folder / module.LAYOUT_FILE, folder / module.DEFAULT_SCENARIO_FILE]
 
 
 def _stage_core(tmp: Path) -> Path:
@@ -77,25 +124,33 @@ def _stage_core(tmp: Path) -> Path:
     return dest
 
 
-def build(entry: Path, dest_dir: Path, *, with_core: bool) -> Path:
-    """Build one FMU from ``entry`` with pythonfmu and post-process its model description."""
+def build(entry: Path, dest_dir: Path, *, with_core: bool, scenario: Path | None = None) -> Path:
+    """Build one FMU from ``entry`` with pythonfmu and post-process its model description.
+
+    ``with_core``: CatenaryPantograph, with catsim_core and the layout of ``scenario`` (default: the
+    bundled EN 50318 line) packed in.
+    """
     from pythonfmu import FmuBuilder
 
     if str(FMU_SRC) not in sys.path:
         sys.path.insert(0, str(FMU_SRC))  # catsim_fmi_common, imported by every entry module
+    scenario = Path(scenario) if scenario is not None else default_scenario()
     with tempfile.TemporaryDirectory(prefix="catsim_fmu_") as tmp:
         project = [COMMON]
+        layout = None
         if with_core:
             project.append(_stage_core(Path(tmp)))
+            layout, staged = _stage_layout(Path(tmp), scenario)
+            project += staged
         raw = FmuBuilder.build_FMU(entry, dest=Path(tmp) / "raw", project_files=project,
                                    canGetAndSetFMUstate=True, canSerializeFMUstate=True,
                                    canHandleVariableCommunicationStepSize=True, needsExecutionTool=True)
         out = dest_dir / raw.name
-        _postprocess(raw, out, _load_specs(entry))
+        _postprocess(raw, out, _load_specs(entry, layout), scenario)
     return out
 
 
-def _postprocess(raw: Path, out: Path, specs) -> None:
+def _postprocess(raw: Path, out: Path, specs, scenario: Path) -> None:
     with zipfile.ZipFile(raw) as z:
         entries = {info.filename: z.read(info) for info in z.infolist() if not info.is_dir()}
     sources = hashlib.sha256()
@@ -104,7 +159,7 @@ def _postprocess(raw: Path, out: Path, specs) -> None:
             sources.update(name.encode() + b"\0" + entries[name] + b"\0")
     digest = sources.hexdigest()
     guid = "{" + f"{digest[:8]}-{digest[8:12]}-{digest[12:16]}-{digest[16:20]}-{digest[20:32]}" + "}"
-    entries["modelDescription.xml"] = _rewrite_xml(entries["modelDescription.xml"], specs, guid)
+    entries["modelDescription.xml"] = _rewrite_xml(entries["modelDescription.xml"], specs, guid, scenario)
     out.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:
         for name in sorted(entries):
@@ -114,7 +169,7 @@ def _postprocess(raw: Path, out: Path, specs) -> None:
             z.writestr(info, entries[name])
 
 
-def _rewrite_xml(xml: bytes, specs, guid: str) -> bytes:
+def _rewrite_xml(xml: bytes, specs, guid: str, scenario: Path) -> bytes:
     root = ET.fromstring(xml)
     root.attrib.pop("generationDateAndTime", None)
     root.set("guid", guid)
@@ -136,7 +191,7 @@ def _rewrite_xml(xml: bytes, specs, guid: str) -> bytes:
     if old is not None:
         root.remove(old)
     tags = [c.tag for c in root]
-    de = ET.Element("DefaultExperiment", default_experiment())
+    de = ET.Element("DefaultExperiment", default_experiment(scenario))
     root.insert(tags.index("ModelVariables"), de)
 
     variables = root.find("ModelVariables")
@@ -172,7 +227,7 @@ def _rewrite_xml(xml: bytes, specs, guid: str) -> bytes:
 
 
 FMUS = (
-    (FMU_SRC / "catsim_catenary_pantograph_fmu.py", True),
+    (CATENARY, True),
     (EXAMPLES / "catsim_example_car_body_fmu.py", False),
     (EXAMPLES / "catsim_example_tunnel_aero_fmu.py", False),
 )
@@ -182,6 +237,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dest", default=str(ROOT / "dist"), help="output folder (default: dist/)")
     parser.add_argument("--only", choices=["catenary", "examples"], help="build only these")
+    parser.add_argument("--scenario", type=Path, default=default_scenario(),
+                        help="scenario TOML whose pantographs and OCLs CatenaryPantograph's variables follow "
+                             "(default: the bundled EN 50318:2002 line)")
     args = parser.parse_args(argv)
     dest = Path(args.dest)
     for entry, with_core in FMUS:
@@ -189,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
             continue
         if not entry.exists():
             continue
-        print(build(entry, dest, with_core=with_core))
+        print(build(entry, dest, with_core=with_core, scenario=args.scenario))
     return 0
 
 

@@ -1,9 +1,14 @@
-"""CatenaryPantograph: catsim's overhead contact line and pantograph as an FMI 2.0 co-simulation slave.
+"""CatenaryPantograph: catsim's overhead contact line and pantographs as an FMI 2.0 co-simulation slave.
 
 A thin facade over catsim_core (see fmu_src/README.md for the variables): it copies the inputs into
 :class:`~catsim_core.solver.linearized.PantographInputs`, advances the core's stepper on its fixed grid and
 copies the outputs out. It owns no physics. The FMI conventions (time grid, checks, logging) are those of
 :mod:`catsim_fmi_common`.
+
+The variable list depends on the scenario the FMU was built from: ``build_fmu.py --scenario FILE`` writes a
+:class:`Layout` (pantographs, OCL names, the scenario itself as the default) into the FMU's resources, and
+:func:`variables` turns it into the variables, pantograph 1's first, in the order of earlier single-pantograph
+builds, so their value references do not change.
 
 The entry module has a name no other FMU uses, because pythonfmu imports it by name into the host's
 interpreter.
@@ -11,8 +16,11 @@ interpreter.
 
 from __future__ import annotations
 
+import json
 import math
+import re
 from dataclasses import dataclass
+from pathlib import Path
 
 from catsim_fmi_common import (
     Clock,
@@ -29,9 +37,96 @@ from pythonfmu.enums import Fmi2Status
 
 SPEED_300_KM_H = 300.0 / 3.6
 
-VARIABLES: tuple[VarSpec, ...] = (
+LAYOUT_FILE = "catsim_fmu_layout.json"
+"""Name of the layout in the FMU's resources folder."""
+
+DEFAULT_SCENARIO_FILE = "catsim_default_scenario.toml"
+"""Name of the build-time scenario in the FMU's resources folder (used when ``scenario`` is empty)."""
+
+LAYOUT_FORMAT = 1
+
+
+def line_identifier(name: str) -> str:
+    """The FMI name part standing for the OCL ``name``: runs of other characters than letters, digits and
+    ``_`` become one ``_`` (``"EN 50318:2002 reference catenary"`` -> ``EN_50318_2002_reference_catenary``),
+    so the structured name needs no quotes."""
+    ident = re.sub(r"[^A-Za-z0-9_]+", "_", name).strip("_")
+    return ident if ident and not ident[0].isdigit() else "ocl_" + ident
+
+
+@dataclass(frozen=True)
+class Layout:
+    """What the variable list of a build depends on: the scenario's pantographs and OCLs.
+
+    Attributes
+    ----------
+    pantographs : tuple of str
+        Name of each pantograph, in scenario order (FMI prefixes ``pan1``, ``pan2``, ...).
+    lines : tuple of str
+        Name of each OCL, in the order of ``model.line_names``.
+    source : str
+        File name of the scenario the FMU was built from (information only).
+    """
+
+    pantographs: tuple[str, ...]
+    lines: tuple[str, ...]
+    source: str = ""
+
+    def __post_init__(self):
+        if not self.pantographs:
+            raise ValueError("an FMU layout needs at least one pantograph")
+        idents = [line_identifier(n) for n in self.lines]
+        for k, ident in enumerate(idents):
+            if ident in idents[:k]:
+                other = self.lines[idents.index(ident)]
+                raise ValueError(f"OCL names {other!r} and {self.lines[k]!r} both give the FMI name part "
+                                 f"{ident!r}; rename one of them")
+
+    @property
+    def line_identifiers(self) -> tuple[str, ...]:
+        return tuple(line_identifier(n) for n in self.lines)
+
+    @classmethod
+    def of_model(cls, model, source: str = "") -> Layout:
+        """The layout of a built catsim model (``catsim_core.model.build_model``)."""
+        return cls(tuple(p.name for p in model.pantographs), tuple(model.line_names), source)
+
+    def to_json(self) -> str:
+        return json.dumps({"format": LAYOUT_FORMAT, "pantographs": list(self.pantographs),
+                           "lines": list(self.lines), "line_identifiers": list(self.line_identifiers),
+                           "source": self.source, "default_scenario": DEFAULT_SCENARIO_FILE},
+                          indent=2, sort_keys=True) + "\n"
+
+    @classmethod
+    def from_json(cls, text: str) -> Layout:
+        data = json.loads(text)
+        if data.get("format") != LAYOUT_FORMAT:
+            raise ValueError(f"FMU layout format {data.get('format')!r}; this code reads {LAYOUT_FORMAT}")
+        return cls(tuple(data["pantographs"]), tuple(data["lines"]), data.get("source", ""))
+
+    def mismatch(self, other: Layout) -> str | None:
+        """What ``other`` (a scenario given at run time) has differently, or None when it fits."""
+        why = []
+        if len(other.pantographs) != len(self.pantographs):
+            why.append(f"{_count(len(other.pantographs), 'pantograph')} instead of "
+                       f"{len(self.pantographs)}")
+        if other.lines != self.lines:
+            why.append(f"OCLs {_names(other.lines)} instead of {_names(self.lines)}")
+        return None if not why else "; ".join(why)
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" + ("" if n == 1 else "s")
+
+
+def _names(names: tuple[str, ...]) -> str:
+    return "(" + ", ".join(repr(n) for n in names) + ")"
+
+
+PARAMETERS: tuple[VarSpec, ...] = (
     VarSpec("scenario", "String", "parameter",
-            "path of a catsim scenario TOML file; empty: the bundled EN 50318:2002 reference line", start=""),
+            "path of a catsim scenario TOML file; empty: the scenario the FMU was built from (bundled in its "
+            "resources); another file must have the same pantograph count and OCL names", start=""),
     VarSpec("train_speed", "Real", "parameter", "train speed (m/s); replaces the scenario's speed",
             unit="m/s", start=SPEED_300_KM_H, min=0.0, max=600.0 / 3.6, nominal=SPEED_300_KM_H),
     VarSpec("temperature_change", "Real", "parameter",
@@ -43,54 +138,95 @@ VARIABLES: tuple[VarSpec, ...] = (
     VarSpec("static_uplift", "Real", "parameter",
             "static uplift force of pantograph 1 (N); 0 keeps the scenario's value", unit="N", start=0.0,
             min=0.0, max=1000.0, nominal=120.0),
-    VarSpec("pan1.base.dx", "Real", "input",
-            "running (X) displacement of the pantograph base point from its nominal path (m)", unit="m",
-            start=0.0),
-    VarSpec("pan1.base.dy", "Real", "input",
-            "lateral (Y) displacement of the pantograph base point from the track centre line (m)", unit="m",
-            start=0.0),
-    VarSpec("pan1.base.dz", "Real", "input",
-            "vertical (Z) displacement of the pantograph base point from its nominal height (m)", unit="m",
-            start=0.0),
-    VarSpec("pan1.base.vz", "Real", "input",
-            "vertical velocity of the pantograph base point (m/s); drives the base damper, give d/dt of "
-            "pan1.base.dz", unit="m/s", start=0.0),
-    VarSpec("pan1.base.roll", "Real", "input", "rotation of the pantograph base about the running axis X (rad)",
-            unit="rad", start=0.0),
-    VarSpec("pan1.base.pitch", "Real", "input", "rotation of the pantograph base about the lateral axis Y (rad)",
-            unit="rad", start=0.0),
-    VarSpec("pan1.base.yaw", "Real", "input", "rotation of the pantograph base about the vertical axis Z (rad)",
-            unit="rad", start=0.0),
-    VarSpec("pan1.aero_lift", "Real", "input",
-            "aerodynamic lift on the pantograph frame (N), added to the static uplift and the scenario's lift law",
-            unit="N", start=0.0),
-    VarSpec("pan1.contact_force", "Real", "output", "contact force between wire and collector strip (N)",
-            unit="N"),
-    VarSpec("pan1.in_contact", "Boolean", "output", "true while the collector strip touches the contact wire"),
-    VarSpec("pan1.contact_height", "Real", "output",
-            "height of the contact point above rail level (m); NaN when no wire crosses the strip", unit="m"),
-    VarSpec("pan1.panhead_height", "Real", "output", "height of the collector strip above rail level (m)",
-            unit="m"),
-    VarSpec("pan1.gap", "Real", "output",
-            "wire minus strip along the contact normal at the contact point (m), negative: penetration; "
-            "for a level strip this is the gap at the panhead centre", unit="m"),
-    VarSpec("pan1.position", "Real", "output",
-            "position of the pantograph along the line (m): nominal path plus pan1.base.dx", unit="m",
-            depends_on=("pan1.base.dx",)),
-    VarSpec("pan1.base_force.z", "Real", "output",
-            "downward force of the pantograph on the roof at the base point (N)", unit="N",
-            depends_on=("pan1.base.dz", "pan1.base.vz", "pan1.aero_lift")),
 )
 
+# input name suffix -> PantographInputs field
 _INPUT_FIELDS = {
-    "pan1.base.dx": "base_dx_m", "pan1.base.dy": "base_dy_m", "pan1.base.dz": "base_dz_m",
-    "pan1.base.vz": "base_vz_m_s", "pan1.base.roll": "base_roll_rad", "pan1.base.pitch": "base_pitch_rad",
-    "pan1.base.yaw": "base_yaw_rad", "pan1.aero_lift": "lift_N",
+    "base.dx": "base_dx_m", "base.dy": "base_dy_m", "base.dz": "base_dz_m", "base.vz": "base_vz_m_s",
+    "base.roll": "base_roll_rad", "base.pitch": "base_pitch_rad", "base.yaw": "base_yaw_rad",
+    "aero_lift": "lift_N",
 }
 
 
-# (slave attribute, PantographInputs field), computed once: read on every fmi2DoStep
-_INPUT_ATTRS = tuple(("_v_" + name.replace(".", "_"), field) for name, field in _INPUT_FIELDS.items())
+def _pantograph_inputs(p: str) -> tuple[VarSpec, ...]:
+    """Inputs of pantograph ``p`` (``"pan1"``, ...), in the order of _INPUT_FIELDS."""
+    return (
+        VarSpec(f"{p}.base.dx", "Real", "input",
+                "running (X) displacement of the pantograph base point from its nominal path (m)", unit="m",
+                start=0.0),
+        VarSpec(f"{p}.base.dy", "Real", "input",
+                "lateral (Y) displacement of the pantograph base point from the track centre line (m)",
+                unit="m", start=0.0),
+        VarSpec(f"{p}.base.dz", "Real", "input",
+                "vertical (Z) displacement of the pantograph base point from its nominal height (m)", unit="m",
+                start=0.0),
+        VarSpec(f"{p}.base.vz", "Real", "input",
+                "vertical velocity of the pantograph base point (m/s); drives the base damper, give d/dt of "
+                f"{p}.base.dz", unit="m/s", start=0.0),
+        VarSpec(f"{p}.base.roll", "Real", "input",
+                "rotation of the pantograph base about the running axis X (rad)", unit="rad", start=0.0),
+        VarSpec(f"{p}.base.pitch", "Real", "input",
+                "rotation of the pantograph base about the lateral axis Y (rad)", unit="rad", start=0.0),
+        VarSpec(f"{p}.base.yaw", "Real", "input",
+                "rotation of the pantograph base about the vertical axis Z (rad)", unit="rad", start=0.0),
+        VarSpec(f"{p}.aero_lift", "Real", "input",
+                "aerodynamic lift on the pantograph frame (N), added to the static uplift and the scenario's "
+                "lift law", unit="N", start=0.0),
+    )
+
+
+def _pantograph_totals(p: str) -> tuple[VarSpec, ...]:
+    """Outputs of pantograph ``p`` summed over (or taken across) all OCLs and panhead parts."""
+    return (
+        VarSpec(f"{p}.contact_force", "Real", "output", "contact force between wire and collector strip (N)",
+                unit="N"),
+        VarSpec(f"{p}.in_contact", "Boolean", "output",
+                "true while the collector strip touches the contact wire"),
+        VarSpec(f"{p}.contact_height", "Real", "output",
+                "height of the contact point above rail level (m); NaN when no wire crosses the strip",
+                unit="m"),
+        VarSpec(f"{p}.panhead_height", "Real", "output", "height of the collector strip above rail level (m)",
+                unit="m"),
+        VarSpec(f"{p}.gap", "Real", "output",
+                "wire minus strip along the contact normal at the contact point (m), negative: penetration; "
+                "for a level strip this is the gap at the panhead centre", unit="m"),
+        VarSpec(f"{p}.position", "Real", "output",
+                f"position of the pantograph along the line (m): nominal path plus {p}.base.dx", unit="m",
+                depends_on=(f"{p}.base.dx",)),
+        VarSpec(f"{p}.base_force.z", "Real", "output",
+                "downward force of the pantograph on the roof at the base point (N)", unit="N",
+                depends_on=(f"{p}.base.dz", f"{p}.base.vz", f"{p}.aero_lift")),
+    )
+
+
+def _pantograph_per_line(p: str, layout: Layout) -> tuple[VarSpec, ...]:
+    """Per-OCL outputs and the horn flag of pantograph ``p``."""
+    out: list[VarSpec] = []
+    for name, ident in zip(layout.lines, layout.line_identifiers):
+        out.append(VarSpec(f"{p}.{ident}.contact_force", "Real", "output",
+                           f"contact force between the contact wire of OCL {name!r} and the panhead, strips "
+                           "and horns (N)", unit="N"))
+        out.append(VarSpec(f"{p}.{ident}.contact_height", "Real", "output",
+                           f"height above rail level of the contact point on OCL {name!r} (m); NaN when that "
+                           "OCL's contact wire does not cross the panhead", unit="m"))
+    out.append(VarSpec(f"{p}.horn_contact", "Boolean", "output",
+                       "true while a horn of the panhead carries contact force (any OCL)"))
+    return tuple(out)
+
+
+def variables(layout: Layout) -> tuple[VarSpec, ...]:
+    """The FMU's variables for ``layout``, in value-reference order.
+
+    The parameters, then pan1's inputs and totals (the variables, order and value references of the
+    single-pantograph FMU), then pan1's per-OCL outputs and horn flag, then pan2, pan3, ... each with inputs,
+    totals, per-OCL outputs and horn flag. The list depends on nothing but the layout.
+    """
+    specs = PARAMETERS + _pantograph_inputs("pan1") + _pantograph_totals("pan1")
+    specs += _pantograph_per_line("pan1", layout)
+    for k in range(2, len(layout.pantographs) + 1):
+        p = f"pan{k}"
+        specs += _pantograph_inputs(p) + _pantograph_totals(p) + _pantograph_per_line(p, layout)
+    return specs
 
 
 @dataclass(frozen=True)
@@ -105,11 +241,11 @@ class _Snapshot:
 
 
 class CatenaryPantograph(Fmi2Slave):
-    """Overhead contact line with one pantograph (catsim_core linearized or nonlinear stepper)."""
+    """Overhead contact line with the scenario's pantographs (catsim_core linearized or nonlinear stepper)."""
 
     author = "catsim"
-    description = ("catsim: 3D finite-element overhead contact line and lumped pantograph; inputs are the base "
-                   "motion and aerodynamic lift of pantograph 1, outputs the contact force and geometry")
+    description = ("catsim: 3D finite-element overhead contact line and lumped pantographs; inputs are the base "
+                   "motion and aerodynamic lift of each pantograph, outputs the contact forces and geometry")
     version = "0.1.0"
     license = "MIT"
 
@@ -123,15 +259,35 @@ class CatenaryPantograph(Fmi2Slave):
         self._state = None
         self._scenario = None
         self._built_for: tuple | None = None
-        register_specs(self, VARIABLES, {
-            "pan1.contact_force": lambda: self._out("contact_force_N"),
-            "pan1.in_contact": lambda: bool(self._state is not None and self._state.in_contact[0]),
-            "pan1.contact_height": lambda: self._out("contact_height"),
-            "pan1.panhead_height": lambda: self._out("head_height_m"),
-            "pan1.gap": lambda: self._out("gap_m"),
-            "pan1.position": self._position,
-            "pan1.base_force.z": self._base_force,
-        })
+        self.layout = Layout.from_json((Path(self.resources) / LAYOUT_FILE).read_text(encoding="utf-8"))
+        self.specs = variables(self.layout)
+        self._parameter_specs = tuple(s for s in self.specs if s.causality == "parameter")
+        self._input_specs = tuple(s for s in self.specs if s.causality == "input")
+        # per pantograph: (slave attribute, PantographInputs field), read on every fmi2DoStep
+        attr = {s.name: s.attr for s in self._input_specs}
+        self._input_attrs = tuple(tuple((attr[f"pan{i + 1}.{suffix}"], field) for suffix, field in _INPUT_FIELDS.items())
+                                  for i in range(len(self.layout.pantographs)))
+        getters = {}
+        for i in range(len(self.layout.pantographs)):
+            getters.update(self._output_getters(i))
+        register_specs(self, self.specs, getters)
+
+    def _output_getters(self, i: int) -> dict:
+        p = f"pan{i + 1}"
+        getters = {
+            f"{p}.contact_force": lambda: self._out("contact_force_N", i),
+            f"{p}.in_contact": lambda: bool(self._state is not None and self._state.in_contact[i]),
+            f"{p}.contact_height": lambda: self._out("contact_point_m", i, 2),
+            f"{p}.panhead_height": lambda: self._out("head_height_m", i),
+            f"{p}.gap": lambda: self._out("gap_m", i),
+            f"{p}.position": lambda: self._position(i),
+            f"{p}.base_force.z": lambda: self._base_force(i),
+            f"{p}.horn_contact": lambda: self._horn_contact(i),
+        }
+        for line, ident in enumerate(self.layout.line_identifiers):
+            getters[f"{p}.{ident}.contact_force"] = lambda line=line: self._out("line_force_N", i, line)
+            getters[f"{p}.{ident}.contact_height"] = lambda line=line: self._out("line_height_m", i, line)
+        return getters
 
     # ---------------------------------------------------------------------------------------------- logging
     def log_error(self, msg: str) -> None:
@@ -188,15 +344,15 @@ class CatenaryPantograph(Fmi2Slave):
     def _get_fmu_state(self):
         return _Snapshot(
             parameters=self._parameters(), phase=self.phase, clock=Clock(**vars(self.clock)),
-            inputs=tuple(getattr(self, s.attr) for s in VARIABLES if s.causality == "input"),
+            inputs=tuple(getattr(self, s.attr) for s in self._input_specs),
             stepper_state=None if self._state is None else self._state.copy(),
         )
 
     def _set_fmu_state(self, state):
         try:
-            for s, value in zip((s for s in VARIABLES if s.causality == "parameter"), state.parameters):
+            for s, value in zip(self._parameter_specs, state.parameters):
                 setattr(self, s.attr, value)
-            for s, value in zip((s for s in VARIABLES if s.causality == "input"), state.inputs):
+            for s, value in zip(self._input_specs, state.inputs):
                 setattr(self, s.attr, value)
             if state.stepper_state is not None:
                 self._build()
@@ -219,7 +375,7 @@ class CatenaryPantograph(Fmi2Slave):
             return False
         why = self.clock.check(t, h)
         if why is None:
-            bad = first_non_finite(self, VARIABLES)
+            bad = first_non_finite(self, self._input_specs)
             why = None if bad is None else f"input {bad} is not finite; fmi2DoStep({t}, {h}) refused"
         if why is not None:
             self.phase = Phase.FAILED
@@ -241,54 +397,75 @@ class CatenaryPantograph(Fmi2Slave):
         return True
 
     def _parameters(self) -> tuple:
-        return tuple(getattr(self, s.attr) for s in VARIABLES if s.causality == "parameter")
+        return tuple(getattr(self, s.attr) for s in self._parameter_specs)
 
     def _build(self) -> None:
-        """Load the scenario with the parameters applied and build model and stepper (once per parameter set)."""
+        """Load the scenario with the parameters applied and build model and stepper (once per parameter set).
+
+        Raises :class:`ScenarioMismatch` when the scenario's pantographs or OCLs differ from the layout the
+        variables were built for.
+        """
         params = self._parameters()
         if self._built_for == params:
             return
         from catsim_core.model import build_model
-        from catsim_core.scenario import bundled_scenario, load_scenario
+        from catsim_core.scenario import load_scenario
         from catsim_core.simulation import make_stepper
 
-        path = str(self._v_scenario).strip() or bundled_scenario("en50318_2002")
-        self._scenario = load_scenario(path, overrides=scenario_overrides(
+        path = str(self._v_scenario).strip() or str(Path(self.resources) / DEFAULT_SCENARIO_FILE)
+        scenario = load_scenario(path, overrides=scenario_overrides(
             self._v_train_speed, self._v_temperature_change, self._v_cross_wind_speed, self._v_static_uplift))
-        self._model = build_model(self._scenario)
-        self._stepper = make_stepper(self._model)
+        model = build_model(scenario)
+        why = self.layout.mismatch(Layout.of_model(model))
+        if why is not None:
+            raise ScenarioMismatch(
+                f"scenario {path} does not fit this FMU: it has {why}. The FMU's variables were built for "
+                f"{_count(len(self.layout.pantographs), 'pantograph')} and OCLs {_names(self.layout.lines)} "
+                f"(from {self.layout.source or 'its bundled scenario'}); rebuild it with "
+                f"build_fmu.py --scenario {path}")
+        self._scenario, self._model = scenario, model
+        self._stepper = make_stepper(model)
         self._built_for = params
 
     def _inputs(self) -> list:
-        """Inputs of every pantograph of the scenario: pan1 from the FMU inputs, the others nominal."""
+        """Inputs of every pantograph, from the FMU inputs ``pan1.*``, ``pan2.*``, ..."""
         from catsim_core.solver.linearized import PantographInputs
 
-        first = PantographInputs(**{field: float(getattr(self, attr)) for attr, field in _INPUT_ATTRS})
-        return [first] + [PantographInputs() for _ in self._model.pantographs[1:]]
+        return [PantographInputs(**self._pan_inputs(i)) for i in range(len(self._input_attrs))]
+
+    def _pan_inputs(self, i: int) -> dict[str, float]:
+        """The FMU inputs of pantograph ``i`` (0-based) as PantographInputs fields."""
+        return {field: float(getattr(self, attr)) for attr, field in self._input_attrs[i]}
 
     # ---------------------------------------------------------------------------------------------- outputs
-    def _out(self, name: str) -> float:
+    def _out(self, name: str, *index: int) -> float:
+        """Element ``index`` of the stepper state's array ``name`` (NaN before initialisation)."""
         st = self._state
         if st is None:
             return math.nan
-        if name == "contact_height":
-            return float(st.contact_point_m[0, 2])
-        return float(getattr(st, name)[0])
+        return float(getattr(st, name)[index])
 
-    def _position(self) -> float:
+    def _horn_contact(self, i: int) -> bool:
+        st = self._state
+        return bool(st is not None and (st.part_force_N[i, :, 1] > 0.0).any())
+
+    def _position(self, i: int) -> float:
         if self._state is None:
             return math.nan
-        return float(self._model.pantograph_x_m(self._state.step)[0]) + float(self._v_pan1_base_dx)
+        return float(self._model.pantograph_x_m(self._state.step)[i]) + self._pan_inputs(i)["base_dx_m"]
 
-    def _base_force(self) -> float:
+    def _base_force(self, i: int) -> float:
         st = self._state
         if st is None:
             return math.nan
-        sc = self._scenario
-        uplift = (self._model.pantographs[0].static_uplift_N
-                  + sc.pantographs[0].aero_lift_N(sc.operation.speed_km_h) + float(self._v_pan1_aero_lift))
-        return self._model.pantographs[0].base_force_N(st.q[0], st.qd[0], uplift, float(self._v_pan1_base_dz),
-                                                       float(self._v_pan1_base_vz))
+        sc, pan = self._scenario, self._model.pantographs[i]
+        inputs = self._pan_inputs(i)
+        uplift = pan.static_uplift_N + sc.pantographs[i].aero_lift_N(sc.operation.speed_km_h) + inputs["lift_N"]
+        return pan.base_force_N(st.q[i], st.qd[i], uplift, inputs["base_dz_m"], inputs["base_vz_m_s"])
+
+
+class ScenarioMismatch(ValueError):
+    """A scenario given at run time has other pantographs or OCLs than the one the FMU was built from."""
 
 
 class _InitialisationError(RuntimeError):
