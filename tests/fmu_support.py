@@ -29,11 +29,28 @@ def short_scenario_text(statistics_start_m: float = 60.0, statistics_end_m: floa
     return src
 
 
-def build_fmus(dest: Path, only: str | None = None) -> Path:
-    """Build the FMUs (all, or ``only="catenary"``) from the current sources into ``dest``."""
+def two_pantograph_scenario_text(offset_m: float = 200.0) -> str:
+    """The bundled EN 50318 line with a second, identical pantograph ``offset_m`` behind the first, which
+    starts at 230 m so that both are on the line (as in tests/test_simulation.py)."""
+    src = (ROOT / "catsim_core" / "scenarios" / "en50318_2002.toml").read_text()
+    block = src[src.index("[[pantographs]]"):src.index("[operation]")]
+    trailing = block.replace('name = "EN 50318 two-mass"', f'name = "trailing"\noffset_m = {offset_m}')
+    src = src.replace("[operation]", trailing + "\n[operation]")
+    for key, value in (("start_m", "230.0"), ("end_m", "490.0"), ("statistics_start_m", "240.0"),
+                       ("statistics_end_m", "285.0")):
+        src, n = re.subn(rf"(?m)^{key}\s*=\s*[^#\n]*", f"{key} = {value}  ", src)
+        assert n == 1, key
+    return src
+
+
+def build_fmus(dest: Path, only: str | None = None, scenario: Path | None = None) -> Path:
+    """Build the FMUs (all, or ``only="catenary"``) from the current sources into ``dest``; CatenaryPantograph's
+    variables follow ``scenario`` (default: the bundled EN 50318 line)."""
     args = [sys.executable, str(ROOT / "build_fmu.py"), "--dest", str(dest)]
     if only is not None:
         args += ["--only", only]
+    if scenario is not None:
+        args += ["--scenario", str(scenario)]
     subprocess.run(args, check=True, cwd=ROOT, capture_output=True)
     return dest
 

@@ -17,10 +17,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmu_support import ROOT, build_fmus, in_fresh_process, short_scenario_text
+from fmu_support import ROOT, build_fmus, in_fresh_process, short_scenario_text, two_pantograph_scenario_text
 
 OUTPUTS = ("pan1.contact_force", "pan1.contact_height", "pan1.panhead_height", "pan1.gap", "pan1.position",
            "pan1.base_force.z")
+
+EN_LINE = "EN_50318_2002_reference_catenary"  # FMI name part of the bundled line "EN 50318:2002 reference catenary"
 
 
 # ------------------------------------------------------------------------------------------------ fixtures
@@ -35,6 +37,16 @@ def scenario(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("scenario") / "short.toml"
     path.write_text(short_scenario_text())
     return path
+
+
+@pytest.fixture(scope="module")
+def two_pantographs(tmp_path_factory) -> tuple[Path, Path]:
+    """CatenaryPantograph.fmu built for the EN 50318 line with a trailing pantograph 200 m behind, and that
+    scenario."""
+    folder = tmp_path_factory.mktemp("two")
+    scenario = folder / "two_pantographs.toml"
+    scenario.write_text(two_pantograph_scenario_text(200.0))
+    return build_fmus(folder / "dist", only="catenary", scenario=scenario) / "CatenaryPantograph.fmu", scenario
 
 
 def _slave(fmu, name, **kw):
@@ -197,6 +209,59 @@ def child_off_the_line(fmu, scenario):
     return st, last, msg
 
 
+def child_per_line(fmu, scenario, n):
+    """n steps of 1 ms: the totals and the per-OCL outputs of pan1, and its horn flag, at each point."""
+    names = ("pan1.contact_force", f"pan1.{EN_LINE}.contact_force", "pan1.contact_height",
+             f"pan1.{EN_LINE}.contact_height")
+    s = _slave(fmu, "lines")
+    s.initialize(parameters={"scenario": str(scenario)}, inputs={"pan1.aero_lift": 10.0})
+    refs, horn = s.refs(names), [s.vr["pan1.horn_contact"]]
+    rows, horns = [s.fmu.getReal(refs)], [s.fmu.getBoolean(horn)[0]]
+    for k in range(n):
+        s.fmu.doStep(k * 1e-3, 1e-3)
+        rows.append(s.fmu.getReal(refs))
+        horns.append(s.fmu.getBoolean(horn)[0])
+    s.free()
+    return np.array(rows), horns
+
+
+TWO_PAN = ("pan1.contact_force", "pan1.position", "pan2.contact_force", "pan2.position", "pan2.base_force.z",
+           f"pan2.{EN_LINE}.contact_force", f"pan2.{EN_LINE}.contact_height", "pan2.panhead_height")
+
+
+def child_two_pantographs(fmu, scenario, n, pan2_inputs):
+    """The two-pantograph FMU, n steps of 1 ms, without and with inputs on pan2 (two instances)."""
+    runs = []
+    for k, inputs in enumerate(({}, pan2_inputs)):
+        s = _slave(fmu, f"two{k}")
+        s.initialize(parameters={"scenario": str(scenario)}, inputs=inputs)
+        refs = s.refs(TWO_PAN)
+        rows = [s.fmu.getReal(refs)]
+        for i in range(n):
+            s.set(inputs)
+            s.fmu.doStep(i * 1e-3, 1e-3)
+            rows.append(s.fmu.getReal(refs))
+        runs.append(np.array(rows))
+        s.fmu.terminate()
+    return runs
+
+
+def child_mismatch(fmu, scenario):
+    """Status of fmi2ExitInitializationMode with a scenario that does not fit the build, and the log."""
+    s = _slave(fmu, "mismatch")
+    s.fmu.setupExperiment(startTime=0.0)
+    s.set({"scenario": str(scenario)})
+    s.fmu.enterInitializationMode()
+    try:
+        s.fmu.exitInitializationMode()
+        status = 0
+    except Exception as err:  # noqa: BLE001
+        status = getattr(err, "status", -1)
+    logs = list(s.logs)
+    s.free(terminate=False)
+    return status, logs
+
+
 # ------------------------------------------------------------------------------------------------ tests
 def test_validate_reports_no_problems(fmu):
     from fmpy.validation import validate_fmu
@@ -220,6 +285,38 @@ def test_model_description_is_honest(fmu):
     assert deps["pan1.contact_force"] == []
     assert deps["pan1.position"] == ["pan1.base.dx"]
     assert deps["pan1.base_force.z"] == ["pan1.aero_lift", "pan1.base.dz", "pan1.base.vz"]
+
+
+def test_variables_follow_the_layout_and_keep_their_references(fmu, two_pantographs):
+    """The single-pantograph variables keep their value references 0..19; the per-OCL outputs and the horn
+    flag come after them, then pan2's variables."""
+    from fmpy import read_model_description
+
+    single = ["scenario", "train_speed", "temperature_change", "cross_wind_speed", "static_uplift"]
+    single += [f"pan1.{b}" for b in ("base.dx", "base.dy", "base.dz", "base.vz", "base.roll", "base.pitch",
+                                     "base.yaw", "aero_lift")]
+    totals = ["contact_force", "in_contact", "contact_height", "panhead_height", "gap", "position", "base_force.z"]
+    single += [f"pan1.{t}" for t in totals]
+    per_line = [f"{EN_LINE}.contact_force", f"{EN_LINE}.contact_height", "horn_contact"]
+    md = read_model_description(str(fmu))
+    assert [(v.valueReference, v.name) for v in md.modelVariables] == list(enumerate(
+        single + [f"pan1.{x}" for x in per_line]))
+    two = read_model_description(str(two_pantographs[0]))
+    names = [v.name for v in two.modelVariables]
+    assert names[:23] == single + [f"pan1.{x}" for x in per_line]
+    pan2_inputs = [f"pan2.{x.split('.', 1)[1]}" for x in single[5:13]]
+    assert names[23:] == pan2_inputs + [f"pan2.{t}" for t in totals] + [f"pan2.{x}" for x in per_line]
+    horn = next(v for v in two.modelVariables if v.name == "pan2.horn_contact")
+    assert (horn.type, horn.causality, horn.variability) == ("Boolean", "output", "discrete")
+    deps = {o.variable.name: sorted(d.name for d in o.dependencies) for o in two.outputs}
+    assert deps["pan2.position"] == ["pan2.base.dx"]
+    assert deps["pan2.base_force.z"] == ["pan2.aero_lift", "pan2.base.dz", "pan2.base.vz"]
+
+
+def test_two_pantograph_build_validates(two_pantographs):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(two_pantographs[0])) == []
 
 
 def test_rebuild_is_identical(fmu, tmp_path):
@@ -304,3 +401,59 @@ def test_running_off_the_line_is_discarded(fmu, scenario):
     assert status == 2
     assert "has left the modelled line" in msg
     assert last == 0.0  # pythonfmu reports the step start as the last successful time
+
+
+def test_per_line_outputs_equal_the_totals_on_one_line(fmu, scenario):
+    """One OCL, strips only: the OCL's contact force is the total at every step (the same sum), the horn flag
+    stays false."""
+    out, horns = in_fresh_process(child_per_line, fmu, scenario, 200)
+    np.testing.assert_array_equal(out[:, 1], out[:, 0])
+    assert np.ptp(out[:, 0]) > 1.0  # the force moved
+    # the contact point height of the line is the total's where the strip touches the wire
+    np.testing.assert_allclose(out[:, 3], out[:, 2], rtol=0.0, atol=1e-9)
+    assert not any(horns)
+
+
+def test_trailing_pantograph_has_its_own_inputs_and_outputs(two_pantographs):
+    """pan2 runs 200 m behind pan1 at the static uplift; a 30 N lift on pan2 raises pan2's force by about
+    30 N on average. pan1 feels it only through the implicit solution of the whole line (no wave of the
+    contact wire, about 120 m/s, travels 200 m in 0.2 s): by a small fraction of pan2's change."""
+    fmu, scenario = two_pantographs
+    lift = 30.0
+    plain, lifted = in_fresh_process(child_two_pantographs, fmu, scenario, 200,
+                                     {"pan2.aero_lift": lift, "pan2.base.dx": 0.25})
+    c = {name: k for k, name in enumerate(TWO_PAN)}
+    np.testing.assert_allclose(plain[:, c["pan1.position"]] - plain[:, c["pan2.position"]], 200.0, rtol=1e-12)
+    assert plain[0, c["pan2.contact_force"]] == pytest.approx(120.0, rel=1e-9)  # static uplift
+    assert plain[0, c["pan2.base_force.z"]] == pytest.approx(120.0, rel=1e-9)
+    assert np.ptp(plain[:, c["pan2.contact_force"]]) > 1.0  # pan2 moves along the line and its force varies
+    np.testing.assert_array_equal(plain[:, c[f"pan2.{EN_LINE}.contact_force"]], plain[:, c["pan2.contact_force"]])
+    assert np.all(np.isfinite(plain[:, c[f"pan2.{EN_LINE}.contact_height"]]))
+    # the inputs of pan2 reach pan2
+    np.testing.assert_array_equal(lifted[:, c["pan1.position"]], plain[:, c["pan1.position"]])
+    pan1_change = np.abs(lifted[:, c["pan1.contact_force"]] - plain[:, c["pan1.contact_force"]]).max()
+    pan2_change = np.abs(lifted[:, c["pan2.contact_force"]] - plain[:, c["pan2.contact_force"]]).max()
+    assert pan2_change > lift and pan1_change < 0.02 * pan2_change
+    np.testing.assert_allclose(lifted[:, c["pan2.position"]] - plain[:, c["pan2.position"]], 0.25, rtol=1e-9)
+    gain = lifted[100:, c["pan2.contact_force"]].mean() - plain[100:, c["pan2.contact_force"]].mean()
+    assert 0.3 * lift < gain < 2.0 * lift
+    assert lifted[0, c["pan2.base_force.z"]] == pytest.approx(120.0 + lift, rel=1e-9)
+
+
+def test_scenario_that_does_not_fit_the_build_is_refused(fmu, two_pantographs, scenario, tmp_path):
+    """Another pantograph count or another OCL name than the build's: initialisation fails (fmi2Fatal, the
+    only failure status pythonfmu can give there) with a log line of status fmi2Error naming the difference."""
+    status, logs = in_fresh_process(child_mismatch, two_pantographs[0], scenario)
+    assert status == 4
+    errors = [m for st, _c, m in logs if st == 3]
+    assert any("has 1 pantograph instead of 2" in m and "build_fmu.py --scenario" in m for m in errors), logs
+    assert not any("Traceback" in m for m in errors)
+
+    renamed = tmp_path / "renamed.toml"
+    renamed.write_text(Path(scenario).read_text().replace('name = "EN 50318:2002 reference catenary"',
+                                                          'name = "100% other line"'))
+    status, logs = in_fresh_process(child_mismatch, fmu, renamed)
+    assert status == 4
+    errors = [m for st, _c, m in logs if st == 3]
+    assert any("OCLs ('100% other line') instead of ('EN 50318:2002 reference catenary')" in m
+               for m in errors), logs
