@@ -247,7 +247,10 @@ def main(argv: list[str] | None = None) -> int:
             continue
         if not entry.exists():
             continue
-        print(build(entry, dest, with_core=with_core, scenario=args.scenario))
+        try:
+            print(build(entry, dest, with_core=with_core, scenario=args.scenario))
+        except ValueError as err:  # the scenario loader's ParameterError, a layout that gives no FMI names
+            raise SystemExit(f"build_fmu: {args.scenario}: {err}") from None
     return 0
 
 

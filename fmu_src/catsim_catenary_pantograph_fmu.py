@@ -275,18 +275,18 @@ class CatenaryPantograph(Fmi2Slave):
     def _output_getters(self, i: int) -> dict:
         p = f"pan{i + 1}"
         getters = {
-            f"{p}.contact_force": lambda: self._out("contact_force_N", i),
+            f"{p}.contact_force": self._state_getter("contact_force_N", i),
             f"{p}.in_contact": lambda: bool(self._state is not None and self._state.in_contact[i]),
-            f"{p}.contact_height": lambda: self._out("contact_point_m", i, 2),
-            f"{p}.panhead_height": lambda: self._out("head_height_m", i),
-            f"{p}.gap": lambda: self._out("gap_m", i),
+            f"{p}.contact_height": self._state_getter("contact_point_m", i, 2),
+            f"{p}.panhead_height": self._state_getter("head_height_m", i),
+            f"{p}.gap": self._state_getter("gap_m", i),
             f"{p}.position": lambda: self._position(i),
             f"{p}.base_force.z": lambda: self._base_force(i),
             f"{p}.horn_contact": lambda: self._horn_contact(i),
         }
         for line, ident in enumerate(self.layout.line_identifiers):
-            getters[f"{p}.{ident}.contact_force"] = lambda line=line: self._out("line_force_N", i, line)
-            getters[f"{p}.{ident}.contact_height"] = lambda line=line: self._out("line_height_m", i, line)
+            getters[f"{p}.{ident}.contact_force"] = self._state_getter("line_force_N", i, line)
+            getters[f"{p}.{ident}.contact_height"] = self._state_getter("line_height_m", i, line)
         return getters
 
     # ---------------------------------------------------------------------------------------------- logging
@@ -438,6 +438,10 @@ class CatenaryPantograph(Fmi2Slave):
         return {field: float(getattr(self, attr)) for attr, field in self._input_attrs[i]}
 
     # ---------------------------------------------------------------------------------------------- outputs
+    def _state_getter(self, name: str, *index: int):
+        """A getter of element ``index`` of the stepper state's array ``name``."""
+        return lambda: self._out(name, *index)
+
     def _out(self, name: str, *index: int) -> float:
         """Element ``index`` of the stepper state's array ``name`` (NaN before initialisation)."""
         st = self._state
