@@ -71,8 +71,9 @@ def _assert_one_error_line(stderr: str) -> str:
 def test_run_writes_summary(short_run: dict[str, Any]) -> None:
     assert short_run["code"] == 0, short_run["stderr"]
     summary = json.loads((short_run["out"] / "summary.json").read_text())
-    assert list(summary) == ["catsim_version", "scenario_file", "overrides", "inputs", "statistics", "run",
-                             "static", "wave_speed_km_h", "speed_ratio"]
+    assert list(summary) == ["catsim_version", "scenario_file", "overrides", "inputs", "statistics", "contacts",
+                             "run", "static", "wave_speed_km_h", "speed_ratio"]
+    assert {c["wire"] for c in summary["contacts"]} == {"EN_50318_2002_reference_catenary"}
     assert summary["catsim_version"] == __version__
     assert Path(summary["scenario_file"]) == Path(SCENARIO).resolve()
     assert summary["overrides"] == SHORT

@@ -74,6 +74,6 @@ def test_contact_wire_on_a_curve_runs_in_chords_offset_by_the_versine() -> None:
     side = build_line(line, sc.environment, 0.25, track)
     st = side.structure
     mid = side.contact_nodes[np.argmin(np.abs(side.station_x_m - 25.0))]
-    s, offset = track.project(st.positions_m[mid, :2])
+    _s, offset = track.project(st.positions_m[mid, :2])
     R, L = 930.0, 50.0
     assert offset == pytest.approx(R - np.sqrt(R**2 - (L / 2) ** 2), rel=2e-3)
