@@ -89,7 +89,8 @@ class Layout:
     @classmethod
     def of_model(cls, model, source: str = "") -> Layout:
         """The layout of a built catsim model (``catsim_core.model.build_model``)."""
-        return cls(tuple(p.name for p in model.pantographs), tuple(model.line_names), source)
+        # the OCLs' own names (model.line_names holds their result-name keys, which lose characters)
+        return cls(tuple(p.name for p in model.pantographs), tuple(ln.name for ln in model.scenario.ocls), source)
 
     def to_json(self) -> str:
         return json.dumps({"format": LAYOUT_FORMAT, "pantographs": list(self.pantographs),
