@@ -10,7 +10,13 @@ from __future__ import annotations
 
 import numba as nb
 
+from catsim_core.solver import active_set
+
 _FLAGS = {"reassoc", "contract"}
+
+# the step's active-set law solver, compiled from its one (plain Python) source; no fastmath: its
+# comparisons decide contact states
+solve_laws = nb.njit(cache=True, nogil=True)(active_set.solve_laws)
 
 
 @nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
@@ -27,6 +33,35 @@ def forward_sweep(rows, dinv, rhs, out):  # pragma: no cover - compiled
         for m in range(kd):
             s += rows[j, m] * out[j + m]
         out[kd + j] = (rhs[j] - s) * dinv[j]
+
+
+@nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
+def backward_sweep(rows_rev, dinv_rev, y, work, out):  # pragma: no cover - compiled
+    """Solve ``U x = y`` with ``forward_sweep``'s arithmetic over the reversed rows of ``U``.
+
+    ``rows_rev[q]`` and ``dinv_rev[q]`` belong to DOF ``i = n - 1 - q``; ``work`` (length ``n + kd``,
+    ``work[:kd] = 0``) holds the solution in reversed order for the dot products, and ``x[i]`` is also
+    written to ``out[i]``, so the caller gets it in DOF order without another pass.
+    """
+    n, kd = rows_rev.shape
+    for q in range(n):
+        s = 0.0
+        for m in range(kd):
+            s += rows_rev[q, m] * work[q + m]
+        x = (y[n - 1 - q] - s) * dinv_rev[q]
+        work[kd + q] = x
+        out[n - 1 - q] = x
+
+
+@nb.njit(cache=True, nogil=True)
+def slack_clamps(u, messenger, top, offset, k, slack, out):  # pragma: no cover - compiled
+    """``out = offset + k (u[messenger] - u[top]) < 0`` (slack clamps); returns whether it differs from
+    ``slack``."""
+    changed = False
+    for j in range(out.shape[0]):
+        out[j] = offset[j] + k[j] * (u[messenger[j]] - u[top[j]]) < 0.0
+        changed = changed or out[j] != slack[j]
+    return changed
 
 
 @nb.njit(cache=True, fastmath=_FLAGS, nogil=True)

@@ -31,6 +31,8 @@ from typing import Literal
 import numpy as np
 from scipy.linalg import lapack
 
+from catsim_core.solver import active_set
+
 __all__ = ["LineKernels", "compiled_available", "resolve_kernels"]
 
 KernelChoice = Literal["auto", "compiled", "numpy"]
@@ -74,6 +76,8 @@ class LineKernels:
     kd : int
         Half-bandwidth.
     kind : str
+    solve_laws : callable
+        :func:`catsim_core.solver.active_set.solve_laws`, compiled with the compiled kernels.
     """
 
     def __init__(self, ab: np.ndarray, kind: Literal["compiled", "numpy"]):
@@ -81,10 +85,13 @@ class LineKernels:
         self.kd = ab.shape[0] - 1
         self.n = ab.shape[1]
         self._ab = np.asfortranarray(ab)
+        # the step's law solver (:func:`catsim_core.solver.active_set.solve_laws`) in the same implementation
+        self.solve_laws = active_set.solve_laws
         if kind == "compiled":
             from catsim_core.solver import _compiled
 
             self._c = _compiled
+            self.solve_laws = _compiled.solve_laws
             kd, n = self.kd, self.n
             band = np.array(ab, order="C")
             # entries of the band storage outside the matrix are not referenced by LAPACK: make them zero
@@ -135,10 +142,23 @@ class LineKernels:
         """``U^-1 y`` over the whole line, (n,); valid until the next call (it may be a work array)."""
         if self.kind == "numpy":
             return lapack.dtbtrs(self._ab, y[:, None], uplo="U", trans="N")[0][:, 0]
-        self._c.forward_sweep(self._row_rev, self._row_dinv_rev, y[::-1], self._bwd)
-        # back in DOF order and contiguous: the update kernel and the clamp gathers read it
-        np.copyto(self._u, self._bwd[self.kd:][::-1])
+        self._c.backward_sweep(self._row_rev, self._row_dinv_rev, y, self._bwd, self._u)
         return self._u
+
+    def slack_clamps(self, u: np.ndarray, law: tuple[np.ndarray, ...], slack: np.ndarray
+                     ) -> tuple[np.ndarray, bool]:
+        """Which dropper clamps the displacement ``u`` leaves slack, and whether that differs from ``slack``.
+
+        ``law = (messenger, top, offset_N, k_N_m)``: a clamp between the DOFs ``messenger`` and ``top`` is
+        slack where its tension ``offset + k (u[messenger] - u[top])`` would be negative.
+        """
+        messenger, top, offset, k = law
+        if self.kind == "compiled":
+            out = np.empty(len(offset), bool)
+            changed = self._c.slack_clamps(u, messenger, top, offset, k, slack, out)
+            return out, bool(changed)
+        out = offset + k * (u[messenger] - u[top]) < 0.0
+        return out, not np.array_equal(out, slack)
 
     # ------------------------------------------------------------------------------------------------
     def predictor(self, mass: np.ndarray, u: np.ndarray, v: np.ndarray, a: np.ndarray, ks_u: np.ndarray,
@@ -227,6 +247,10 @@ def _warm_up(compiled) -> None:
     z = np.zeros(2)
     rows = np.zeros((2, 1))
     compiled.forward_sweep(rows, np.ones(2), z, np.zeros(3))
-    compiled.forward_sweep(rows, np.ones(2), z[::-1], np.zeros(3))  # the backward sweep's reversed view
+    compiled.backward_sweep(rows, np.ones(2), z, np.zeros(3), np.zeros(2))
+    idx, no = np.zeros(1, np.int64), np.zeros(1, bool)
+    compiled.slack_clamps(z, idx, idx, z[:1], z[:1], no, no.copy())
     compiled.predictor(z, z, z, z, z, z, z, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.zeros(2))
     compiled.newmark_update(z, z, z, 0.0, 1.0, *(np.zeros(2) for _ in range(6)), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    one, yes = np.ones(1), np.ones(1, bool)
+    compiled.solve_laws(0.5 * np.eye(3), one, one, one, one, 1.0, one, one, one, one, yes, yes, yes, False)

@@ -44,6 +44,7 @@ from threadpoolctl import ThreadpoolController
 from catsim_core.contact import nearest_contact_pairs
 from catsim_core.model import Model
 from catsim_core.pantograph import STRIP
+from catsim_core.solver.active_set import SETTLED
 from catsim_core.solver.banded import BandedCholesky
 from catsim_core.solver.kernels import LineKernels, resolve_kernels
 
@@ -270,6 +271,11 @@ class LinearizedStepper:
             self._forward_window(np.array([model.clamp_top[j], model.clamp_messenger[j]]), np.array([-1.0, 1.0]))[1]
             for j in range(len(model.clamp_top))
         ]
+        # their Gram matrix z_j . z_l, fixed for the run (the slack clamps' block of a step's compliance)
+        self._clamp_gram = _gram([(int(self.clamp_start[j]), self.clamp_z[j]) for j in range(len(model.clamp_top))])
+        # the clamp law's arrays for the kernels' slack check: tension = offset + k (u[messenger] - u[top])
+        self._clamp_law = (model.clamp_messenger, model.clamp_top, model.clamp_static_N - self._play_force,
+                           model.clamp_stiffness_N_m)
         # pantograph effective matrices
         self.pan_s_inv = []
         for p in model.pantographs:
@@ -634,34 +640,51 @@ class LinearizedStepper:
         contact and clamp states are used as they are (one Newton iteration of the nonlinear mode); the
         returned states are the ones the solution implies, for the caller's check. Stoppers act on the
         pantographs alone and are always iterated to consistency.
+
+        ``rhs`` is consumed: it becomes the solution's total right-hand side (``_StepSolution.rhs``), so
+        that no line-sized copy is made.
         """
         m = self.model
         dt = m.dt
         contacts = prob.contacts
         n_c = len(contacts)
         n_st = len(prob.stop_k)
-        y_rhs = self.kernels.forward(rhs)
-        delta_rhs = prob.delta_base - np.array([c.z @ y_rhs[c.start:c.start + len(c.z)] for c in contacts])
+        # y is the forward kernel's work array, changed in place below; every change is a window add,
+        # whose original values are kept so that a retry starts again from exactly U^-T rhs
+        y = self.kernels.forward(rhs)
+        contact_windows = [(c.start, c.z) for c in contacts]
+        delta_rhs = prob.delta_base - np.array([z @ y[start:start + len(z)] for start, z in contact_windows])
+        g_cc = _gram(contact_windows)
+        kept: list[tuple[int, np.ndarray]] = []
+
+        def add(start: int, vec: np.ndarray) -> None:
+            kept.append((start, y[start:start + len(vec)].copy()))
+            y[start:start + len(vec)] += vec
+
         for _retry in range(len(slack) + 2):
             sl = np.flatnonzero(slack)
             n_sl = len(sl)
             # taut droppers that were slack in the static state pull by k (stretch - play): the play's
             # k * play is a known force against the clamp, added to the right-hand side like a slack one's
             short = np.flatnonzero(~slack & self._has_play)
-            y0, delta_star = y_rhs, delta_rhs
+            delta_star = delta_rhs
             if len(short):
-                y0 = self._y_play
-                np.copyto(y0, y_rhs)
                 for j in short:
-                    st_j, z_j = int(self.clamp_start[j]), self.clamp_z[j]
-                    y0[st_j:st_j + len(z_j)] += self._play_force[j] * z_j
-                delta_star = prob.delta_base - np.array([c.z @ y0[c.start:c.start + len(c.z)] for c in contacts])
-            windows = [(c.start, c.z) for c in contacts] + [(int(self.clamp_start[j]), self.clamp_z[j]) for j in sl]
+                    add(int(self.clamp_start[j]), self._play_force[j] * self.clamp_z[j])
+                delta_star = prob.delta_base - np.array([z @ y[start:start + len(z)] for start, z in contact_windows])
+            clamp_windows = [(int(self.clamp_start[j]), self.clamp_z[j]) for j in sl]
             n_u = n_c + n_sl + n_st
+            s0 = n_c + n_sl
             h = np.zeros((n_u, n_u))
-            h[:n_c + n_sl, :n_c + n_sl] = _gram(windows)
+            # the line's compliance between the unknowns, z_k . z_l; the clamps' among themselves is fixed
+            h[:n_c, :n_c] = g_cc
+            if n_sl:
+                g_cj = _cross_gram(contact_windows, clamp_windows)
+                h[:n_c, n_c:s0] = g_cj
+                h[n_c:s0, :n_c] = g_cj.T
+                h[n_c:s0, n_c:s0] = self._clamp_gram[np.ix_(sl, sl)]
             # the pantograph compliance couples contacts (first n_c) and stoppers (last n_st), not clamps
-            pc, s0 = prob.pan_compliance, n_c + n_sl
+            pc = prob.pan_compliance
             h[:n_c, :n_c] += pc[:n_c, :n_c]
             if n_st:
                 h[s0:, s0:] += pc[n_c:, n_c:]
@@ -669,22 +692,19 @@ class LinearizedStepper:
                 h[s0:, :n_c] += pc[n_c:, :n_c]
             h[np.arange(n_c), np.arange(n_c)] += prob.local
             t_star = np.array([
-                m.clamp_static_N[j] + m.clamp_stiffness_N_m[j]
-                * (self.clamp_z[j] @ y0[self.clamp_start[j]:self.clamp_start[j] + len(self.clamp_z[j])])
-                for j in sl
+                m.clamp_static_N[j] + m.clamp_stiffness_N_m[j] * (z @ y[start:start + len(z)])
+                for j, (start, z) in zip(sl, clamp_windows)
             ])
             nu, delta, new_in, new_pen, _touch, engaged = _solve_laws(
-                h, delta_star, prob.rate_const, prob.alpha, prob.beta, dt, t_star, m.clamp_stiffness_N_m[sl],
-                prob.stop_excess, prob.stop_k, in_c, pen, prob.stop_engaged, counters, frozen=frozen)
-            y = self._y_work
-            np.copyto(y, y0)
-            for (start, z), val in zip(windows, nu):
-                y[start:start + len(z)] += val * z
+                self.kernels, h, delta_star, prob.rate_const, prob.alpha, prob.beta, dt, t_star,
+                m.clamp_stiffness_N_m[sl], prob.stop_excess, prob.stop_k, in_c, pen, prob.stop_engaged, counters,
+                frozen=frozen)
+            for (start, z), val in zip(contact_windows + clamp_windows, nu):
+                add(start, val * z)
             u_new = self.kernels.backward(y)
-            new_slack = self._clamp_law_N(u_new) < 0.0
-            if frozen or np.array_equal(new_slack, slack):
-                total = self._rhs_work
-                np.copyto(total, rhs)
+            new_slack, changed = self.kernels.slack_clamps(u_new, self._clamp_law, slack)
+            if frozen or not changed:
+                total = rhs
                 for k, c in enumerate(contacts):
                     total[c.dofs] += nu[k] * c.weights
                 if n_sl:
@@ -695,6 +715,9 @@ class LinearizedStepper:
                     np.add.at(total, m.clamp_top[short], -self._play_force[short])
                     np.add.at(total, m.clamp_messenger[short], self._play_force[short])
                 return _StepSolution(u_new, nu, delta, new_in, new_pen, slack, new_slack, total, engaged)
+            for start, old in reversed(kept):
+                y[start:start + len(old)] = old
+            kept.clear()
             slack = new_slack
             in_c, pen = new_in, new_pen
             counters["dropper_retries"] = counters.get("dropper_retries", 0) + 1
@@ -783,84 +806,22 @@ class LinearizedStepper:
         return m.clamp_static_N - self._play_force + m.clamp_stiffness_N_m * (u[m.clamp_messenger] - u[m.clamp_top])
 
 
-def _solve_laws(h, delta_star, rate_const, alpha, beta, dt, t_star, kc, stop_excess, stop_k, in_c, pen, engaged,
-                counters, *, frozen: bool = False):
-    """Active-set solution of the contact, slack-clamp and stopper laws for one step.
-
-    Unknowns ``nu = [lambda (contacts), mu (slack clamps), sigma (stoppers)]`` and the compliance ``H``
-    between them (line, pantograph and in-element parts). Contact ``c`` has penetration
-    ``delta_c = delta*_c - (H nu)_c`` and rate ``delta_c / dt + e_c``; its force is
-    ``alpha delta + beta rate`` while in contact and penetrating, ``alpha delta`` while in contact and
-    separating, 0 without contact. A slack clamp carries the correction ``mu_j = T*_j + k_j (H nu)_j``.
-    A stopper carries ``sigma_s = k_s (d*_s - d_lim - (H nu)_s)`` while engaged, 0 otherwise.
-
-    The contact law jumps at ``delta = 0`` when the strip approaches (``beta rate > 0``), so the active-set
-    iteration can cycle between "in" and "out"; the consistent answer is then the touching state
-    ``delta = 0`` with ``0 <= lambda <= beta rate``, which is solved for directly.
+def _solve_laws(kernels: LineKernels, h, delta_star, rate_const, alpha, beta, dt, t_star, kc, stop_excess, stop_k,
+                in_c, pen, engaged, counters, *, frozen: bool = False):
+    """:func:`catsim_core.solver.active_set.solve_laws` in the kernels' implementation, counted in ``counters``.
 
     Returns
     -------
     nu, delta, in_contact, penetrating, touching, stoppers engaged
     """
-    n_c = len(delta_star)
-    n_sl = len(t_star)
-    n_st = len(stop_k)
-    n_u = n_c + n_sl + n_st
-    s0 = n_c + n_sl
-    touch = np.zeros(n_c, bool)
-    seen: set[bytes] = set()
-    nu = np.zeros(n_u)
-    delta = delta_star.copy()
-    for _it in range(4 * (n_c + n_st) + 10):
-        counters["active_set_iterations"] = counters.get("active_set_iterations", 0) + 1
-        kappa = np.where(in_c, alpha + np.where(pen, beta / dt, 0.0), 0.0)
-        eps = np.where(in_c & pen, beta * rate_const, 0.0)
-        a_mat = np.zeros((n_u, n_u))
-        rhs = np.zeros(n_u)
-        # contact rows: lambda - kappa delta(nu) = eps
-        a_mat[:n_c, :] = kappa[:, None] * h[:n_c, :]
-        a_mat[np.arange(n_c), np.arange(n_c)] += 1.0
-        rhs[:n_c] = eps + kappa * delta_star
-        # touching rows: delta(nu) = 0
-        for c in np.flatnonzero(touch):
-            a_mat[c, :] = h[c, :]
-            rhs[c] = delta_star[c]
-        # slack clamp rows: mu - T(nu) = 0
-        a_mat[n_c:s0, :] = -kc[:, None] * h[n_c:s0, :]
-        a_mat[n_c + np.arange(n_sl), n_c + np.arange(n_sl)] += 1.0
-        rhs[n_c:s0] = t_star
-        # stopper rows: sigma + k (H nu) = k d* while engaged, sigma = 0 otherwise
-        if n_st:
-            ke = np.where(engaged, stop_k, 0.0)
-            a_mat[s0:, :] = ke[:, None] * h[s0:, :]
-            a_mat[s0 + np.arange(n_st), s0 + np.arange(n_st)] += 1.0
-            rhs[s0:] = ke * stop_excess
-        nu = np.asarray(np.linalg.solve(a_mat, rhs), dtype=float) if n_u else rhs
-        new_eng = (stop_excess - h[s0:, :] @ nu > 0.0) if n_st else engaged
-        if touch.any():
-            cap = beta * np.maximum(rate_const, 0.0)
-            nu[:n_c][touch] = np.clip(nu[:n_c][touch], 0.0, cap[touch])
-            delta = delta_star - h[:n_c, :] @ nu
-            delta[touch] = 0.0
-            return nu, delta, touch | in_c, pen & ~touch, touch, new_eng
-        delta = delta_star - h[:n_c, :] @ nu
-        rate = delta / dt + rate_const
-        new_in = delta > 0.0
-        new_pen = new_in & (rate > 0.0)
-        if frozen:
-            if np.array_equal(new_eng, engaged):
-                return nu, delta, new_in, new_pen, touch, engaged
-            engaged = new_eng
-            continue
-        if np.array_equal(new_in, in_c) and np.array_equal(new_pen, pen) and np.array_equal(new_eng, engaged):
-            return nu, delta, in_c, pen, touch, engaged
-        key = new_in.tobytes() + new_pen.tobytes() + np.asarray(new_eng).tobytes()
-        if key in seen:
-            touch = new_in != in_c
-            counters["touching_steps"] = counters.get("touching_steps", 0) + 1
-        seen.add(key)
-        in_c, pen, engaged = new_in, new_pen, new_eng
-    raise RuntimeError("contact active-set iteration did not settle")
+    nu, delta, new_in, new_pen, touch, engaged, iterations, touched, status = kernels.solve_laws(
+        h, delta_star, rate_const, alpha, beta, dt, t_star, kc, stop_excess, stop_k, in_c, pen, engaged, frozen)
+    counters["active_set_iterations"] = counters.get("active_set_iterations", 0) + iterations
+    if touched:
+        counters["touching_steps"] = counters.get("touching_steps", 0) + touched
+    if status != SETTLED:
+        raise RuntimeError("contact active-set iteration did not settle")
+    return nu, delta, new_in, new_pen, touch, engaged
 
 
 @dataclass(frozen=True)
@@ -895,6 +856,18 @@ class _StepSolution:
     new_slack: np.ndarray
     rhs: np.ndarray  # S u = rhs, nonlinear forces included
     stop_engaged: np.ndarray
+
+
+def _cross_gram(first: list[tuple[int, np.ndarray]], second: list[tuple[int, np.ndarray]]) -> np.ndarray:
+    """``G_kl = z_k . z_l`` between two lists of vectors given on windows ``(start, values)``."""
+    g = np.zeros((len(first), len(second)))
+    for i, (si, zi) in enumerate(first):
+        for j, (sj, zj) in enumerate(second):
+            lo = max(si, sj)
+            hi = min(si + len(zi), sj + len(zj))
+            if hi > lo:
+                g[i, j] = zi[lo - si:hi - si] @ zj[lo - sj:hi - sj]
+    return g
 
 
 def _gram(windows: list[tuple[int, np.ndarray]]) -> np.ndarray:
