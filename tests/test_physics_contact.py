@@ -21,6 +21,7 @@ from catsim_core.contact import find_contact_pairs, nearest_contact_pairs, penal
 from catsim_core.fem.model import DOF_PER_NODE
 from catsim_core.model import Model, build_model
 from catsim_core.scenario import bundled_scenario, load_scenario
+from catsim_core.solver.kernels import compiled_available
 from catsim_core.solver.linearized import LinearizedStepper, StepperState
 from catsim_core.solver.statics import static_equilibrium
 
@@ -124,23 +125,40 @@ def test_strip_above_the_wire_gives_a_negative_gap_equal_to_minus_penetration() 
     assert pair.r == pytest.approx(0.5, rel=1e-12)
 
 
-def test_vectorised_search_gives_the_first_pair_of_the_scalar_search_for_every_panhead_element() -> None:
-    # A kinked, staggered wire of 0.25 m chords against a panhead of strips and inclined horns, in many
-    # random poses: crossings, near misses at kinks, parallel elements and elements that miss.
+def _random_search_poses(trials: int = 60):
+    """A kinked, staggered wire of 0.25 m chords against a panhead of strips and inclined horns, in many
+    random poses: crossings, near misses at kinks, parallel elements and elements that miss."""
     rng = np.random.default_rng(7)
-    found = 0
-    trials = 60
     for _trial in range(trials):
         x = np.arange(-1.0, 1.01, 0.25)
         wire = np.column_stack([x, 0.3 * rng.standard_normal() + 0.05 * rng.standard_normal(len(x)),
                                 5.3 + 0.01 * rng.standard_normal(len(x))])
-        wa, wb = wire[:-1], wire[1:]
         y = np.linspace(-0.8, 0.8, 9)
         strip = np.column_stack([0.02 * rng.standard_normal(len(y)), y, 5.3 + 0.01 * rng.standard_normal(len(y))])
         horn = np.array([[0.0, 0.8, 5.3], [0.0, 1.0, 5.2]])
         sa = np.vstack([strip[:-1], horn[:1], [[0.0, -0.3, 5.31]]])
         sb = np.vstack([strip[1:], horn[1:], [[0.25, -0.3, 5.31]]])  # the last one runs along the wire
-        res = nearest_contact_pairs(wa, wb, sa, sb)
+        yield wire[:-1], wire[1:], sa, sb
+
+
+def _compiled_nearest(wa, wb, sa, sb):
+    from catsim_core.solver.kernels import LineKernels
+
+    kernels = LineKernels(np.ones((1, 1)), "compiled")
+    return kernels.nearest(np.stack([wa, wb], axis=1), sa, sb)
+
+
+@pytest.mark.parametrize("search", [
+    "vectorised",
+    pytest.param("compiled", marks=pytest.mark.skipif(not compiled_available(), reason="numba not installed")),
+])
+def test_nearest_search_gives_the_first_pair_of_the_scalar_search_for_every_panhead_element(search) -> None:
+    found = 0
+    trials = 60
+    # the compiled search does the scalar search's arithmetic operation for operation: equal bit for bit
+    tol = 1e-12 if search == "vectorised" else 0.0
+    for wa, wb, sa, sb in _random_search_poses(trials):
+        res = nearest_contact_pairs(wa, wb, sa, sb) if search == "vectorised" else _compiled_nearest(wa, wb, sa, sb)
         for j in range(len(sa)):
             pairs = find_contact_pairs(wa, wb, sa[j], sb[j])
             assert res.found[j] == bool(pairs)
@@ -148,10 +166,10 @@ def test_vectorised_search_gives_the_first_pair_of_the_scalar_search_for_every_p
                 found += 1
                 first = pairs[0]
                 assert res.element[j] == first.element
-                assert res.s[j] == pytest.approx(first.s, abs=1e-12)
-                assert res.r[j] == pytest.approx(first.r, abs=1e-12)
-                assert res.gap_m[j] == pytest.approx(first.gap_m, abs=1e-12)
-                assert res.normal[j] == pytest.approx(first.normal, abs=1e-12)
+                assert res.s[j] == pytest.approx(first.s, abs=tol)
+                assert res.r[j] == pytest.approx(first.r, abs=tol)
+                assert res.gap_m[j] == pytest.approx(first.gap_m, abs=tol)
+                assert res.normal[j] == pytest.approx(first.normal, abs=tol)
     # the wire crosses one strip element in nearly every pose: the comparison covered real crossings
     assert found >= 0.8 * trials
 

@@ -8,9 +8,56 @@ numba's cache folder between processes.
 
 from __future__ import annotations
 
+import math
+import os
+from pathlib import Path
+
 import numba as nb
+import numpy as np
 
 from catsim_core.solver import active_set
+
+
+def _use_user_cache() -> None:
+    """Cache catsim's compiled kernels in a per-user folder, whatever folder the sources sit in.
+
+    numba caches next to the source (``__pycache__``) by default. An FMU is extracted into a new temporary
+    folder at every instantiation, so it would compile every kernel again each time (about 8 s on the
+    project's machine). numba keys its cache on a hash of the source text, so one per-user folder
+    (``~/.cache/catsim/numba`` on Linux) serves every copy of the same sources. A ``NUMBA_CACHE_DIR`` the
+    user sets still wins; if numba's (private) locator interface changes, the default caching stays.
+    """
+    try:
+        from numba.core import caching, config
+        from numba.misc.appdirs import AppDirs
+    except ImportError:  # pragma: no cover - another numba layout: keep its default
+        return
+    base = getattr(caching, "_SourceFileBackedLocatorMixin", None)
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+    if base is None or impl is None or not isinstance(getattr(impl, "_locator_classes", None), list):
+        return  # pragma: no cover
+
+    class CatsimCacheLocator(base, caching._CacheLocator):  # type: ignore[misc, name-defined, valid-type]
+        def __init__(self, py_func, py_file):
+            self._py_file = py_file
+            self._lineno = py_func.__code__.co_firstlineno
+            root = AppDirs(appname="catsim", appauthor=False).user_cache_dir
+            self._cache_path = os.path.join(root, "numba", os.path.basename(os.path.dirname(py_file)))
+
+        def get_cache_path(self):
+            return self._cache_path
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            if config.CACHE_DIR or "catsim_core" not in Path(py_file).parts:
+                return None
+            return super().from_function(py_func, py_file)
+
+    if not any(c.__name__ == "CatsimCacheLocator" for c in impl._locator_classes):
+        impl._locator_classes.insert(0, CatsimCacheLocator)
+
+
+_use_user_cache()
 
 _FLAGS = {"reassoc", "contract"}
 
@@ -64,9 +111,86 @@ def slack_clamps(u, messenger, top, offset, k, slack, out):  # pragma: no cover 
     return changed
 
 
+@nb.njit(cache=True, nogil=True)
+def nearest_pairs(ends, strip_a, strip_b, found, element, s_out, r_out, normal, gap):  # pragma: no cover
+    """``catsim_core.contact.nearest_contact_pairs`` into the given arrays, wire element i from
+    ``ends[i, 0]`` to ``ends[i, 1]``: for each panhead element j the first pair
+    :func:`catsim_core.contact.find_contact_pairs` gives, with its arithmetic operation for operation (no
+    fastmath), so the numbers are the scalar search's bit for bit.
+    """
+    tol = 1e-9
+    for j in range(strip_a.shape[0]):
+        px, py, pz = strip_a[j, 0], strip_a[j, 1], strip_a[j, 2]
+        qx, qy, qz = strip_b[j, 0] - px, strip_b[j, 1] - py, strip_b[j, 2] - pz
+        dp2 = qx * qx + qy * qy + qz * qz
+        best, best_g, near, near_out = -1, np.inf, -1, np.inf
+        last, last_s = -2, -1.0  # the last crossing kept, for the shared-node rule
+        bs = br = bnx = bny = bnz = 0.0
+        ns = nr = nnx = nny = nnz = ng = 0.0
+        for i in range(ends.shape[0]):
+            ax, ay, az = ends[i, 0, 0], ends[i, 0, 1], ends[i, 0, 2]
+            wx, wy, wz = ends[i, 1, 0] - ax, ends[i, 1, 1] - ay, ends[i, 1, 2] - az
+            nx, ny, nz = wy * qz - wz * qy, wz * qx - wx * qz, wx * qy - wy * qx
+            norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+            dw2 = wx * wx + wy * wy + wz * wz
+            if norm <= 1e-12 * math.sqrt(dw2 * dp2):
+                continue
+            if nz < 0.0:
+                norm = -norm
+            nx, ny, nz = nx / norm, ny / norm, nz / norm
+            ex, ey, ez = ax - px, ay - py, az - pz
+            g = nx * ex + ny * ey + nz * ez
+            dx, dy, dz = ex - g * nx, ey - g * ny, ez - g * nz
+            wp = wx * qx + wy * qy + wz * qz
+            det = -dw2 * dp2 + wp * wp
+            rw = -(dx * wx + dy * wy + dz * wz)
+            rp = -(dx * qx + dy * qy + dz * qz)
+            s = (-rw * dp2 + wp * rp) / det
+            r = (dw2 * rp - wp * rw) / det
+            sc = min(max(s, 0.0), 1.0)
+            if -tol <= s <= 1.0 + tol and -tol <= r <= 1.0 + tol:
+                if last == i - 1 and last_s == 1.0 and sc == 0.0:
+                    continue  # the same crossing at the shared node
+                last, last_s = i, sc
+                if g < best_g:
+                    best, best_g, bs, br, bnx, bny, bnz = i, g, sc, r, nx, ny, nz
+            elif -tol <= r <= 1.0 + tol:
+                out = max(-s, s - 1.0)
+                if out < near_out:
+                    near, near_out, ns, nr, nnx, nny, nnz, ng = i, out, sc, r, nx, ny, nz, g
+        if best < 0 and near >= 0 and near_out < 0.05:
+            best, best_g, bs, br, bnx, bny, bnz = near, ng, ns, nr, nnx, nny, nnz
+        found[j] = best >= 0
+        element[j] = best
+        if best >= 0:
+            s_out[j], r_out[j], gap[j] = bs, br, best_g
+            normal[j, 0], normal[j, 1], normal[j, 2] = bnx, bny, bnz
+
+
+@nb.njit(cache=True, nogil=True)
+def correct_clamps(u, top, messenger, k, s_stiff, ks_u, ks_v, ks_a, c0, c1, track_ks_a):  # pragma: no cover - compiled
+    """``LineKernels.correct_clamps``: each clamp's ``k (u[top] - u[messenger]) / s_stiff`` out of ``K_s u``."""
+    for j in range(top.shape[0]):
+        pull = k[j] * (u[top[j]] - u[messenger[j]]) / s_stiff
+        t = top[j]
+        m = messenger[j]
+        ks_u[t] += -pull
+        ks_u[m] += pull
+        ks_v[t] += c1 * -pull
+        ks_v[m] += c1 * pull
+        if track_ks_a:
+            ks_a[t] += c0 * -pull
+            ks_a[m] += c0 * pull
+
+
 @nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
 def predictor(mass, u, v, a, ks_u, ks_v, ks_a, cu, cv, ca, ku, kv, ka, out):  # pragma: no cover - compiled
-    """``out = mass (cu u + cv v + ca a) + ku ks_u + kv ks_v + ka ks_a`` in one pass."""
+    """``out = mass (cu u + cv v + ca a) + ku ks_u + kv ks_v + ka ks_a`` in one pass; ``ks_a`` is not read
+    when ``ka`` is zero (average acceleration), which saves streaming one line-sized array."""
+    if ka == 0.0:
+        for i in range(out.shape[0]):
+            out[i] = mass[i] * (cu * u[i] + cv * v[i] + ca * a[i]) + ku * ks_u[i] + kv * ks_v[i]
+        return
     for i in range(out.shape[0]):
         out[i] = mass[i] * (cu * u[i] + cv * v[i] + ca * a[i]) + ku * ks_u[i] + kv * ks_v[i] + ka * ks_a[i]
 
@@ -77,7 +201,22 @@ def newmark_update(u_new, rhs, mass, s_mass, inv_s_stiff, u, v, a, ks_u, ks_v, k
     """Newmark update of ``u, v, a`` and ``K_s u, K_s v, K_s a``, in place and in one pass.
 
     See ``LineKernels.update``. Each entry is read before it is written, so updating in place is exact.
+    With ``c5 = 0`` (average acceleration) ``K_s a`` enters nothing and is left alone: one line-sized
+    array less to stream.
     """
+    if c5 == 0.0:
+        for i in range(u_new.shape[0]):
+            un = u_new[i]
+            du = un - u[i]
+            vi = v[i]
+            u[i] = un
+            a[i] = c0 * du - c2 * vi - c3 * a[i]
+            v[i] = c1 * du - c4 * vi
+            k = (rhs[i] - s_mass * mass[i] * un) * inv_s_stiff
+            kvi = ks_v[i]
+            ks_v[i] = c1 * (k - ks_u[i]) - c4 * kvi
+            ks_u[i] = k
+        return
     for i in range(u_new.shape[0]):
         un = u_new[i]
         du = un - u[i]

@@ -31,6 +31,7 @@ from typing import Literal
 import numpy as np
 from scipy.linalg import lapack
 
+from catsim_core.contact import NearestPairs, nearest_contact_pairs
 from catsim_core.solver import active_set
 
 __all__ = ["LineKernels", "compiled_available", "resolve_kernels"]
@@ -145,6 +146,17 @@ class LineKernels:
         self._c.backward_sweep(self._row_rev, self._row_dinv_rev, y, self._bwd, self._u)
         return self._u
 
+    def nearest(self, ends: np.ndarray, strip_a: np.ndarray, strip_b: np.ndarray) -> NearestPairs:
+        """:func:`catsim_core.contact.nearest_contact_pairs` of the wire elements ``ends[i, 0] -> ends[i, 1]``
+        ((k, 2, 3), m) and the panhead elements ``strip_a -> strip_b`` ((m, 3), m)."""
+        if self.kind == "numpy":
+            return nearest_contact_pairs(ends[:, 0], ends[:, 1], strip_a, strip_b)
+        m = len(strip_a)
+        found, element = np.empty(m, bool), np.empty(m, np.int64)
+        s, r, normal, gap = np.zeros(m), np.zeros(m), np.zeros((m, 3)), np.zeros(m)
+        self._c.nearest_pairs(ends, strip_a, strip_b, found, element, s, r, normal, gap)
+        return NearestPairs(found, element, s, r, normal, gap)
+
     def slack_clamps(self, u: np.ndarray, law: tuple[np.ndarray, ...], slack: np.ndarray
                      ) -> tuple[np.ndarray, bool]:
         """Which dropper clamps the displacement ``u`` leaves slack, and whether that differs from ``slack``.
@@ -188,7 +200,7 @@ class LineKernels:
         """Newmark update of ``u, v, a`` and of ``K_s u, K_s v, K_s a`` after a solved step.
 
         ``K_s u_{n+1} = (rhs - s_mass M u_{n+1}) / s_stiff`` here leaves out the dropper clamps' part of
-        ``S``; the caller corrects the few clamp DOFs (:meth:`correct_stiffness`).
+        ``S``; the caller corrects the few clamp DOFs (:meth:`correct_clamps`).
 
         Parameters
         ----------
@@ -201,7 +213,7 @@ class LineKernels:
             ``(c0, c1, c2, c3, c4, c5)``.
         track_ks_a : bool
             Whether ``K_s a`` is needed (it only enters through ``c5``, zero for average acceleration);
-            the compiled kernel always carries it, at no cost worth saving.
+            the compiled kernel decides from ``c5`` itself.
 
         Returns
         -------
@@ -225,16 +237,25 @@ class LineKernels:
         kv_new = c1 * dk - c4 * ks_v - c5 * ks_a
         return u_new.copy(), v_new, a_new, k_new, kv_new, ka_new
 
-    def correct_stiffness(self, ks_u: np.ndarray, ks_v: np.ndarray, ks_a: np.ndarray, dofs: np.ndarray,
-                          change: np.ndarray, c0: float, c1: float, track_ks_a: bool) -> None:
-        """Add ``change`` to ``K_s u`` at ``dofs`` (no repeats) and carry it into ``K_s v`` and ``K_s a``.
+    def correct_clamps(self, u: np.ndarray, top: np.ndarray, messenger: np.ndarray, k: np.ndarray, s_stiff: float,
+                       ks_u: np.ndarray, ks_v: np.ndarray, ks_a: np.ndarray, c0: float, c1: float,
+                       track_ks_a: bool) -> None:
+        """Take the dropper clamps' stiffness out of ``K_s u_{n+1}``, in place, and carry it into ``K_s v, K_s a``.
 
-        The Newmark relations are linear in ``K_s u_{n+1}``, so a late correction of it changes
-        ``K_s v_{n+1}`` by ``c1 change`` and ``K_s a_{n+1}`` by ``c0 change``.
+        :meth:`update` divides ``S u - s_mass M u`` by ``s_stiff``, which leaves each clamp's force
+        ``k (u[top] - u[messenger])`` divided by ``s_stiff`` in ``K_s u`` at its two DOFs (each node has one
+        clamp, so no DOF repeats); it is subtracted at the top and added at the messenger. The Newmark
+        relations are linear in ``K_s u_{n+1}``, so the correction changes ``K_s v_{n+1}`` by ``c1`` times
+        it and ``K_s a_{n+1}`` by ``c0`` times it.
         """
+        if self.kind == "compiled":
+            self._c.correct_clamps(u, top, messenger, k, s_stiff, ks_u, ks_v, ks_a, c0, c1, track_ks_a)
+            return
+        pull = k * (u[top] - u[messenger]) / s_stiff
+        dofs, change = np.concatenate([top, messenger]), np.concatenate([-pull, pull])
         ks_u[dofs] += change
         ks_v[dofs] += c1 * change
-        if track_ks_a or self.kind == "compiled":
+        if track_ks_a:
             ks_a[dofs] += c0 * change
 
 
@@ -250,6 +271,10 @@ def _warm_up(compiled) -> None:
     compiled.backward_sweep(rows, np.ones(2), z, np.zeros(3), np.zeros(2))
     idx, no = np.zeros(1, np.int64), np.zeros(1, bool)
     compiled.slack_clamps(z, idx, idx, z[:1], z[:1], no, no.copy())
+    e3 = np.zeros((1, 3))
+    compiled.nearest_pairs(np.zeros((1, 2, 3)), e3, e3, no.copy(), idx.copy(), z[:1].copy(), z[:1].copy(), e3.copy(),
+                           z[:1].copy())
+    compiled.correct_clamps(z, idx, idx, z[:1], 1.0, z.copy(), z.copy(), z.copy(), 0.0, 0.0, False)
     compiled.predictor(z, z, z, z, z, z, z, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.zeros(2))
     compiled.newmark_update(z, z, z, 0.0, 1.0, *(np.zeros(2) for _ in range(6)), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     one, yes = np.ones(1), np.ones(1, bool)

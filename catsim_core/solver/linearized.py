@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Self
 
 import numpy as np
 import scipy.sparse as sp
@@ -41,7 +42,6 @@ import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
 from threadpoolctl import ThreadpoolController
 
-from catsim_core.contact import nearest_contact_pairs
 from catsim_core.model import Model
 from catsim_core.pantograph import STRIP
 from catsim_core.solver.active_set import SETTLED
@@ -171,7 +171,7 @@ class ContactSearchError(RuntimeError):
     """A pantograph left the modelled contact wires."""
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class _Pair:
     """A contact-wire element crossing a panhead contact element in projection (paper, section 3.1)."""
 
@@ -185,7 +185,7 @@ class _Pair:
     gap_m: float
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class _Contact:
     """A contact pair frozen for one step."""
 
@@ -219,6 +219,36 @@ _BASE_BLOCK = 256
 # below 50 m/s) and are left out of the step's unknowns unless they were in contact.
 _REACH_M = 0.05
 
+_NONE = np.zeros(0, int)
+
+
+class _OneBlasThread:
+    """Context manager: the process's BLAS libraries on one thread inside, their own counts restored after.
+
+    ``threadpoolctl``'s ``limit`` context does the same with an inquiry of every library on entry, about
+    20-50 us, which is several percent of a step when entered per step; this one asks the libraries
+    found at construction for their thread counts and changes only those above one (about 2 us).
+    Re-entrant.
+    """
+
+    def __init__(self) -> None:
+        self._libs = ThreadpoolController().select(user_api="blas").lib_controllers
+        self._saved: list[list[tuple[object, int]]] = []
+
+    def __enter__(self) -> Self:
+        changed = []
+        for lib in self._libs:
+            n = lib.get_num_threads()
+            if n is not None and n != 1:
+                lib.set_num_threads(1)
+                changed.append((lib, n))
+        self._saved.append(changed)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for lib, n in self._saved.pop():
+            lib.set_num_threads(n)  # type: ignore[attr-defined]
+
 
 class LinearizedStepper:
     """Exact step of the linearized model (see module docstring).
@@ -232,12 +262,12 @@ class LinearizedStepper:
         self.model = model
         # Banded solves run on one BLAS thread (a second one makes them several times slower); the
         # limit is applied around each call, not process-wide, because an FMU shares its host's process.
-        self._blas = ThreadpoolController()
+        self._blas = _OneBlasThread()
         with self._one_thread():
             self._setup(model)
 
-    def _one_thread(self):
-        return self._blas.limit(limits=1, user_api="blas")
+    def _one_thread(self) -> _OneBlasThread:
+        return self._blas
 
     def _setup(self, model: Model) -> None:
         nm = model.newmark
@@ -260,6 +290,7 @@ class LinearizedStepper:
         # droppers slack in the static state, and the force of their play, k * play (N)
         self._play_force = model.clamp_stiffness_N_m * model.clamp_play_m
         self._has_play = self._play_force > 0.0
+        self._any_play = bool(self._has_play.any())
         self._rhs_work = np.empty(self.n)
         # Window lengths of z = U^-T w: measured on a contact wire node in the middle of the line.
         tol = model.scenario.solver.influence_tolerance
@@ -289,10 +320,9 @@ class LinearizedStepper:
         self._stop_w = [p.stopper_w[j] for p in pans for j in range(p.n_stoppers)]
         self._stop_limit = np.concatenate([p.stopper_limit_m for p in pans]) if len(self._stop_pan) else np.zeros(0)
         self._stop_k = np.concatenate([p.stopper_stiffness_N_m for p in pans]) if len(self._stop_pan) else np.zeros(0)
-        self._clamp_both = np.concatenate([model.clamp_top, model.clamp_messenger])
         self._frame_cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         self._pan_elements = [np.asarray(p.elements, int).reshape(-1, 2) for p in model.pantographs]
-        self._pan_element_part = [np.asarray(p.element_part, int) for p in model.pantographs]
+        self._pan_element_part = [[int(k) for k in p.element_part] for p in model.pantographs]
 
     # ----------------------------------------------------------------------------------------------
     def _forward_window(self, dofs: np.ndarray, weights: np.ndarray) -> tuple[int, np.ndarray]:
@@ -500,20 +530,23 @@ class LinearizedStepper:
         for line in np.unique(lines) if len(self.model.line_names) > 1 else (0,):
             sel = np.flatnonzero(lines == line) if len(self.model.line_names) > 1 else slice(None)
             elems = cand[sel]
-            res = nearest_contact_pairs(ends[sel, 0], ends[sel, 1], head_a, head_b)
+            res = self.kernels.nearest(ends[sel], head_a, head_b)
             hit = np.flatnonzero(res.found)
             if len(hit) == 0:
                 continue
-            # one pair per part: the panhead element whose crossing has the smallest gap; parts in the
-            # order of their first element
-            parts = element_part[hit]
-            kinds, first = np.unique(parts, return_index=True)
-            for k in np.argsort(first):
-                same = hit[parts == kinds[k]]
-                e = int(same[np.argmin(res.gap_m[same])])
-                best[(int(line), int(kinds[k]))] = _Pair(
-                    int(line), int(kinds[k]), int(elems[res.element[e]]), float(res.s[e]), e, float(res.r[e]),
-                    res.normal[e], float(res.gap_m[e]))
+            # one pair per part: the panhead element whose crossing has the smallest gap (the first of
+            # equal ones); parts in the order of their first element (a dict keeps insertion order)
+            gaps = res.gap_m.tolist()
+            chosen: dict[int, int] = {}
+            for e in hit.tolist():
+                kind = element_part[e]
+                held = chosen.get(kind)
+                if held is None or gaps[e] < gaps[held]:
+                    chosen[kind] = e
+            for kind, e in chosen.items():
+                best[(int(line), kind)] = _Pair(
+                    int(line), kind, int(elems[res.element[e]]), float(res.s[e]), e, float(res.r[e]),
+                    res.normal[e], gaps[e])
         return list(best.values())
 
     def step(self, st: StepperState, inputs: list[PantographInputs]) -> StepperState:
@@ -601,13 +634,16 @@ class LinearizedStepper:
         stop_pan = self._stop_pan
         n_st = len(stop_pan)
         vectors = [c.a for c in contacts] + self._stop_w
-        owner = np.concatenate([np.array([c.pan for c in contacts], int), stop_pan])
-        pan_c = np.zeros((n_c + n_st, n_c + n_st))
-        for i in range(len(m.pantographs)):
-            idx = np.flatnonzero(owner == i)
-            if len(idx):
-                v = np.array([vectors[k] for k in idx])
-                pan_c[np.ix_(idx, idx)] = v @ self.pan_s_inv[i] @ v.T
+        if len(m.pantographs) == 1:
+            pan_c = np.array(vectors) @ self.pan_s_inv[0] @ np.array(vectors).T if vectors else np.zeros((0, 0))
+        else:
+            owner = np.concatenate([np.array([c.pan for c in contacts], int), stop_pan])
+            pan_c = np.zeros((n_c + n_st, n_c + n_st))
+            for i in range(len(m.pantographs)):
+                idx = np.flatnonzero(owner == i)
+                if len(idx):
+                    v = np.array([vectors[k] for k in idx])
+                    pan_c[np.ix_(idx, idx)] = v @ self.pan_s_inv[i] @ v.T
         stop_star = np.array([w @ q_star[i] for w, i in zip(self._stop_w, stop_pan)])
         return _StepProblem(
             step=n_next,
@@ -666,7 +702,7 @@ class LinearizedStepper:
             n_sl = len(sl)
             # taut droppers that were slack in the static state pull by k (stretch - play): the play's
             # k * play is a known force against the clamp, added to the right-hand side like a slack one's
-            short = np.flatnonzero(~slack & self._has_play)
+            short = np.flatnonzero(~slack & self._has_play) if self._any_play else _NONE
             delta_star = delta_rhs
             if len(short):
                 for j in short:
@@ -682,7 +718,7 @@ class LinearizedStepper:
                 g_cj = _cross_gram(contact_windows, clamp_windows)
                 h[:n_c, n_c:s0] = g_cj
                 h[n_c:s0, :n_c] = g_cj.T
-                h[n_c:s0, n_c:s0] = self._clamp_gram[np.ix_(sl, sl)]
+                h[n_c:s0, n_c:s0] = self._clamp_gram[sl][:, sl]
             # the pantograph compliance couples contacts (first n_c) and stoppers (last n_st), not clamps
             pc = prob.pan_compliance
             h[:n_c, :n_c] += pc[:n_c, :n_c]
@@ -690,7 +726,7 @@ class LinearizedStepper:
                 h[s0:, s0:] += pc[n_c:, n_c:]
                 h[:n_c, s0:] += pc[:n_c, n_c:]
                 h[s0:, :n_c] += pc[n_c:, :n_c]
-            h[np.arange(n_c), np.arange(n_c)] += prob.local
+            h.flat[:n_c * (n_u + 1):n_u + 1] += prob.local  # the contacts' diagonal
             t_star = np.array([
                 m.clamp_static_N[j] + m.clamp_stiffness_N_m[j] * (z @ y[start:start + len(z)])
                 for j, (start, z) in zip(sl, clamp_windows)
@@ -709,11 +745,12 @@ class LinearizedStepper:
                     total[c.dofs] += nu[k] * c.weights
                 if n_sl:
                     mu = nu[n_c:n_c + n_sl]
-                    np.add.at(total, m.clamp_top[sl], -mu)
-                    np.add.at(total, m.clamp_messenger[sl], mu)
+                    # each node has one clamp: no index repeats, so fancy-index adds are exact
+                    total[m.clamp_top[sl]] -= mu
+                    total[m.clamp_messenger[sl]] += mu
                 if len(short):
-                    np.add.at(total, m.clamp_top[short], -self._play_force[short])
-                    np.add.at(total, m.clamp_messenger[short], self._play_force[short])
+                    total[m.clamp_top[short]] -= self._play_force[short]
+                    total[m.clamp_messenger[short]] += self._play_force[short]
                 return _StepSolution(u_new, nu, delta, new_in, new_pen, slack, new_slack, total, engaged)
             for start, old in reversed(kept):
                 y[start:start + len(old)] = old
@@ -735,10 +772,8 @@ class LinearizedStepper:
         st.u, st.v, st.a, st.ks_u, st.ks_v, st.ks_a = self.kernels.update(
             sol.u, sol.rhs, m.mass, self.s_mass, self.s_stiff, (st.u, st.v, st.a, st.ks_u, st.ks_v, st.ks_a),
             self._newmark, track)
-        t, msg, kc = m.clamp_top, m.clamp_messenger, m.clamp_stiffness_N_m
-        pull = kc * (sol.u[t] - sol.u[msg]) / self.s_stiff  # each node has one clamp: no repeated indices
-        self.kernels.correct_stiffness(st.ks_u, st.ks_v, st.ks_a, self._clamp_both,
-                                       np.concatenate([-pull, pull]), nm.c0, nm.c1, track)
+        self.kernels.correct_clamps(sol.u, m.clamp_top, m.clamp_messenger, m.clamp_stiffness_N_m, self.s_stiff,
+                                    st.ks_u, st.ks_v, st.ks_a, nm.c0, nm.c1, track)
         st.slack = sol.slack
 
         n_p = len(m.pantographs)
@@ -824,7 +859,7 @@ def _solve_laws(kernels: LineKernels, h, delta_star, rate_const, alpha, beta, dt
     return nu, delta, new_in, new_pen, touch, engaged
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class _StepProblem:
     """What a step freezes before it is solved: pantograph predictors, contact pairs, law data."""
 
@@ -845,7 +880,7 @@ class _StepProblem:
     stop_engaged: np.ndarray
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class _StepSolution:
     u: np.ndarray
     nu: np.ndarray
