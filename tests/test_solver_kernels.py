@@ -123,3 +123,26 @@ def test_compiled_cable_correction_equals_the_sparse_one() -> None:
         # rounding of the large terms K_b D ~ EA / L0 |u| that cancel: about 1e-15 of them
         scale_N = float(np.max(model.ocl.structure.beams.ea_N / model.ocl.structure.beams.rest_length_m)) * scale_m
         np.testing.assert_allclose(compiled, sparse, rtol=0.0, atol=1e-12 * scale_N * 100)
+
+
+@needs_numba
+def test_compiled_kernels_are_cached_per_user_wherever_the_sources_sit(tmp_path):
+    # an FMU extracts catsim_core into a new folder at every instantiation: the kernels' cache must not
+    # live next to the sources (numba's default), or every instantiation compiles again (several seconds)
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import catsim_core
+
+    copy = tmp_path / "extracted"
+    shutil.copytree(Path(catsim_core.__file__).parent, copy / "catsim_core",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    code = ("from catsim_core.solver import _compiled as c; "
+            "print(c.solve_laws._cache._cache_path); print(c.forward_sweep._cache._cache_path)")
+    env = {k: v for k, v in __import__("os").environ.items() if k != "NUMBA_CACHE_DIR"}
+    env.update(PYTHONPATH=str(copy), XDG_CACHE_HOME=str(tmp_path / "user-cache"))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True,
+                         cwd=tmp_path).stdout.split()
+    assert out == [str(tmp_path / "user-cache" / "catsim" / "numba" / "solver")] * 2
