@@ -194,7 +194,8 @@ class _Contact:
     pair: _Pair
     dofs: np.ndarray
     weights: np.ndarray
-    a: np.ndarray
+    a: np.ndarray  # load vector on the pantograph's DOFs per unit contact force
+    b: np.ndarray  # S_p^-1 a
     search_penetration_m: float
     start: int
     z: np.ndarray
@@ -220,6 +221,9 @@ _BASE_BLOCK = 256
 _REACH_M = 0.05
 
 _NONE = np.zeros(0, int)
+
+# Pantographs with more DOFs than this (3D frames) keep their damping matrix sparse.
+_DENSE_PANTOGRAPH_DOFS = 16
 
 
 class _OneBlasThread:
@@ -307,11 +311,21 @@ class LinearizedStepper:
         # the clamp law's arrays for the kernels' slack check: tension = offset + k (u[messenger] - u[top])
         self._clamp_law = (model.clamp_messenger, model.clamp_top, model.clamp_static_N - self._play_force,
                            model.clamp_stiffness_N_m)
-        # pantograph effective matrices
+        # pantograph effective matrices S_p = K + c1 C + c0 M, inverted (a few hundred DOFs at most). A step
+        # needs S_p^-1 times the Newmark right-hand side and times each unknown's load vector; the contact
+        # load vectors touch the DOFs of one panhead element, so S_p^-1 a is a combination of a few columns,
+        # read as rows of the transpose. A 3D frame's mass is diagonal and its damping sparse: stored so.
         self.pan_s_inv = []
+        self._pan_s_inv_t = []
+        self._pan_mass_diag: list[np.ndarray | None] = []
+        self._pan_damping: list[np.ndarray | sp.csr_matrix] = []
         for p in model.pantographs:
             sp_ = p.stiffness + nm.c1 * p.damping + nm.c0 * p.mass_kg
             self.pan_s_inv.append(np.linalg.inv(sp_))
+            self._pan_s_inv_t.append(np.ascontiguousarray(self.pan_s_inv[-1].T))
+            diag = np.diag(p.mass_kg).copy()
+            self._pan_mass_diag.append(diag if np.array_equal(p.mass_kg, np.diag(diag)) else None)
+            self._pan_damping.append(sp.csr_matrix(p.damping) if p.n_dof > _DENSE_PANTOGRAPH_DOFS else p.damping)
         self._part_kind = [[0 if kind == STRIP else 1 for _name, kind in p.parts] for p in model.pantographs]
         self._base_cache: list[dict[float, tuple[np.ndarray, np.ndarray]]] = [{} for _ in model.pantographs]
         # the stoppers of all pantographs in order: owner, vectors, limits, stiffnesses (fixed for the run)
@@ -320,6 +334,7 @@ class LinearizedStepper:
         self._stop_w = [p.stopper_w[j] for p in pans for j in range(p.n_stoppers)]
         self._stop_limit = np.concatenate([p.stopper_limit_m for p in pans]) if len(self._stop_pan) else np.zeros(0)
         self._stop_k = np.concatenate([p.stopper_stiffness_N_m for p in pans]) if len(self._stop_pan) else np.zeros(0)
+        self._stop_b = [self.pan_s_inv[i] @ w for w, i in zip(self._stop_w, self._stop_pan)]  # S_p^-1 w
         self._frame_cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         self._pan_elements = [np.asarray(p.elements, int).reshape(-1, 2) for p in model.pantographs]
         self._pan_element_part = [[int(k) for k in p.element_part] for p in model.pantographs]
@@ -581,8 +596,10 @@ class LinearizedStepper:
             sc = m.scenario.pantographs[i]
             uplift = pan.static_uplift_N + sc.aero_lift_N(m.scenario.operation.speed_km_h) + inp.lift_N
             f = pan.force(uplift, inp.base_dz_m, inp.base_vz_m_s)
-            rhs = (f + pan.mass_kg @ (nm.c0 * st.q[i] + nm.c2 * st.qd[i] + nm.c3 * st.qdd[i])
-                   + pan.damping @ (nm.c1 * st.q[i] + nm.c4 * st.qd[i] + nm.c5 * st.qdd[i]))
+            mq = nm.c0 * st.q[i] + nm.c2 * st.qd[i] + nm.c3 * st.qdd[i]
+            diag = self._pan_mass_diag[i]
+            rhs = (f + (diag * mq if diag is not None else pan.mass_kg @ mq)
+                   + self._pan_damping[i] @ (nm.c1 * st.q[i] + nm.c4 * st.qd[i] + nm.c5 * st.qdd[i]))
             q_star.append(self.pan_s_inv[i] @ rhs)
 
         contacts: list[_Contact] = []
@@ -603,9 +620,11 @@ class LinearizedStepper:
                 if rot is None:
                     origin, rot = self._head_frame(i, x_next[i], lever, pose)
                 a = pan.point_operator(pair.pan_element, pair.r).T @ (rot.T @ pair.normal)
+                nz = np.flatnonzero(a)
+                b = a[nz] @ self._pan_s_inv_t[i][nz]  # S_p^-1 a
                 dofs, w = m.contact_element_vector(pair.element, pair.s, pair.normal)
                 start, z = self._forward_window(dofs, w)
-                contacts.append(_Contact(i, key, pair, dofs, w, a, -pair.gap_m, start, z))
+                contacts.append(_Contact(i, key, pair, dofs, w, a, b, -pair.gap_m, start, z))
                 shift = 0.0
                 if pose != st.poses[i]:
                     # the base moved the panhead during the step: that motion is approach, so the previous
@@ -633,17 +652,19 @@ class LinearizedStepper:
         # pantograph compliances between the unknowns that act on a pantograph: contacts, then stoppers
         stop_pan = self._stop_pan
         n_st = len(stop_pan)
+        # entry (k, l) = v_k . S_p^-1 v_l between unknowns on the same pantograph, 0 across pantographs
         vectors = [c.a for c in contacts] + self._stop_w
+        responses = [c.b for c in contacts] + self._stop_b
         if len(m.pantographs) == 1:
-            pan_c = np.array(vectors) @ self.pan_s_inv[0] @ np.array(vectors).T if vectors else np.zeros((0, 0))
+            pan_c = np.array(vectors) @ np.array(responses).T if vectors else np.zeros((0, 0))
         else:
             owner = np.concatenate([np.array([c.pan for c in contacts], int), stop_pan])
             pan_c = np.zeros((n_c + n_st, n_c + n_st))
             for i in range(len(m.pantographs)):
                 idx = np.flatnonzero(owner == i)
                 if len(idx):
-                    v = np.array([vectors[k] for k in idx])
-                    pan_c[np.ix_(idx, idx)] = v @ self.pan_s_inv[i] @ v.T
+                    pan_c[np.ix_(idx, idx)] = (np.array([vectors[k] for k in idx])
+                                               @ np.array([responses[k] for k in idx]).T)
         stop_star = np.array([w @ q_star[i] for w, i in zip(self._stop_w, stop_pan)])
         return _StepProblem(
             step=n_next,
@@ -778,7 +799,8 @@ class LinearizedStepper:
 
         n_p = len(m.pantographs)
         n_c = len(prob.contacts)
-        loads = [np.zeros(p.n_dof) for p in m.pantographs]
+        # the pantographs' response to the step's forces, S_p^-1 (sum of force times load vector)
+        response = [np.zeros(p.n_dof) for p in m.pantographs]
         st.contact_force_N = np.zeros(n_p)
         st.gap_m[:] = np.nan
         st.contact_point_m[:] = np.nan
@@ -792,7 +814,7 @@ class LinearizedStepper:
         pairs: dict[tuple[int, int, int], tuple[bool, bool, float]] = {}
         for k, c in enumerate(prob.contacts):
             i, f = c.pan, float(sol.nu[k])
-            loads[i] += c.a * f
+            response[i] += f * c.b
             pairs[c.key] = (bool(sol.in_contact[k]), bool(sol.penetrating[k]), f)
             st.contact_force_N[i] += f
             st.in_contact[i] |= bool(sol.in_contact[k])
@@ -818,10 +840,11 @@ class LinearizedStepper:
         for i, pan in enumerate(m.pantographs):
             ns = pan.n_stoppers
             if ns:
-                loads[i] += pan.stopper_w.T @ sol.nu[offset + j:offset + j + ns]
+                for k in range(ns):
+                    response[i] += sol.nu[offset + j + k] * self._stop_b[j + k]
                 st.stoppers[i] = sol.stop_engaged[j:j + ns].copy()
                 j += ns
-            q_new = prob.q_star[i] - self.pan_s_inv[i] @ loads[i]
+            q_new = prob.q_star[i] - response[i]
             dq = q_new - st.q[i]
             qdd_new = nm.acceleration(dq, st.qd[i], st.qdd[i])
             st.qd[i] = nm.velocity(dq, st.qd[i], st.qdd[i])
