@@ -41,7 +41,7 @@ from catsim_core.results import ensure_output_dir, write_json, write_timeseries_
 from catsim_core.scenario import Scenario, SpeedWarning, load_scenario
 from catsim_core.simulation import SimulationResult, simulate
 from catsim_core.solver.kernels import resolve_kernels
-from catsim_core.solver.linearized import ContactSearchError
+from catsim_core.solver.linearized import StepError
 from catsim_core.static_state import WorkingWidthWarning
 from catsim_core.statistics import lowpass_zero_phase
 
@@ -469,7 +469,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         except OSError as err:
             where = f": {err.filename}" if err.filename else ""
             _error(f"{err.strerror or err}{where}")
-        except (ValueError, ContactSearchError) as err:  # ParameterError is a ValueError
+        except (ValueError, StepError) as err:  # ParameterError is a ValueError; StepError: a step failed
             _error(str(err))
         except KeyboardInterrupt:
             print(f"\n{_PROG}: interrupted", file=sys.stderr)

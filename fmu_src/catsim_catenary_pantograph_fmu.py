@@ -448,9 +448,11 @@ class CatenaryPantograph(CatsimSlave):
         self._scenario, self._model = scenario, model
         self._stepper = make_stepper(model)
         self._built_for = params
-        from catsim_core.solver.linearized import ContactSearchError, PantographInputs
+        from catsim_core.solver.linearized import PantographInputs, StepError
 
-        self._pantograph_inputs, self._discarding_errors = PantographInputs, (ContactSearchError,)
+        # a step that cannot be solved (a pantograph off the wires, states that do not settle, a diverged
+        # run) is discarded with fmi2Discard and a log line; the host keeps what it has
+        self._pantograph_inputs, self._discarding_errors = PantographInputs, (StepError,)
         order = [f.name for f in fields(PantographInputs)]
         self._read_inputs = tuple(attrgetter(*(attrs[name] for name in order)) for attrs in self._input_attrs)
         self._base_uplift_N = [pan.static_uplift_N + sc.aero_lift_N(scenario.operation.speed_km_h)

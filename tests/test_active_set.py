@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from catsim_core.solver.active_set import SETTLED, solve_laws
+from catsim_core.solver.active_set import NOT_FINITE, SETTLED, solve_laws
 from catsim_core.solver.kernels import compiled_available
 
 DT = 1e-3
@@ -75,3 +75,17 @@ def test_compiled_equals_python_on_random_problems():
         py, nb = solve_laws(*args), _compiled.solve_laws(*args)
         for x, y in zip(py, nb):
             np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-18)
+
+
+@pytest.mark.parametrize("kind", ["python", pytest.param("compiled", marks=pytest.mark.skipif(
+    not compiled_available(), reason="numba not installed"))])
+def test_a_diverged_step_is_reported_not_solved(kind):
+    # NaN reaching the laws (a run that blew up) is a status of its own in both implementations, not NaN
+    # forces in one and a LinAlgError in the other
+    solver = solve_laws
+    if kind == "compiled":
+        from catsim_core.solver import _compiled
+
+        solver = _compiled.solve_laws
+    out = _contact(np.nan, 1e-3, 0.0, 50_000.0, 10_000.0, True, True, solver=solver)
+    assert out[-1] == NOT_FINITE

@@ -127,22 +127,33 @@ def test_compiled_cable_correction_equals_the_sparse_one() -> None:
 
 @needs_numba
 def test_compiled_kernels_are_cached_per_user_wherever_the_sources_sit(tmp_path):
-    # an FMU extracts catsim_core into a new folder at every instantiation: the kernels' cache must not
-    # live next to the sources (numba's default), or every instantiation compiles again (several seconds)
+    # an FMU extracts catsim_core into a new folder at every instantiation, with new file times: a kernel
+    # compiled from one copy must be loaded, not compiled again, by another copy of the same sources
+    import os
     import shutil
     import subprocess
     import sys
+    import time
     from pathlib import Path
 
     import catsim_core
 
-    copy = tmp_path / "extracted"
-    shutil.copytree(Path(catsim_core.__file__).parent, copy / "catsim_core",
-                    ignore=shutil.ignore_patterns("__pycache__"))
-    code = ("from catsim_core.solver import _compiled as c; "
-            "print(c.solve_laws._cache._cache_path); print(c.forward_sweep._cache._cache_path)")
-    env = {k: v for k, v in __import__("os").environ.items() if k != "NUMBA_CACHE_DIR"}
-    env.update(PYTHONPATH=str(copy), XDG_CACHE_HOME=str(tmp_path / "user-cache"))
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True,
-                         cwd=tmp_path).stdout.split()
-    assert out == [str(tmp_path / "user-cache" / "catsim" / "numba" / "solver")] * 2
+    code = ("import numpy as np; from catsim_core.solver import _compiled as c; "
+            "z = np.zeros(2); i = np.zeros(1, np.int64); b = np.zeros(1, bool); "
+            "c.slack_clamps(z, i, i, z[:1], z[:1], b, b.copy()); "
+            "print(c.slack_clamps._cache._cache_path, sum(c.slack_clamps.stats.cache_hits.values()))")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["XDG_CACHE_HOME"] = str(tmp_path / "user-cache")
+    runs = []
+    for name in ("first", "second"):
+        copy = tmp_path / name
+        shutil.copytree(Path(catsim_core.__file__).parent, copy / "catsim_core",
+                        ignore=shutil.ignore_patterns("__pycache__"))
+        later = time.time() + len(runs) * 100.0  # the second copy's files are newer, as after an extraction
+        for f in (copy / "catsim_core").rglob("*.py"):
+            os.utime(f, (later, later))
+        out = subprocess.run([sys.executable, "-c", code], env={**env, "PYTHONPATH": str(copy)},
+                             capture_output=True, text=True, check=True, cwd=tmp_path).stdout.split()
+        runs.append((out[0], int(out[1])))
+    cache = str(tmp_path / "user-cache" / "catsim" / "numba" / "solver")
+    assert runs == [(cache, 0), (cache, 1)]  # compiled by the first copy, loaded by the second

@@ -8,6 +8,7 @@ numba's cache folder between processes.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 from pathlib import Path
@@ -22,39 +23,52 @@ def _use_user_cache() -> None:
     """Cache catsim's compiled kernels in a per-user folder, whatever folder the sources sit in.
 
     numba caches next to the source (``__pycache__``) by default. An FMU is extracted into a new temporary
-    folder at every instantiation, so it would compile every kernel again each time (about 8 s on the
-    project's machine). numba keys its cache on a hash of the source text, so one per-user folder
-    (``~/.cache/catsim/numba`` on Linux) serves every copy of the same sources. A ``NUMBA_CACHE_DIR`` the
-    user sets still wins; if numba's (private) locator interface changes, the default caching stays.
+    folder at every instantiation, so it would compile every kernel again each time (5-8 s on the
+    project's machine, most of it the active-set solver). Here the cache of a catsim_core source file is
+    ``~/.cache/catsim/numba/<its folder>`` (the platform's user cache folder) and its freshness stamp is a
+    hash of the file's text, not its modification time (which extraction changes; numba itself hashes
+    only from 0.68), so every copy of the same sources shares one cache. A ``NUMBA_CACHE_DIR`` the user
+    sets still wins. This uses numba's private locator interface: if that is missing or behaves
+    otherwise, or no absolute user cache folder exists, numba's default caching stays.
     """
     try:
         from numba.core import caching, config
         from numba.misc.appdirs import AppDirs
-    except ImportError:  # pragma: no cover - another numba layout: keep its default
+
+        base = caching._SourceFileBackedLocatorMixin
+        locator = caching._CacheLocator
+        impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # type: ignore[attr-defined]
+        classes = impl._locator_classes
+        root = AppDirs(appname="catsim", appauthor=False).user_cache_dir
+    except (ImportError, AttributeError, OSError):  # pragma: no cover - another numba layout: its default
         return
-    base = getattr(caching, "_SourceFileBackedLocatorMixin", None)
-    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
-    if base is None or impl is None or not isinstance(getattr(impl, "_locator_classes", None), list):
+    if not isinstance(classes, list) or not os.path.isabs(root):
         return  # pragma: no cover
 
-    class CatsimCacheLocator(base, caching._CacheLocator):  # type: ignore[misc, name-defined, valid-type]
+    class CatsimCacheLocator(base, locator):  # type: ignore[misc, valid-type]
         def __init__(self, py_func, py_file):
             self._py_file = py_file
             self._lineno = py_func.__code__.co_firstlineno
-            root = AppDirs(appname="catsim", appauthor=False).user_cache_dir
             self._cache_path = os.path.join(root, "numba", os.path.basename(os.path.dirname(py_file)))
 
         def get_cache_path(self):
             return self._cache_path
 
+        def get_source_stamp(self):
+            with open(self._py_file, "rb") as f:
+                return hashlib.sha256(f.read()).hexdigest()
+
         @classmethod
         def from_function(cls, py_func, py_file):
-            if config.CACHE_DIR or "catsim_core" not in Path(py_file).parts:
+            try:
+                if config.CACHE_DIR or "catsim_core" not in Path(py_file).parts:
+                    return None
+                return super().from_function(py_func, py_file)
+            except (AttributeError, TypeError, OSError):  # pragma: no cover - numba's own locators take it
                 return None
-            return super().from_function(py_func, py_file)
 
-    if not any(c.__name__ == "CatsimCacheLocator" for c in impl._locator_classes):
-        impl._locator_classes.insert(0, CatsimCacheLocator)
+    if not any(c.__name__ == "CatsimCacheLocator" for c in classes):
+        classes.insert(0, CatsimCacheLocator)
 
 
 _use_user_cache()

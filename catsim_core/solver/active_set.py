@@ -15,10 +15,11 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["NOT_SETTLED", "SETTLED", "solve_laws"]
+__all__ = ["NOT_FINITE", "NOT_SETTLED", "SETTLED", "solve_laws"]
 
 SETTLED = 0
 NOT_SETTLED = 1
+NOT_FINITE = 2
 
 
 def solve_laws(h, delta_star, rate_const, alpha, beta, dt, t_star, kc, stop_excess, stop_k, in_c, pen, engaged,
@@ -72,12 +73,18 @@ def solve_laws(h, delta_star, rate_const, alpha, beta, dt, t_star, kc, stop_exce
     touched : int
         How often the iteration cycled and turned to the touching state.
     status : int
-        ``SETTLED``, or ``NOT_SETTLED`` if the states did not settle (the caller raises).
+        ``SETTLED``; ``NOT_SETTLED`` if the states did not settle; ``NOT_FINITE`` if an input is NaN or
+        infinite (a diverged run; numba's and numpy's linear solvers would treat it differently). The
+        caller raises.
     """
     n_c = delta_star.shape[0]
     n_sl = t_star.shape[0]
     n_st = stop_k.shape[0]
     n_u = n_c + n_sl + n_st
+    if not (np.isfinite(h).all() and np.isfinite(delta_star).all() and np.isfinite(rate_const).all()
+            and np.isfinite(t_star).all() and np.isfinite(stop_excess).all()):
+        return (np.zeros(n_u), delta_star.copy(), in_c.copy(), pen.copy(), np.zeros(n_c, dtype=np.bool_),
+                engaged.copy(), 0, 0, NOT_FINITE)
     s0 = n_c + n_sl
     in_c = in_c.copy()
     pen = pen.copy()

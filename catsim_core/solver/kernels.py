@@ -1,4 +1,5 @@
-"""The per-step passes over the whole line: Newmark predictor, banded triangular sweeps, Newmark update.
+"""The per-step passes over the whole line (Newmark predictor, banded triangular sweeps, Newmark update)
+and the small per-step solvers that run with them (active-set laws, nearest contact pairs, clamp checks).
 
 A linearized step touches every line DOF a handful of times: it forms the Newmark right-hand side, runs
 one forward and one backward substitution with the banded Cholesky factor ``S = U^T U``, and updates
@@ -15,7 +16,10 @@ implementations with the same interface:
     value solved last enters the dot product last: the rest of the row's product does not wait for it,
     and the loop is not bound by the latency of one multiply-add chain. On the project's machine they
     take about half the time of the LAPACK sweeps (0.21 + 0.24 ms against 0.45 + 0.45 ms for 29,336 DOF,
-    half-bandwidth 23; ``catsim bench`` prints the figures of a whole run).
+    half-bandwidth 23; ``catsim bench`` prints the figures of a whole run). The step's small problems (the
+    active-set laws of :mod:`catsim_core.solver.active_set`, the nearest contact pairs, the dropper clamp
+    check and correction) are compiled too: as numpy calls on arrays of a few entries the active-set solve
+    alone took about 0.12 ms of a 1.2 ms step, compiled 0.02 ms.
 
 The two give the same results to rounding (the dot products are summed in another order), not bit for bit;
 each is bit-reproducible on its own. ``solver.kernels = "auto"`` (the default) takes the compiled kernels
@@ -262,8 +266,9 @@ class LineKernels:
 def _warm_up(compiled) -> None:
     """Compile (or load from numba's cache) every kernel for the argument types of a run, on tiny arrays.
 
-    numba compiles a kernel on its first call; done here, the cost (about 0.4 s where no cache exists, as
-    in a freshly extracted FMU) falls into the model's set-up instead of its first time step.
+    numba compiles a kernel on its first call; done here, the cost falls into the model's set-up instead of
+    its first time step: 5-8 s the first time on a machine (most of it the active-set solver), then about
+    0.4 s to load them from the per-user cache (see ``_compiled._use_user_cache``).
     """
     z = np.zeros(2)
     rows = np.zeros((2, 1))

@@ -44,7 +44,7 @@ from threadpoolctl import ThreadpoolController
 
 from catsim_core.model import Model
 from catsim_core.pantograph import STRIP
-from catsim_core.solver.active_set import SETTLED
+from catsim_core.solver.active_set import NOT_FINITE, SETTLED
 from catsim_core.solver.banded import BandedCholesky
 from catsim_core.solver.kernels import LineKernels, resolve_kernels
 
@@ -167,7 +167,11 @@ class StepperState:
         )
 
 
-class ContactSearchError(RuntimeError):
+class StepError(RuntimeError):
+    """A time step that cannot be solved; the state is left as it was before the step."""
+
+
+class ContactSearchError(StepError):
     """A pantograph left the modelled contact wires."""
 
 
@@ -288,14 +292,15 @@ class LinearizedStepper:
         self.kd = self.factor.bandwidth
         self.kernels = LineKernels(self._ab, resolve_kernels(model.scenario.solver.kernels))
         self._newmark = (nm.c0, nm.c1, nm.c2, nm.c3, nm.c4, nm.c5)
-        # work arrays of a step, reused: fresh ones would cost page faults on every step
-        self._y_work = np.empty(self.n)
-        self._y_play = np.empty(self.n)
         # droppers slack in the static state, and the force of their play, k * play (N)
         self._play_force = model.clamp_stiffness_N_m * model.clamp_play_m
         self._has_play = self._play_force > 0.0
         self._any_play = bool(self._has_play.any())
-        self._rhs_work = np.empty(self.n)
+        # the step adds the clamp forces and corrects K_s u at their DOFs with fancy-index updates, exact
+        # only when no DOF repeats: each dropper top and messenger node carries one clamp
+        both = np.concatenate([model.clamp_top, model.clamp_messenger])
+        if len(np.unique(both)) != len(both):
+            raise ValueError("two dropper clamps share a node: the linearized stepper needs one clamp per node")
         # Window lengths of z = U^-T w: measured on a contact wire node in the middle of the line.
         tol = model.scenario.solver.influence_tolerance
         mid = model.contact_dofs[len(model.contact_dofs) // 2]
@@ -779,7 +784,7 @@ class LinearizedStepper:
             slack = new_slack
             in_c, pen = new_in, new_pen
             counters["dropper_retries"] = counters.get("dropper_retries", 0) + 1
-        raise RuntimeError("the set of slack droppers does not settle within a step")
+        raise StepError(f"step {prob.step}: the set of slack droppers does not settle")
 
     def _finish(self, st: StepperState, prob: _StepProblem, sol: _StepSolution) -> None:
         """Newmark update of line and pantographs, and the step's outputs."""
@@ -877,8 +882,11 @@ def _solve_laws(kernels: LineKernels, h, delta_star, rate_const, alpha, beta, dt
     counters["active_set_iterations"] = counters.get("active_set_iterations", 0) + iterations
     if touched:
         counters["touching_steps"] = counters.get("touching_steps", 0) + touched
+    if status == NOT_FINITE:
+        raise StepError("the contact, dropper and stopper forces of the step are not finite (NaN or infinite "
+                        "values): the run has diverged")
     if status != SETTLED:
-        raise RuntimeError("contact active-set iteration did not settle")
+        raise StepError("the contact, dropper and stopper states of the step do not settle")
     return nu, delta, new_in, new_pen, touch, engaged
 
 

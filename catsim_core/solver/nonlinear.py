@@ -33,10 +33,10 @@ import scipy.sparse as sp
 from catsim_core.fem import beam
 from catsim_core.fem.model import DOF_PER_NODE, BeamOperators, tangent_stiffness
 from catsim_core.model import Model
-from catsim_core.solver.linearized import LinearizedStepper, PantographInputs, StepperState
+from catsim_core.solver.linearized import LinearizedStepper, PantographInputs, StepError, StepperState
 
 
-class NewtonConvergenceError(RuntimeError):
+class NewtonConvergenceError(StepError):
     """Newton-Raphson did not converge within the iteration cap."""
 
 
