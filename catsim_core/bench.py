@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any, Literal
 
+from catsim_core.params import ParameterError
 from catsim_core.scenario import bundled_scenario, load_scenario
 from catsim_core.simulation import simulate
 from catsim_core.solver.kernels import resolve_kernels
@@ -26,8 +27,9 @@ def run_benchmark(
     mode: Literal["linearized", "nonlinear"] = "linearized",
     scenario_path: str | Path | None = None,
     overrides: list[str] | None = None,
+    repeat: int = 1,
 ) -> dict[str, Any]:
-    """Time one passage.
+    """Time one passage, or the fastest of ``repeat``.
 
     Parameters
     ----------
@@ -37,20 +39,29 @@ def run_benchmark(
         Scenario to time, as it is; default: the bundled ``en50318_2002`` at 300 km/h.
     overrides : list of str, optional
         ``dotted.key=value`` changes applied last, as ``catsim run --set`` (e.g. ``solver.kernels=numpy``).
+    repeat : int, default 1
+        Passages to time, each with its own set-up; the figures are those of the fastest. On a shared
+        machine other load only ever slows a run down, so the fastest of a few is the figure that
+        repeats; ``real_time_factor_runs`` lists them all.
 
     Returns
     -------
     dict
         ``scenario`` (path), ``mode``, ``kernels`` (the implementation used), ``n_dof``, ``dt_s``, ``steps``,
         ``simulated_time_s``, ``wall_time_s`` (the time loop), ``setup_time_s`` (model build), ``real_time_factor``
-        (wall time over simulated time: below 1 is faster than real time) and ``peak_memory_MB``
-        (peak resident set size of this process so far, in MiB).
+        (wall time over simulated time: below 1 is faster than real time), ``peak_memory_MB``
+        (peak resident set size of this process so far, in MiB), ``repeat`` and ``real_time_factor_runs``
+        (every passage's, in the order run).
 
     Raises
     ------
     ParameterError
-        If the scenario file is missing or invalid, or ``mode`` is not a solver mode.
+        If the scenario file is missing or invalid, ``mode`` is not a solver mode or ``repeat`` is not a
+        positive whole number.
     """
+    if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 1:
+        raise ParameterError(f"repeat = {repeat!r} is not allowed: a whole number of passages, at least 1",
+                             key="repeat", value=repeat)
     changes = [f"solver.mode={mode}"]
     if scenario_path is None:
         path = bundled_scenario("en50318_2002")
@@ -58,7 +69,8 @@ def run_benchmark(
     else:
         path = Path(scenario_path)
     scenario = load_scenario(path, overrides=changes + list(overrides or []))
-    result = simulate(scenario)
+    results = [simulate(scenario) for _ in range(repeat)]
+    result = min(results, key=lambda r: r.wall_time_s)
     dt_s = scenario.solver.time_step_s
     simulated_s = result.steps * dt_s
     return {
@@ -73,6 +85,8 @@ def run_benchmark(
         "setup_time_s": result.setup_time_s,
         "real_time_factor": result.wall_time_s / simulated_s,
         "peak_memory_MB": _peak_memory_MB(),
+        "repeat": repeat,
+        "real_time_factor_runs": [r.wall_time_s / simulated_s for r in results],
     }
 
 

@@ -4,7 +4,7 @@ Usage::
 
     catsim run SCENARIO.toml --out DIR [--set dotted.key=value ...] [--no-plots]
     catsim validate en50318 [--json FILE] [--mode linearized|nonlinear]
-    catsim bench [--json FILE] [--mode linearized|nonlinear] [--scenario FILE]
+    catsim bench [--json FILE] [--mode linearized|nonlinear] [--scenario FILE] [--repeat N]
     catsim --version
 
 This is the only module that talks to a terminal. User errors (a bad scenario or ``--set``, a missing
@@ -134,6 +134,8 @@ def _format_value(value: Any, unit: str = "") -> str:
         return "n/a"
     if isinstance(value, float):
         return f"{value:.2f}" if unit == "%" else f"{value:.1f}" if unit in ("N", "mm") else f"{value:.4g}"
+    if isinstance(value, list):
+        return " ".join(_format_value(v, unit) for v in value)
     return str(value)
 
 
@@ -357,12 +359,24 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     _check_json_target(args.json)
-    result = bench.run_benchmark(mode=args.mode, scenario_path=args.scenario, overrides=args.set or [])
+    result = bench.run_benchmark(mode=args.mode, scenario_path=args.scenario, overrides=args.set or [],
+                                 repeat=args.repeat)
     print(_table([(key, _format_value(value)) for key, value in result.items()], right=(False, True)))
     if args.json is not None:
         write_json(args.json, result)
         print(f"wrote {args.json}")
     return 0
+
+
+def _positive_int(text: str) -> int:
+    """argparse type of ``--repeat``: a whole number of at least 1, or a usage error naming the value."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1 or str(value) != text.strip():
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed: a whole number of passages, at least 1")
+    return value
 
 
 # -- entry point ------------------------------------------------------------------------------------------
@@ -401,6 +415,9 @@ def _parser() -> argparse.ArgumentParser:
     ben.add_argument("--scenario", metavar="FILE", help="scenario to time instead of the EN 50318 case")
     ben.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override a scenario value, e.g. solver.kernels=numpy (repeatable)")
+    ben.add_argument("--repeat", type=_positive_int, default=1, metavar="N",
+                     help="time N passages and report the fastest (other load only slows a run down); "
+                          "default: %(default)s")
     ben.set_defaults(func=_cmd_bench)
     return parser
 

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from catsim_core import __version__, cli
+from catsim_core.params import ParameterError
 from catsim_core.scenario import SpeedWarning, bundled_scenario
 from catsim_core.solver.linearized import ContactSearchError
 from catsim_core.validation import EN50318_2002_RANGES
@@ -295,18 +296,46 @@ def test_bench_table_and_json(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -
                "real_time_factor": 22.0 / 6.48, "peak_memory_MB": 312.5}
     seen = {}
 
-    def fake(mode: str = "linearized", scenario_path: Any = None, overrides: Any = None) -> dict[str, Any]:
-        seen.update(mode=mode, scenario_path=scenario_path, overrides=overrides)
+    def fake(mode: str = "linearized", scenario_path: Any = None, overrides: Any = None,
+             repeat: int = 1) -> dict[str, Any]:
+        seen.update(mode=mode, scenario_path=scenario_path, overrides=overrides, repeat=repeat)
         return dict(figures)
 
     monkeypatch.setattr("catsim_core.bench.run_benchmark", fake)
     target = tmp_path / "bench.json"
-    code, stdout, _ = _main(["bench", "--json", str(target), "--scenario", "s.toml", "--set", "solver.kernels=numpy"])
+    code, stdout, _ = _main(["bench", "--json", str(target), "--scenario", "s.toml", "--set", "solver.kernels=numpy",
+                             "--repeat", "3"])
     assert code == 0
-    assert seen == {"mode": "linearized", "scenario_path": "s.toml", "overrides": ["solver.kernels=numpy"]}
+    assert seen == {"mode": "linearized", "scenario_path": "s.toml", "overrides": ["solver.kernels=numpy"],
+                    "repeat": 3}
     rows = stdout.splitlines()[:len(figures)]
     assert [row.split()[0] for row in rows] == list(figures)
     # values right-aligned in one column
     assert len({len(row) for row in rows}) == 1
     assert rows[-1].split()[1] == "312.5" and rows[2].split()[1] == "29336"
     assert json.loads(target.read_text()) == figures
+
+
+@pytest.mark.parametrize("bad", ["0", "-2", "two", "1.5"])
+def test_bench_repeat_must_be_a_positive_whole_number(bad: str) -> None:
+    code, _, stderr = _main(["bench", "--repeat", bad])
+    assert code == 2
+    assert "--repeat" in stderr and repr(bad) in stderr and "at least 1" in stderr
+
+
+def test_bench_reports_the_fastest_of_repeated_passages(monkeypatch: pytest.MonkeyPatch) -> None:
+    from types import SimpleNamespace
+
+    from catsim_core import bench
+
+    walls = iter([3.0, 2.0, 2.5])
+
+    def fake_simulate(scenario: Any) -> SimpleNamespace:
+        return SimpleNamespace(steps=1000, n_dof=10, wall_time_s=next(walls), setup_time_s=0.1)
+
+    monkeypatch.setattr(bench, "simulate", fake_simulate)
+    result = bench.run_benchmark(repeat=3)
+    assert result["wall_time_s"] == 2.0 and result["real_time_factor"] == pytest.approx(2.0 / 1.0)
+    assert result["real_time_factor_runs"] == pytest.approx([3.0, 2.0, 2.5]) and result["repeat"] == 3
+    with pytest.raises(ParameterError, match="repeat"):
+        bench.run_benchmark(repeat=0)
