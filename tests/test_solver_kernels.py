@@ -85,15 +85,28 @@ def test_update_follows_the_newmark_relations(kind: str) -> None:
 
 
 @needs_numba
-def test_compiled_and_numpy_runs_give_the_same_contact_force() -> None:
-    over = ["operation.start_m=240", "operation.end_m=300", "output.statistics_start_m=250",
-            "output.statistics_end_m=290"]
-    path = bundled_scenario("en50318_2002")
+@pytest.mark.parametrize("name, over", [
+    # slack droppers and dropper re-solves
+    ("en50318_2002", ["operation.start_m=240", "operation.end_m=300", "output.statistics_start_m=250",
+                      "output.statistics_end_m=290"]),
+    # droppers slack in the static state (play), taut ones pulling against it
+    ("en50318_2002_minus30K", ["operation.start_m=240", "operation.end_m=290", "output.statistics_start_m=250",
+                               "output.statistics_end_m=280"]),
+    # a 3D panhead: several contact pairs at once on two lines, horns, stoppers
+    ("koyama2021_crossing", ["operation.start_m=112", "operation.end_m=118", "output.statistics_start_m=113",
+                             "output.statistics_end_m=117"]),
+])
+@needs_numba
+def test_compiled_and_numpy_runs_give_the_same_contact_force(name, over) -> None:
+    # the compiled kernels run the whole step's solve (_compiled.solve_step) and the small problems as
+    # machine code, the numpy ones the Python step with LAPACK: the same step, summed in another order
+    path = bundled_scenario(name)
     runs = {kind: simulate(load_scenario(path, over + [f"solver.kernels={kind}"])) for kind in ("numpy", "compiled")}
-    f_np = runs["numpy"].history["pan1.contact_force_N"]
-    f_c = runs["compiled"].history["pan1.contact_force_N"]
-    # the same equations summed in another order: rounding differences only
-    np.testing.assert_allclose(f_c, f_np, rtol=0.0, atol=1e-7 * np.abs(f_np).max())
+    for channel in [c for c in runs["numpy"].history.names if c.endswith("contact_force_N")]:
+        f_np = runs["numpy"].history[channel]
+        f_c = runs["compiled"].history[channel]
+        np.testing.assert_allclose(f_c, f_np, rtol=0.0, atol=1e-7 * max(np.abs(f_np).max(), 1.0))
+    assert runs["numpy"].counters == runs["compiled"].counters
 
 
 def test_compiled_kernels_without_numba_are_refused_naming_the_field(monkeypatch) -> None:

@@ -291,3 +291,163 @@ def cable_correction(u, ends, chord_static, rest_length, ea, k_static, f_static,
                 out[ia] += g
             if ib >= 0:
                 out[ib] -= g
+
+
+@nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
+def _window_dot(za, la, sa, zb, lb, sb):  # pragma: no cover - compiled
+    """``z_a . z_b`` of two vectors given on windows (values ``z[:l]`` from DOF ``s``)."""
+    lo = max(sa, sb)
+    hi = min(sa + la, sb + lb)
+    t = 0.0
+    for i in range(lo, hi):
+        t += za[i - sa] * zb[i - sb]
+    return t
+
+
+@nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
+def _add_window(y, z, length, start, scale, saved_row):  # pragma: no cover - compiled
+    """``y[start:start + length] += scale * z[:length]``, the values it overwrites kept in ``saved_row``."""
+    for i in range(length):
+        saved_row[i] = y[start + i]
+        y[start + i] += scale * z[i]
+
+
+@nb.njit(cache=True, nogil=True)
+def solve_step(col, col_dinv, row_rev, row_dinv_rev, fwd, bwd, u_out, rhs,
+               zc, zc_start, zc_len, c_dofs, c_w,
+               zd, zd_start, zd_len, g_dd, top, messenger, clamp_static, clamp_k, play_force, has_play, law_offset,
+               delta_base, rate_const, alpha, beta, local, pan_c, stop_excess, stop_k, stop_engaged,
+               in_c, pen, slack, dt, frozen, saved):  # pragma: no cover - compiled
+    """``LinearizedStepper._solve_step`` in one compiled call: the same steps in the same order.
+
+    Forward sweep of ``rhs``; the compliance between the unknowns (contacts ``zc``, slack clamps ``zd``,
+    stoppers) from window dot products, the fixed clamp Gram matrix ``g_dd`` and the pantograph part
+    ``pan_c``; the active-set laws (:func:`solve_laws`); the window adds and the backward sweep; the
+    clamp check, and the step again from the same ``U^-T rhs`` with the new slack set while it changes.
+    ``saved`` (at least ``n_c + n_d`` rows of the window length) keeps the values the window adds
+    overwrite, so that a retry restores them exactly. On success ``rhs`` holds the total right-hand side
+    (nonlinear forces included) and ``u_out`` the solution.
+
+    Returns
+    -------
+    nu, delta, in_contact, penetrating, engaged, slack used, new slack, active-set iterations, touching
+    steps, dropper retries, status (0: solved; else the status of :func:`solve_laws`, or -1 if the slack
+    set does not settle)
+    """
+    kd = col.shape[1]
+    n_c = delta_base.shape[0]
+    n_d = top.shape[0]
+    n_st = stop_k.shape[0]
+    forward_sweep(col, col_dinv, rhs, fwd)
+    y = fwd[kd:]
+    delta_rhs = np.empty(n_c)
+    for c in range(n_c):
+        delta_rhs[c] = delta_base[c] - _window_dot(zc[c], zc_len[c], zc_start[c], y, y.shape[0], 0)
+    g_cc = np.empty((n_c, n_c))
+    for c1 in range(n_c):
+        for c2 in range(c1, n_c):
+            g = _window_dot(zc[c1], zc_len[c1], zc_start[c1], zc[c2], zc_len[c2], zc_start[c2])
+            g_cc[c1, c2] = g
+            g_cc[c2, c1] = g
+    slack = slack.copy()
+    in_c = in_c.copy()
+    pen = pen.copy()
+    iterations = 0
+    touched = 0
+    retries = 0
+    saved_start = np.empty(n_c + n_d, np.int64)
+    saved_len = np.empty(n_c + n_d, np.int64)
+    for _retry in range(n_d + 2):
+        n_saved = 0
+        n_sl = 0
+        for j in range(n_d):
+            if slack[j]:
+                n_sl += 1
+        sl = np.empty(n_sl, np.int64)
+        k = 0
+        n_short = 0
+        for j in range(n_d):
+            if slack[j]:
+                sl[k] = j
+                k += 1
+            elif has_play[j]:
+                # a taut dropper that was slack statically: its play's k * play acts as a known force
+                saved_start[n_saved], saved_len[n_saved] = zd_start[j], zd_len[j]
+                _add_window(y, zd[j], zd_len[j], zd_start[j], play_force[j], saved[n_saved])
+                n_saved += 1
+                n_short += 1
+        delta_star = delta_rhs.copy()
+        if n_short:
+            for c in range(n_c):
+                delta_star[c] = delta_base[c] - _window_dot(zc[c], zc_len[c], zc_start[c], y, y.shape[0], 0)
+        n_u = n_c + n_sl + n_st
+        s1 = n_c + n_sl
+        h = np.zeros((n_u, n_u))
+        for c1 in range(n_c):
+            for c2 in range(n_c):
+                h[c1, c2] = g_cc[c1, c2] + pan_c[c1, c2]
+            h[c1, c1] += local[c1]
+            for jj in range(n_sl):
+                j = sl[jj]
+                g = _window_dot(zc[c1], zc_len[c1], zc_start[c1], zd[j], zd_len[j], zd_start[j])
+                h[c1, n_c + jj] = g
+                h[n_c + jj, c1] = g
+            for s in range(n_st):
+                h[c1, s1 + s] = pan_c[c1, n_c + s]
+                h[s1 + s, c1] = pan_c[n_c + s, c1]
+        for j1 in range(n_sl):
+            for j2 in range(n_sl):
+                h[n_c + j1, n_c + j2] = g_dd[sl[j1], sl[j2]]
+        for s in range(n_st):
+            for s2 in range(n_st):
+                h[s1 + s, s1 + s2] = pan_c[n_c + s, n_c + s2]
+        t_star = np.empty(n_sl)
+        kc = np.empty(n_sl)
+        for jj in range(n_sl):
+            j = sl[jj]
+            t_star[jj] = clamp_static[j] + clamp_k[j] * _window_dot(zd[j], zd_len[j], zd_start[j], y, y.shape[0], 0)
+            kc[jj] = clamp_k[j]
+        nu, delta, new_in, new_pen, _touch, engaged, its, tch, status = solve_laws(
+            h, delta_star, rate_const, alpha, beta, dt, t_star, kc, stop_excess, stop_k, in_c, pen, stop_engaged,
+            frozen)
+        iterations += its
+        touched += tch
+        if status != 0:
+            return nu, delta, new_in, new_pen, engaged, slack, slack.copy(), iterations, touched, retries, status
+        for q in range(n_c):
+            saved_start[n_saved], saved_len[n_saved] = zc_start[q], zc_len[q]
+            _add_window(y, zc[q], zc_len[q], zc_start[q], nu[q], saved[n_saved])
+            n_saved += 1
+        for jj in range(n_sl):
+            j = sl[jj]
+            saved_start[n_saved], saved_len[n_saved] = zd_start[j], zd_len[j]
+            _add_window(y, zd[j], zd_len[j], zd_start[j], nu[n_c + jj], saved[n_saved])
+            n_saved += 1
+        backward_sweep(row_rev, row_dinv_rev, y, bwd, u_out)
+        new_slack = np.empty(n_d, np.bool_)
+        changed = False
+        for j in range(n_d):
+            new_slack[j] = law_offset[j] + clamp_k[j] * (u_out[messenger[j]] - u_out[top[j]]) < 0.0
+            changed = changed or new_slack[j] != slack[j]
+        if frozen or not changed:
+            for c in range(n_c):
+                for i in range(c_dofs.shape[1]):
+                    if c_dofs[c, i] >= 0:
+                        rhs[c_dofs[c, i]] += nu[c] * c_w[c, i]
+            for jj in range(n_sl):
+                j = sl[jj]
+                rhs[top[j]] -= nu[n_c + jj]
+                rhs[messenger[j]] += nu[n_c + jj]
+            for j in range(n_d):
+                if has_play[j] and not slack[j]:
+                    rhs[top[j]] -= play_force[j]
+                    rhs[messenger[j]] += play_force[j]
+            return nu, delta, new_in, new_pen, engaged, slack, new_slack, iterations, touched, retries, 0
+        for q in range(n_saved - 1, -1, -1):
+            for i in range(saved_len[q]):
+                y[saved_start[q] + i] = saved[q, i]
+        slack = new_slack
+        in_c = new_in.copy()
+        pen = new_pen.copy()
+        retries += 1
+    return nu, delta, in_c, pen, engaged, slack, slack.copy(), iterations, touched, retries, -1

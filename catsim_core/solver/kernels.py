@@ -150,6 +150,20 @@ class LineKernels:
         self._c.backward_sweep(self._row_rev, self._row_dinv_rev, y, self._bwd, self._u)
         return self._u
 
+    def solve_step(self, rhs: np.ndarray, *problem) -> tuple:
+        """A whole linearized step's solve as one compiled call (compiled kernels only): ``_compiled.solve_step``
+        with this factor's sweeps and work arrays; ``problem`` are its arguments after ``rhs``.
+
+        Returns
+        -------
+        tuple
+            The solution ``u`` (a work array, valid until the next call), then what ``_compiled.solve_step``
+            returns.
+        """
+        out = self._c.solve_step(self._col, self._col_dinv, self._row_rev, self._row_dinv_rev, self._fwd, self._bwd,
+                                 self._u, rhs, *problem)
+        return (self._u, *out)
+
     def nearest(self, ends: np.ndarray, strip_a: np.ndarray, strip_b: np.ndarray) -> NearestPairs:
         """:func:`catsim_core.contact.nearest_contact_pairs` of the wire elements ``ends[i, 0] -> ends[i, 1]``
         ((k, 2, 3), m) and the panhead elements ``strip_a -> strip_b`` ((m, 3), m)."""
@@ -280,6 +294,12 @@ def _warm_up(compiled) -> None:
     compiled.nearest_pairs(np.zeros((1, 2, 3)), e3, e3, no.copy(), idx.copy(), z[:1].copy(), z[:1].copy(), e3.copy(),
                            z[:1].copy())
     compiled.correct_clamps(z, idx, idx, z[:1], 1.0, z.copy(), z.copy(), z.copy(), 0.0, 0.0, False)
+    i1, f1, b1 = np.zeros(1, np.int64), np.ones(1), np.zeros(1, bool)
+    compiled.solve_step(rows, np.ones(2), rows, np.ones(2), np.zeros(3), np.zeros(3), np.zeros(2), np.zeros(2),
+                        np.ones((1, 2)), i1, i1 + 2, i1.reshape(1, 1), f1.reshape(1, 1),
+                        np.ones((1, 2)), i1, i1 + 2, 0.5 * f1.reshape(1, 1), i1, i1 + 1, f1, f1, 0.0 * f1, b1, f1,
+                        0.0 * f1, 0.0 * f1, f1, 0.0 * f1, f1, np.eye(2), 0.0 * f1, f1, b1, b1, b1, b1, 1.0, False,
+                        np.zeros((2, 2)))
     compiled.predictor(z, z, z, z, z, z, z, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.zeros(2))
     compiled.newmark_update(z, z, z, 0.0, 1.0, *(np.zeros(2) for _ in range(6)), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     one, yes = np.ones(1), np.ones(1, bool)

@@ -311,6 +311,14 @@ class LinearizedStepper:
             self._forward_window(np.array([model.clamp_top[j], model.clamp_messenger[j]]), np.array([-1.0, 1.0]))[1]
             for j in range(len(model.clamp_top))
         ]
+        # the same windows packed for the compiled step: one row each, zero beyond its length
+        n_d = len(model.clamp_top)
+        self._zd = np.zeros((n_d, self.window))
+        self._zd_start = np.asarray(self.clamp_start, np.int64)
+        self._zd_len = np.array([len(z) for z in self.clamp_z], np.int64)
+        for j, z in enumerate(self.clamp_z):
+            self._zd[j, :len(z)] = z
+        self._saved = np.empty((n_d + 4, self.window))  # the values a compiled step's window adds overwrite
         # their Gram matrix z_j . z_l, fixed for the run (the slack clamps' block of a step's compliance)
         self._clamp_gram = _gram([(int(self.clamp_start[j]), self.clamp_z[j]) for j in range(len(model.clamp_top))])
         # the clamp law's arrays for the kernels' slack check: tension = offset + k (u[messenger] - u[top])
@@ -705,7 +713,12 @@ class LinearizedStepper:
 
         ``rhs`` is consumed: it becomes the solution's total right-hand side (``_StepSolution.rhs``), so
         that no line-sized copy is made.
+
+        With the compiled kernels the method runs as one compiled call (``_compiled.solve_step``: the same
+        steps in the same order, see :meth:`_solve_step_compiled`); this body is the numpy kernels' one.
         """
+        if self.kernels.kind == "compiled":
+            return self._solve_step_compiled(prob, rhs, slack, in_c, pen, counters, frozen=frozen)
         m = self.model
         dt = m.dt
         contacts = prob.contacts
@@ -785,6 +798,43 @@ class LinearizedStepper:
             in_c, pen = new_in, new_pen
             counters["dropper_retries"] = counters.get("dropper_retries", 0) + 1
         raise StepError(f"step {prob.step}: the set of slack droppers does not settle")
+
+    def _solve_step_compiled(self, prob: _StepProblem, rhs: np.ndarray, slack: np.ndarray, in_c: np.ndarray,
+                             pen: np.ndarray, counters: dict, *, frozen: bool) -> _StepSolution:
+        """:meth:`_solve_step` as one call of ``_compiled.solve_step``: the contacts' windows and load
+        vectors packed into arrays, the counters and failures passed back."""
+        contacts = prob.contacts
+        n_c = len(contacts)
+        width = max((len(c.dofs) for c in contacts), default=1)
+        zc = np.zeros((n_c, self.window))
+        zc_start = np.empty(n_c, np.int64)
+        zc_len = np.empty(n_c, np.int64)
+        c_dofs = np.full((n_c, width), -1, np.int64)
+        c_w = np.zeros((n_c, width))
+        for k, c in enumerate(contacts):
+            zc[k, :len(c.z)] = c.z
+            zc_start[k], zc_len[k] = c.start, len(c.z)
+            c_dofs[k, :len(c.dofs)] = c.dofs
+            c_w[k, :len(c.dofs)] = c.weights
+        if self._saved.shape[0] < n_c + len(self._zd_len):
+            self._saved = np.empty((n_c + len(self._zd_len) + 4, self.window))
+        m = self.model
+        solved = self.kernels.solve_step(
+            rhs, zc, zc_start, zc_len, c_dofs, c_w,
+            self._zd, self._zd_start, self._zd_len, self._clamp_gram, m.clamp_top, m.clamp_messenger,
+            m.clamp_static_N, m.clamp_stiffness_N_m, self._play_force, self._has_play, self._clamp_law[2],
+            prob.delta_base, prob.rate_const, prob.alpha, prob.beta, prob.local, prob.pan_compliance,
+            prob.stop_excess, prob.stop_k, prob.stop_engaged, in_c, pen, slack, m.dt, frozen, self._saved)
+        u_new, nu, delta, new_in, new_pen, engaged, used, new_slack, its, touched, retries, status = solved
+        counters["active_set_iterations"] = counters.get("active_set_iterations", 0) + its
+        if touched:
+            counters["touching_steps"] = counters.get("touching_steps", 0) + touched
+        if retries:
+            counters["dropper_retries"] = counters.get("dropper_retries", 0) + retries
+        if status == -1:
+            raise StepError(f"step {prob.step}: the set of slack droppers does not settle")
+        _raise_for(status)
+        return _StepSolution(u_new, nu, delta, new_in, new_pen, used, new_slack, rhs, engaged)
 
     def _finish(self, st: StepperState, prob: _StepProblem, sol: _StepSolution) -> None:
         """Newmark update of line and pantographs, and the step's outputs."""
@@ -882,12 +932,17 @@ def _solve_laws(kernels: LineKernels, h, delta_star, rate_const, alpha, beta, dt
     counters["active_set_iterations"] = counters.get("active_set_iterations", 0) + iterations
     if touched:
         counters["touching_steps"] = counters.get("touching_steps", 0) + touched
+    _raise_for(status)
+    return nu, delta, new_in, new_pen, touch, engaged
+
+
+def _raise_for(status: int) -> None:
+    """The :class:`StepError` of an unsuccessful :func:`catsim_core.solver.active_set.solve_laws` status."""
     if status == NOT_FINITE:
         raise StepError("the contact, dropper and stopper forces of the step are not finite (NaN or infinite "
                         "values): the run has diverged")
     if status != SETTLED:
         raise StepError("the contact, dropper and stopper states of the step do not settle")
-    return nu, delta, new_in, new_pen, touch, engaged
 
 
 @dataclass(slots=True)
