@@ -259,26 +259,27 @@ class WireIndex:
         self._cells = {k: np.array(v, int) for k, v in cells.items()}
         # the union over a range of cells, for the last ranges queried: a panhead stays in the same cells
         # for many steps (this cache is the only mutable part and holds derived data only)
-        self._unions: dict[tuple[int, int, int, int], np.ndarray] = {}
+        self._unions: dict[tuple[int, int, int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def candidates(self, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray:
         """Sorted indices of the elements whose padded plan box overlaps ``[box_lo, box_hi]`` (x, y), (k,)."""
         c = self._cell
         span = (math.floor(box_lo[0] / c), math.floor(box_hi[0] / c), math.floor(box_lo[1] / c),
                 math.floor(box_hi[1] / c))
-        e = self._unions.get(span)
-        if e is None:
-            found = [hit for ix in range(span[0], span[1] + 1) for iy in range(span[2], span[3] + 1)
-                     if (hit := self._cells.get((ix, iy))) is not None]
+        hit = self._unions.get(span)
+        if hit is None:
+            found = [cell for ix in range(span[0], span[1] + 1) for iy in range(span[2], span[3] + 1)
+                     if (cell := self._cells.get((ix, iy))) is not None]
             if not found:
                 e = np.zeros(0, int)
             else:
                 e = np.unique(np.concatenate(found)) if len(found) > 1 else found[0]
             if len(self._unions) > 16:
                 self._unions.clear()
-            self._unions[span] = e
+            # with the union its elements' boxes, gathered once for the many queries that fall in it
+            hit = self._unions[span] = (e, self._lo[e], self._hi[e])
+        e, lo, hi = hit
         if len(e) == 0:
             return e
-        keep = ((self._lo[e, 0] <= box_hi[0]) & (self._hi[e, 0] >= box_lo[0])
-                & (self._lo[e, 1] <= box_hi[1]) & (self._hi[e, 1] >= box_lo[1]))
+        keep = (lo[:, 0] <= box_hi[0]) & (hi[:, 0] >= box_lo[0]) & (lo[:, 1] <= box_hi[1]) & (hi[:, 1] >= box_lo[1])
         return e[keep]

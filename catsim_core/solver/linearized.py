@@ -865,7 +865,7 @@ class LinearizedStepper:
         st.part_force_N[:] = 0.0
         st.line_height_m[:] = np.nan
         st.line_gap_m[:] = np.nan
-        best = np.full(n_p, -np.inf)
+        best = [-math.inf] * n_p
         pairs: dict[tuple[int, int, int], tuple[bool, bool, float]] = {}
         for k, c in enumerate(prob.contacts):
             i, f = c.pan, float(sol.nu[k])
