@@ -170,3 +170,33 @@ def test_compiled_kernels_are_cached_per_user_wherever_the_sources_sit(tmp_path)
         runs.append((out[0], int(out[1])))
     cache = str(tmp_path / "user-cache" / "catsim" / "numba" / "solver")
     assert runs == [(cache, 0), (cache, 1)]  # compiled by the first copy, loaded by the second
+
+
+@needs_numba
+def test_the_update_forms_the_predictor_a_restored_state_forms_afresh() -> None:
+    # the compiled update forms the next step's predictor in its pass; a state restored from a copy (an FMU's
+    # fmi2SetFMUstate) forms it with the predictor kernel: both must give the same bits, or a restored run
+    # would not repeat the run it was saved from
+    from catsim_core.model import build_model
+    from catsim_core.simulation import make_stepper
+    from catsim_core.solver.linearized import PantographInputs
+
+    over = ["operation.start_m=240", "operation.end_m=300", "output.statistics_start_m=250",
+            "output.statistics_end_m=290", "solver.kernels=compiled"]
+    model = build_model(load_scenario(bundled_scenario("en50318_2002"), over))
+    stepper = make_stepper(model)
+    st = stepper.initial_state()
+    for _ in range(40):
+        stepper.step(st, [PantographInputs()])
+    assert stepper._next_predictor is not None  # the update formed it
+    restored = st.copy()
+    fused = stepper._line_predictor(st).copy()
+    afresh = stepper._line_predictor(restored)
+    np.testing.assert_array_equal(afresh, fused)
+    # used once: asked again, even for the state it was formed for, it is formed afresh
+    assert stepper._next_predictor is None
+    # and the restored state's next step is the original's, bit for bit
+    stepper.step(st, [PantographInputs()])
+    u_continued = st.u.copy()
+    stepper.step(restored, [PantographInputs()])
+    np.testing.assert_array_equal(restored.u, u_continued)

@@ -182,22 +182,19 @@ def nearest_pairs(ends, strip_a, strip_b, found, element, s_out, r_out, normal, 
 
 
 @nb.njit(cache=True, nogil=True)
-def correct_clamps(u, top, messenger, k, s_stiff, ks_u, ks_v, ks_a, c0, c1, track_ks_a):  # pragma: no cover - compiled
-    """``LineKernels.correct_clamps``: each clamp's ``k (u[top] - u[messenger]) / s_stiff`` out of ``K_s u``."""
+def remove_clamp_forces(rhs, u, top, messenger, k):  # pragma: no cover - compiled
+    """``LineKernels.remove_clamp_forces``: ``rhs -= K_c u`` for the clamps between ``top`` and ``messenger``."""
     for j in range(top.shape[0]):
-        pull = k[j] * (u[top[j]] - u[messenger[j]]) / s_stiff
-        t = top[j]
-        m = messenger[j]
-        ks_u[t] += -pull
-        ks_u[m] += pull
-        ks_v[t] += c1 * -pull
-        ks_v[m] += c1 * pull
-        if track_ks_a:
-            ks_a[t] += c0 * -pull
-            ks_a[m] += c0 * pull
+        f = k[j] * (u[top[j]] - u[messenger[j]])
+        rhs[top[j]] -= f
+        rhs[messenger[j]] += f
 
 
-@nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
+# The predictor and the update are elementwise (nothing to vectorise by reassociation) and written without
+# fastmath: the update forms the next step's predictor with the predictor's own expression, and without
+# contraction into fused multiply-adds both give the same bits, so a run restored from a saved state (which
+# forms its predictor afresh) repeats the run it was saved from exactly.
+@nb.njit(cache=True, nogil=True)
 def predictor(mass, u, v, a, ks_u, ks_v, ks_a, cu, cv, ca, ku, kv, ka, out):  # pragma: no cover - compiled
     """``out = mass (cu u + cv v + ca a) + ku ks_u + kv ks_v + ka ks_a`` in one pass; ``ks_a`` is not read
     when ``ka`` is zero (average acceleration), which saves streaming one line-sized array."""
@@ -209,14 +206,14 @@ def predictor(mass, u, v, a, ks_u, ks_v, ks_a, cu, cv, ca, ku, kv, ka, out):  # 
         out[i] = mass[i] * (cu * u[i] + cv * v[i] + ca * a[i]) + ku * ks_u[i] + kv * ks_v[i] + ka * ks_a[i]
 
 
-@nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
+@nb.njit(cache=True, nogil=True)
 def newmark_update(u_new, rhs, mass, s_mass, inv_s_stiff, u, v, a, ks_u, ks_v, ks_a, c0, c1, c2, c3, c4,
                    c5):  # pragma: no cover - compiled
     """Newmark update of ``u, v, a`` and ``K_s u, K_s v, K_s a``, in place and in one pass.
 
     See ``LineKernels.update``. Each entry is read before it is written, so updating in place is exact.
     With ``c5 = 0`` (average acceleration) ``K_s a`` enters nothing and is left alone: one line-sized
-    array less to stream.
+    array less to stream (and :func:`newmark_update_predict` is the pass to use).
     """
     if c5 == 0.0:
         for i in range(u_new.shape[0]):
@@ -246,6 +243,29 @@ def newmark_update(u_new, rhs, mass, s_mass, inv_s_stiff, u, v, a, ks_u, ks_v, k
         ks_u[i] = k
         ks_v[i] = c1 * dk - c4 * kvi - c5 * kai
         ks_a[i] = c0 * dk - c2 * kvi - c3 * kai
+
+
+@nb.njit(cache=True, nogil=True)
+def newmark_update_predict(u_new, rhs, mass, s_mass, inv_s_stiff, u, v, a, ks_u, ks_v, c0, c1, c2, c3, c4,
+                           cu, cv, ca, ku, kv, out):  # pragma: no cover - compiled
+    """:func:`newmark_update` for ``c5 = 0`` and, in the same pass, the next step's :func:`predictor` (with
+    ``ka = 0``) into ``out``, which may be ``rhs`` itself (each entry is read before it is written): the
+    predictor's pass over six line-sized arrays is saved."""
+    for i in range(u_new.shape[0]):
+        un = u_new[i]
+        du = un - u[i]
+        vi = v[i]
+        u[i] = un
+        an = c0 * du - c2 * vi - c3 * a[i]
+        vn = c1 * du - c4 * vi
+        a[i] = an
+        v[i] = vn
+        k = (rhs[i] - s_mass * mass[i] * un) * inv_s_stiff
+        kvi = ks_v[i]
+        kvn = c1 * (k - ks_u[i]) - c4 * kvi
+        ks_v[i] = kvn
+        ks_u[i] = k
+        out[i] = mass[i] * (cu * un + cv * vn + ca * an) + ku * k + kv * kvn
 
 
 @nb.njit(cache=True, fastmath=_FLAGS, nogil=True)

@@ -90,6 +90,7 @@ class LineKernels:
         self.kd = ab.shape[0] - 1
         self.n = ab.shape[1]
         self._ab = np.asfortranarray(ab)
+        self.next_predictor: np.ndarray | None = None  # see update()
         # the step's law solver (:func:`catsim_core.solver.active_set.solve_laws`) in the same implementation
         self.solve_laws = active_set.solve_laws
         if kind == "compiled":
@@ -212,13 +213,28 @@ class LineKernels:
             r += ka * ks_a
         return r
 
+    def remove_clamp_forces(self, rhs: np.ndarray, u: np.ndarray, top: np.ndarray, messenger: np.ndarray,
+                            k: np.ndarray) -> None:
+        """``rhs -= K_c u`` in place for the dropper clamps' springs ``k`` between ``top`` and ``messenger``.
+
+        ``S = s_stiff K_s + K_c + s_mass M``: with the clamps' forces taken out of the solved step's
+        right-hand side, :meth:`update` gets ``K_s u_{n+1} = (rhs - s_mass M u_{n+1}) / s_stiff`` exactly.
+        Each node has one clamp, so no DOF repeats.
+        """
+        if self.kind == "compiled":
+            self._c.remove_clamp_forces(rhs, u, top, messenger, k)
+            return
+        f = k * (u[top] - u[messenger])
+        rhs[top] -= f
+        rhs[messenger] += f
+
     def update(self, u_new: np.ndarray, rhs: np.ndarray, mass: np.ndarray, s_mass: float, s_stiff: float,
-               state: tuple[np.ndarray, ...], newmark: tuple[float, ...], track_ks_a: bool
-               ) -> tuple[np.ndarray, ...]:
+               state: tuple[np.ndarray, ...], newmark: tuple[float, ...], track_ks_a: bool,
+               predictor: tuple[float, ...] | None = None) -> tuple[np.ndarray, ...]:
         """Newmark update of ``u, v, a`` and of ``K_s u, K_s v, K_s a`` after a solved step.
 
-        ``K_s u_{n+1} = (rhs - s_mass M u_{n+1}) / s_stiff`` here leaves out the dropper clamps' part of
-        ``S``; the caller corrects the few clamp DOFs (:meth:`correct_clamps`).
+        ``K_s u_{n+1} = (rhs - s_mass M u_{n+1}) / s_stiff``: ``rhs`` is the step's right-hand side without
+        the clamps' forces (:meth:`remove_clamp_forces`).
 
         Parameters
         ----------
@@ -232,6 +248,10 @@ class LineKernels:
         track_ks_a : bool
             Whether ``K_s a`` is needed (it only enters through ``c5``, zero for average acceleration);
             the compiled kernel decides from ``c5`` itself.
+        predictor : tuple of float, optional
+            The coefficients of :meth:`predictor`: with them the compiled kernels form the next step's
+            predictor in the same pass when ``c5 = 0`` (into the array :meth:`predictor` returns; then
+            ``next_predictor`` is that array, else None), which saves the predictor's own pass.
 
         Returns
         -------
@@ -240,9 +260,16 @@ class LineKernels:
         """
         u, v, a, ks_u, ks_v, ks_a = state
         c0, c1, c2, c3, c4, c5 = newmark
+        self.next_predictor = None
         if self.kind == "compiled":
-            self._c.newmark_update(u_new, rhs, mass, s_mass, 1.0 / s_stiff, u, v, a, ks_u, ks_v, ks_a,
-                                   c0, c1, c2, c3, c4, c5)
+            if predictor is not None and c5 == 0.0:
+                cu, cv, ca, ku, kv, _ka = predictor
+                self._c.newmark_update_predict(u_new, rhs, mass, s_mass, 1.0 / s_stiff, u, v, a, ks_u, ks_v,
+                                               c0, c1, c2, c3, c4, cu, cv, ca, ku, kv, self._r)
+                self.next_predictor = self._r
+            else:
+                self._c.newmark_update(u_new, rhs, mass, s_mass, 1.0 / s_stiff, u, v, a, ks_u, ks_v, ks_a,
+                                       c0, c1, c2, c3, c4, c5)
             return state
         du = u_new - u
         a_new = c0 * du - c2 * v - c3 * a
@@ -254,27 +281,6 @@ class LineKernels:
         ka_new = c0 * dk - c2 * ks_v - c3 * ks_a if track_ks_a else ks_a
         kv_new = c1 * dk - c4 * ks_v - c5 * ks_a
         return u_new.copy(), v_new, a_new, k_new, kv_new, ka_new
-
-    def correct_clamps(self, u: np.ndarray, top: np.ndarray, messenger: np.ndarray, k: np.ndarray, s_stiff: float,
-                       ks_u: np.ndarray, ks_v: np.ndarray, ks_a: np.ndarray, c0: float, c1: float,
-                       track_ks_a: bool) -> None:
-        """Take the dropper clamps' stiffness out of ``K_s u_{n+1}``, in place, and carry it into ``K_s v, K_s a``.
-
-        :meth:`update` divides ``S u - s_mass M u`` by ``s_stiff``, which leaves each clamp's force
-        ``k (u[top] - u[messenger])`` divided by ``s_stiff`` in ``K_s u`` at its two DOFs (each node has one
-        clamp, so no DOF repeats); it is subtracted at the top and added at the messenger. The Newmark
-        relations are linear in ``K_s u_{n+1}``, so the correction changes ``K_s v_{n+1}`` by ``c1`` times
-        it and ``K_s a_{n+1}`` by ``c0`` times it.
-        """
-        if self.kind == "compiled":
-            self._c.correct_clamps(u, top, messenger, k, s_stiff, ks_u, ks_v, ks_a, c0, c1, track_ks_a)
-            return
-        pull = k * (u[top] - u[messenger]) / s_stiff
-        dofs, change = np.concatenate([top, messenger]), np.concatenate([-pull, pull])
-        ks_u[dofs] += change
-        ks_v[dofs] += c1 * change
-        if track_ks_a:
-            ks_a[dofs] += c0 * change
 
 
 def _warm_up(compiled) -> None:
@@ -293,7 +299,8 @@ def _warm_up(compiled) -> None:
     e3 = np.zeros((1, 3))
     compiled.nearest_pairs(np.zeros((1, 2, 3)), e3, e3, no.copy(), idx.copy(), z[:1].copy(), z[:1].copy(), e3.copy(),
                            z[:1].copy())
-    compiled.correct_clamps(z, idx, idx, z[:1], 1.0, z.copy(), z.copy(), z.copy(), 0.0, 0.0, False)
+    compiled.remove_clamp_forces(z.copy(), z, idx, idx, z[:1])
+    compiled.newmark_update_predict(z, z, z, 0.0, 1.0, *(np.zeros(2) for _ in range(5)), *(0.0,) * 10, np.zeros(2))
     i1, f1, b1 = np.zeros(1, np.int64), np.ones(1), np.zeros(1, bool)
     compiled.solve_step(rows, np.ones(2), rows, np.ones(2), np.zeros(3), np.zeros(3), np.zeros(2), np.zeros(2),
                         np.ones((1, 2)), i1, i1 + 2, i1.reshape(1, 1), f1.reshape(1, 1),

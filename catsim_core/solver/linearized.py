@@ -349,6 +349,7 @@ class LinearizedStepper:
         self._stop_k = np.concatenate([p.stopper_stiffness_N_m for p in pans]) if len(self._stop_pan) else np.zeros(0)
         self._stop_b = [self.pan_s_inv[i] @ w for w, i in zip(self._stop_w, self._stop_pan)]  # S_p^-1 w
         self._frame_cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+        self._next_predictor: tuple | None = None  # see _line_predictor
         self._pan_elements = [np.asarray(p.elements, int).reshape(-1, 2) for p in model.pantographs]
         self._pan_element_part = [[int(k) for k in p.element_part] for p in model.pantographs]
 
@@ -592,7 +593,17 @@ class LinearizedStepper:
 
     # ----------------------------------------------------------------------------------------------
     def _line_predictor(self, st: StepperState) -> np.ndarray:
-        """Newmark right-hand side of the line without nonlinear forces, ``r_n`` (N)."""
+        """Newmark right-hand side of the line without nonlinear forces, ``r_n`` (N).
+
+        The compiled update of the last step formed it already if ``st`` is the state it updated, with the
+        same arrays, at the same step; any other state (a restored copy, replaced arrays) gets it afresh,
+        with the same arithmetic. State arrays are changed by the stepper only: a caller who changes them
+        in place between steps must assign new arrays instead.
+        """
+        ready, self._next_predictor = self._next_predictor, None  # used once: the step consumes the array
+        if ready is not None and ready[0] is st and ready[1] == st.step and all(
+                x is y for x, y in zip(ready[2], _state_arrays(st))):
+            return ready[3]
         # M (c0 u + c2 v + c3 a) + C (c1 u + c4 v + c5 a), C = a0 M + a1 K_s, with the coefficients merged
         return self.kernels.predictor(self.model.mass, st.u, st.v, st.a, st.ks_u, st.ks_v, st.ks_a,
                                       self._predictor_coefficients)
@@ -841,15 +852,14 @@ class LinearizedStepper:
         st.poses = list(prob.poses)
         m = self.model
         nm = m.newmark
-        # K_s u_{n+1} from S u = rhs with S = s_k K_s + K_c + s_m M: the kernel leaves out K_c, whose
-        # few clamp DOFs are corrected afterwards; K_s a only enters through c5 (zero for average
-        # acceleration), so it is carried only when needed
+        # K_s u_{n+1} from S u = rhs with S = s_k K_s + K_c + s_m M, with the clamps' K_c u taken out of
+        # rhs first; K_s a only enters through c5 (zero for average acceleration), so it is carried only
+        # when needed. The compiled update forms the next step's predictor in the same pass.
         track = nm.c5 != 0.0
+        self.kernels.remove_clamp_forces(sol.rhs, sol.u, m.clamp_top, m.clamp_messenger, m.clamp_stiffness_N_m)
         st.u, st.v, st.a, st.ks_u, st.ks_v, st.ks_a = self.kernels.update(
             sol.u, sol.rhs, m.mass, self.s_mass, self.s_stiff, (st.u, st.v, st.a, st.ks_u, st.ks_v, st.ks_a),
-            self._newmark, track)
-        self.kernels.correct_clamps(sol.u, m.clamp_top, m.clamp_messenger, m.clamp_stiffness_N_m, self.s_stiff,
-                                    st.ks_u, st.ks_v, st.ks_a, nm.c0, nm.c1, track)
+            self._newmark, track, self._predictor_coefficients)
         st.slack = sol.slack
 
         n_p = len(m.pantographs)
@@ -907,6 +917,10 @@ class LinearizedStepper:
             st.q[i] = q_new
             st.head_height_m[i] = st.head_reference_m[i] + q_new[pan.head_dof]
         st.step = prob.step
+        # the predictor the update formed belongs to exactly this state (these arrays at this step); the
+        # arrays are held, so no other state can take their identities
+        ready = self.kernels.next_predictor
+        self._next_predictor = None if ready is None else (st, st.step, _state_arrays(st), ready)
 
     def clamp_tension_N(self, st: StepperState) -> np.ndarray:
         """Force in each dropper clamp (N); zero where slack."""
@@ -917,6 +931,10 @@ class LinearizedStepper:
         negative means slack."""
         m = self.model
         return m.clamp_static_N - self._play_force + m.clamp_stiffness_N_m * (u[m.clamp_messenger] - u[m.clamp_top])
+
+
+def _state_arrays(st: StepperState) -> tuple[np.ndarray, ...]:
+    return st.u, st.v, st.a, st.ks_u, st.ks_v, st.ks_a
 
 
 def _solve_laws(kernels: LineKernels, h, delta_star, rate_const, alpha, beta, dt, t_star, kc, stop_excess, stop_k,
