@@ -88,6 +88,10 @@ _NO_POSE = (0.0, 0.0, 0.0, 0.0, 0.0)
 class StepperState:
     """The small mutable state of a run: step index, line and pantograph kinematics, contact/dropper states.
 
+    The stepper updates the arrays in place and keeps data derived from them between steps (the next
+    step's predictor): to change a state by hand, assign new arrays (``st.u = u``) rather than writing
+    into them; :meth:`copy` gives an independent state.
+
     Attributes
     ----------
     step : int
