@@ -16,10 +16,12 @@ implementations with the same interface:
     value solved last enters the dot product last: the rest of the row's product does not wait for it,
     and the loop is not bound by the latency of one multiply-add chain. On the project's machine they
     take about half the time of the LAPACK sweeps (0.21 + 0.24 ms against 0.45 + 0.45 ms for 29,336 DOF,
-    half-bandwidth 23; ``catsim bench`` prints the figures of a whole run). The step's small problems (the
-    active-set laws of :mod:`catsim_core.solver.active_set`, the nearest contact pairs, the dropper clamp
-    check and correction) are compiled too: as numpy calls on arrays of a few entries the active-set solve
-    alone took about 0.12 ms of a 1.2 ms step, compiled 0.02 ms.
+    half-bandwidth 23; ``catsim bench`` prints the figures of a whole run). The step's small problems are
+    compiled too: :meth:`LineKernels.solve_step` runs a linearized step's whole solve (sweeps, window
+    compliances, the active-set laws of :mod:`catsim_core.solver.active_set`, dropper re-solves) as one
+    call, :meth:`LineKernels.nearest` the contact search's crossings, and the update forms the next step's
+    predictor in its pass. As numpy calls on arrays of a few entries, the active-set solve alone took
+    about 0.12 ms of a 1.2 ms step; compiled, 0.02 ms.
 
 The two give the same results to rounding (the dot products are summed in another order), not bit for bit;
 each is bit-reproducible on its own. ``solver.kernels = "auto"`` (the default) takes the compiled kernels
