@@ -95,6 +95,9 @@ def test_update_follows_the_newmark_relations(kind: str) -> None:
     # a 3D panhead: several contact pairs at once on two lines, horns, stoppers
     ("koyama2021_crossing", ["operation.start_m=112", "operation.end_m=118", "output.statistics_start_m=113",
                              "output.statistics_end_m=117"]),
+    # the nonlinear mode: the step solved with frozen states in every Newton iteration
+    ("en50318_2002", ["operation.start_m=240", "operation.end_m=270", "output.statistics_start_m=245",
+                      "output.statistics_end_m=265", "solver.mode=nonlinear"]),
 ])
 @needs_numba
 def test_compiled_and_numpy_runs_give_the_same_contact_force(name, over) -> None:

@@ -73,6 +73,9 @@ def _use_user_cache() -> None:
 
 _use_user_cache()
 
+# fastmath for the reductions (the sweeps' dot products): reassociation lets them vectorise, contraction
+# fuses multiply-adds. Kernels compiled without these flags keep IEEE order and no fused multiply-adds
+# (numba contracts only under fastmath), which the predictor's bit-for-bit repeatability relies on.
 _FLAGS = {"reassoc", "contract"}
 
 # the step's active-set law solver, compiled from its one (plain Python) source; no fastmath: its

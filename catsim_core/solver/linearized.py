@@ -300,8 +300,8 @@ class LinearizedStepper:
         self._play_force = model.clamp_stiffness_N_m * model.clamp_play_m
         self._has_play = self._play_force > 0.0
         self._any_play = bool(self._has_play.any())
-        # the step adds the clamp forces and corrects K_s u at their DOFs with fancy-index updates, exact
-        # only when no DOF repeats: each dropper top and messenger node carries one clamp
+        # the step adds the clamp forces to the right-hand side and takes K_c u out of it with fancy-index
+        # updates, exact only when no DOF repeats: each dropper top and messenger node carries one clamp
         both = np.concatenate([model.clamp_top, model.clamp_messenger])
         if len(np.unique(both)) != len(both):
             raise ValueError("two dropper clamps share a node: the linearized stepper needs one clamp per node")
