@@ -203,3 +203,26 @@ def test_the_update_forms_the_predictor_a_restored_state_forms_afresh() -> None:
     u_continued = st.u.copy()
     stepper.step(restored, [PantographInputs()])
     np.testing.assert_array_equal(restored.u, u_continued)
+
+
+@needs_numba
+def test_a_state_written_over_in_place_gets_its_predictor_afresh() -> None:
+    # the same state object, the same arrays, the same step, but other values (a master copying a saved
+    # state back into the arrays): the predictor the update formed must not be reused
+    from catsim_core.model import build_model
+    from catsim_core.simulation import make_stepper
+    from catsim_core.solver.linearized import PantographInputs
+
+    over = ["operation.start_m=240", "operation.end_m=300", "output.statistics_start_m=250",
+            "output.statistics_end_m=290", "solver.kernels=compiled"]
+    model = build_model(load_scenario(bundled_scenario("en50318_2002"), over))
+    stepper = make_stepper(model)
+    st = stepper.initial_state()
+    for _ in range(5):
+        stepper.step(st, [PantographInputs()])
+    assert stepper._next_predictor is not None
+    st.u += 1e-4
+    got = stepper._line_predictor(st).copy()
+    expected = stepper.kernels.predictor(model.mass, st.u, st.v, st.a, st.ks_u, st.ks_v, st.ks_a,
+                                         stepper._predictor_coefficients)
+    np.testing.assert_array_equal(got, expected)

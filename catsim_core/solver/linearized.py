@@ -605,8 +605,8 @@ class LinearizedStepper:
         in place between steps must assign new arrays instead.
         """
         ready, self._next_predictor = self._next_predictor, None  # used once: the step consumes the array
-        if ready is not None and ready[0] is st and ready[1] == st.step and all(
-                x is y for x, y in zip(ready[2], _state_arrays(st))):
+        if (ready is not None and ready[0] is st and ready[1] == st.step
+                and all(x is y for x, y in zip(ready[2], _state_arrays(st))) and ready[4] == _sample(st)):
             return ready[3]
         # M (c0 u + c2 v + c3 a) + C (c1 u + c4 v + c5 a), C = a0 M + a1 K_s, with the coefficients merged
         return self.kernels.predictor(self.model.mass, st.u, st.v, st.a, st.ks_u, st.ks_v, st.ks_a,
@@ -924,7 +924,7 @@ class LinearizedStepper:
         # the predictor the update formed belongs to exactly this state (these arrays at this step); the
         # arrays are held, so no other state can take their identities
         ready = self.kernels.next_predictor
-        self._next_predictor = None if ready is None else (st, st.step, _state_arrays(st), ready)
+        self._next_predictor = None if ready is None else (st, st.step, _state_arrays(st), ready, _sample(st))
 
     def clamp_tension_N(self, st: StepperState) -> np.ndarray:
         """Force in each dropper clamp (N); zero where slack."""
@@ -939,6 +939,12 @@ class LinearizedStepper:
 
 def _state_arrays(st: StepperState) -> tuple[np.ndarray, ...]:
     return st.u, st.v, st.a, st.ks_u, st.ks_v, st.ks_a
+
+
+def _sample(st: StepperState) -> tuple[float, float]:
+    """Sums of every 97th displacement and velocity: a few microseconds that catch a state written over in
+    place (say a saved state copied back into the same arrays), which the identity checks cannot see."""
+    return float(st.u[::97].sum()), float(st.v[::97].sum())
 
 
 def _solve_laws(kernels: LineKernels, h, delta_star, rate_const, alpha, beta, dt, t_star, kc, stop_excess, stop_k,
