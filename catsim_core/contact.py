@@ -53,6 +53,36 @@ class ContactPair:
     gap_m: float
 
 
+def crossing(ax: float, ay: float, az: float, wx: float, wy: float, wz: float, px: float, py: float, pz: float,
+             qx: float, qy: float, qz: float) -> tuple[bool, float, float, float, float, float, float]:
+    """The crossing in projection of a wire element (from ``a``, chord ``w``) and a strip element (from ``p``,
+    chord ``q``), in scalars (m): ``(crosses, s, r, nx, ny, nz, g)``.
+
+    With ``n`` the unit normal to both chords (upwards), ``g = n . (a - p)`` and the in-plane part gives a
+    2x2 system for the positions ``s`` along the wire element and ``r`` along the strip (unclamped).
+    ``crosses`` is False for parallel chords (then the rest is meaningless). The one arithmetic of both
+    the Python search and the compiled one (``solver._compiled.nearest_pairs`` compiles this function).
+    """
+    dp2 = qx * qx + qy * qy + qz * qz
+    nx, ny, nz = wy * qz - wz * qy, wz * qx - wx * qz, wx * qy - wy * qx
+    norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+    dw2 = wx * wx + wy * wy + wz * wz
+    if norm <= 1e-12 * math.sqrt(dw2 * dp2):
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    if nz < 0.0:
+        norm = -norm
+    nx, ny, nz = nx / norm, ny / norm, nz / norm
+    ex, ey, ez = ax - px, ay - py, az - pz
+    g = nx * ex + ny * ey + nz * ez
+    dx, dy, dz = ex - g * nx, ey - g * ny, ez - g * nz
+    # s dw - r dp = -d, projected on dw and dp
+    wp = wx * qx + wy * qy + wz * qz
+    det = -dw2 * dp2 + wp * wp
+    rw = -(dx * wx + dy * wy + dz * wz)
+    rp = -(dx * qx + dy * qy + dz * qz)
+    return True, (-rw * dp2 + wp * rp) / det, (dw2 * rp - wp * rw) / det, nx, ny, nz, g
+
+
 def find_contact_pairs(
     wire_a: np.ndarray, wire_b: np.ndarray, strip_a: np.ndarray, strip_b: np.ndarray
 ) -> list[ContactPair]:
@@ -74,32 +104,15 @@ def find_contact_pairs(
     """
     px, py, pz = (float(v) for v in strip_a)
     qx, qy, qz = (float(v) - w for v, w in zip(strip_b, (px, py, pz)))
-    dp2 = qx * qx + qy * qy + qz * qz
     tol = 1e-9
     pairs: list[ContactPair] = []
     nearest: tuple[float, ContactPair] | None = None
     # Python floats: the loop is scalar, and numpy scalars are several times slower in it
     for i, ((ax, ay, az), (bx, by, bz)) in enumerate(zip(np.asarray(wire_a, float).tolist(),
                                                          np.asarray(wire_b, float).tolist())):
-        wx, wy, wz = bx - ax, by - ay, bz - az
-        nx, ny, nz = wy * qz - wz * qy, wz * qx - wx * qz, wx * qy - wy * qx
-        norm = math.sqrt(nx * nx + ny * ny + nz * nz)
-        dw2 = wx * wx + wy * wy + wz * wz
-        if norm <= 1e-12 * math.sqrt(dw2 * dp2):
+        crosses, s, r, nx, ny, nz, g = crossing(ax, ay, az, bx - ax, by - ay, bz - az, px, py, pz, qx, qy, qz)
+        if not crosses:
             continue  # parallel: no crossing in projection
-        if nz < 0.0:
-            norm = -norm
-        nx, ny, nz = nx / norm, ny / norm, nz / norm
-        ex, ey, ez = ax - px, ay - py, az - pz
-        g = nx * ex + ny * ey + nz * ez
-        dx, dy, dz = ex - g * nx, ey - g * ny, ez - g * nz
-        # s dw - r dp = -d, projected on dw and dp
-        wp = wx * qx + wy * qy + wz * qz
-        det = -dw2 * dp2 + wp * wp
-        rw = -(dx * wx + dy * wy + dz * wz)
-        rp = -(dx * qx + dy * qy + dz * qz)
-        s = (-rw * dp2 + wp * rp) / det
-        r = (dw2 * rp - wp * rw) / det
         pair = ContactPair(i, min(max(s, 0.0), 1.0), r, np.array([nx, ny, nz]), g)
         if -tol <= s <= 1.0 + tol and -tol <= r <= 1.0 + tol:
             if pairs and pairs[-1].element == i - 1 and pairs[-1].s == 1.0 and pair.s == 0.0:

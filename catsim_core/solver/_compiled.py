@@ -9,13 +9,13 @@ numba's cache folder between processes.
 from __future__ import annotations
 
 import hashlib
-import math
 import os
 from pathlib import Path
 
 import numba as nb
 import numpy as np
 
+from catsim_core import contact
 from catsim_core.solver import active_set
 
 
@@ -78,9 +78,11 @@ _use_user_cache()
 # (numba contracts only under fastmath), which the predictor's bit-for-bit repeatability relies on.
 _FLAGS = {"reassoc", "contract"}
 
-# the step's active-set law solver, compiled from its one (plain Python) source; no fastmath: its
-# comparisons decide contact states
+# the step's active-set law solver and the contact search's crossing arithmetic, compiled from their one
+# (plain Python) source; no fastmath: their comparisons decide contact states, and the compiled search
+# must give the Python one's numbers bit for bit
 solve_laws = nb.njit(cache=True, nogil=True)(active_set.solve_laws)
+_crossing = nb.njit(cache=True, nogil=True)(contact.crossing)
 
 
 @nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
@@ -139,31 +141,16 @@ def nearest_pairs(ends, strip_a, strip_b, found, element, s_out, r_out, normal, 
     for j in range(strip_a.shape[0]):
         px, py, pz = strip_a[j, 0], strip_a[j, 1], strip_a[j, 2]
         qx, qy, qz = strip_b[j, 0] - px, strip_b[j, 1] - py, strip_b[j, 2] - pz
-        dp2 = qx * qx + qy * qy + qz * qz
         best, best_g, near, near_out = -1, np.inf, -1, np.inf
         last, last_s = -2, -1.0  # the last crossing kept, for the shared-node rule
         bs = br = bnx = bny = bnz = 0.0
         ns = nr = nnx = nny = nnz = ng = 0.0
         for i in range(ends.shape[0]):
             ax, ay, az = ends[i, 0, 0], ends[i, 0, 1], ends[i, 0, 2]
-            wx, wy, wz = ends[i, 1, 0] - ax, ends[i, 1, 1] - ay, ends[i, 1, 2] - az
-            nx, ny, nz = wy * qz - wz * qy, wz * qx - wx * qz, wx * qy - wy * qx
-            norm = math.sqrt(nx * nx + ny * ny + nz * nz)
-            dw2 = wx * wx + wy * wy + wz * wz
-            if norm <= 1e-12 * math.sqrt(dw2 * dp2):
+            crosses, s, r, nx, ny, nz, g = _crossing(ax, ay, az, ends[i, 1, 0] - ax, ends[i, 1, 1] - ay,
+                                                     ends[i, 1, 2] - az, px, py, pz, qx, qy, qz)
+            if not crosses:
                 continue
-            if nz < 0.0:
-                norm = -norm
-            nx, ny, nz = nx / norm, ny / norm, nz / norm
-            ex, ey, ez = ax - px, ay - py, az - pz
-            g = nx * ex + ny * ey + nz * ez
-            dx, dy, dz = ex - g * nx, ey - g * ny, ez - g * nz
-            wp = wx * qx + wy * qy + wz * qz
-            det = -dw2 * dp2 + wp * wp
-            rw = -(dx * wx + dy * wy + dz * wz)
-            rp = -(dx * qx + dy * qy + dz * qz)
-            s = (-rw * dp2 + wp * rp) / det
-            r = (dw2 * rp - wp * rw) / det
             sc = min(max(s, 0.0), 1.0)
             if -tol <= s <= 1.0 + tol and -tol <= r <= 1.0 + tol:
                 if last == i - 1 and last_s == 1.0 and sc == 0.0:
@@ -215,22 +202,9 @@ def newmark_update(u_new, rhs, mass, s_mass, inv_s_stiff, u, v, a, ks_u, ks_v, k
     """Newmark update of ``u, v, a`` and ``K_s u, K_s v, K_s a``, in place and in one pass.
 
     See ``LineKernels.update``. Each entry is read before it is written, so updating in place is exact.
-    With ``c5 = 0`` (average acceleration) ``K_s a`` enters nothing and is left alone: one line-sized
-    array less to stream (and :func:`newmark_update_predict` is the pass to use).
+    For ``c5 = 0`` (average acceleration) the stepper uses :func:`newmark_update_predict`, which leaves
+    ``K_s a`` alone and forms the next predictor too.
     """
-    if c5 == 0.0:
-        for i in range(u_new.shape[0]):
-            un = u_new[i]
-            du = un - u[i]
-            vi = v[i]
-            u[i] = un
-            a[i] = c0 * du - c2 * vi - c3 * a[i]
-            v[i] = c1 * du - c4 * vi
-            k = (rhs[i] - s_mass * mass[i] * un) * inv_s_stiff
-            kvi = ks_v[i]
-            ks_v[i] = c1 * (k - ks_u[i]) - c4 * kvi
-            ks_u[i] = k
-        return
     for i in range(u_new.shape[0]):
         un = u_new[i]
         du = un - u[i]
