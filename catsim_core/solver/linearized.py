@@ -311,18 +311,18 @@ class LinearizedStepper:
         self.window = self._window_length(mid[mid >= 0], tol)
         # clamp vectors w_j: -1 at the dropper top, +1 at the messenger node
         self.clamp_start = np.minimum(model.clamp_top, model.clamp_messenger)
-        self.clamp_z = [
-            self._forward_window(np.array([model.clamp_top[j], model.clamp_messenger[j]]), np.array([-1.0, 1.0]))[1]
-            for j in range(len(model.clamp_top))
-        ]
-        # the same windows packed for the compiled step: one row each, zero beyond its length
+        # their windows z_j = U^-T w_j packed one per row, zero beyond its length (the compiled step reads
+        # the rows, the Python step the views clamp_z)
         n_d = len(model.clamp_top)
         self._zd = np.zeros((n_d, self.window))
         self._zd_start = np.asarray(self.clamp_start, np.int64)
-        self._zd_len = np.array([len(z) for z in self.clamp_z], np.int64)
-        for j, z in enumerate(self.clamp_z):
+        self._zd_len = np.empty(n_d, np.int64)
+        for j in range(n_d):
+            z = self._forward_window(np.array([model.clamp_top[j], model.clamp_messenger[j]]), np.array([-1.0, 1.0]))[1]
             self._zd[j, :len(z)] = z
-        self._saved = np.empty((n_d + 4, self.window))  # the values a compiled step's window adds overwrite
+            self._zd_len[j] = len(z)
+        self.clamp_z = [self._zd[j, :self._zd_len[j]] for j in range(n_d)]
+        self._saved = np.empty((0, self.window))  # the values a compiled step's window adds overwrite; grown
         # their Gram matrix z_j . z_l, fixed for the run (the slack clamps' block of a step's compliance)
         self._clamp_gram = _gram([(int(self.clamp_start[j]), self.clamp_z[j]) for j in range(len(model.clamp_top))])
         # the clamp law's arrays for the kernels' slack check: tension = offset + k (u[messenger] - u[top])
@@ -933,8 +933,8 @@ class LinearizedStepper:
     def _clamp_law_N(self, u: np.ndarray) -> np.ndarray:
         """Tension of each dropper clamp at ``u`` as if taut (N): static force plus ``k (stretch - play)``;
         negative means slack."""
-        m = self.model
-        return m.clamp_static_N - self._play_force + m.clamp_stiffness_N_m * (u[m.clamp_messenger] - u[m.clamp_top])
+        messenger, top, offset, k = self._clamp_law
+        return offset + k * (u[messenger] - u[top])
 
 
 def _state_arrays(st: StepperState) -> tuple[np.ndarray, ...]:
