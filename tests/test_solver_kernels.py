@@ -18,6 +18,7 @@ from catsim_core.scenario import bundled_scenario, load_scenario
 from catsim_core.simulation import simulate
 from catsim_core.solver import kernels as kernels_module
 from catsim_core.solver.kernels import LineKernels, compiled_available
+from catsim_core.solver.linearized import PantographInputs
 
 needs_numba = pytest.mark.skipif(not compiled_available(), reason="numba not installed")
 KINDS = ["numpy", pytest.param("compiled", marks=needs_numba)]
@@ -175,22 +176,27 @@ def test_compiled_kernels_are_cached_per_user_wherever_the_sources_sit(tmp_path)
     assert runs == [(cache, 0), (cache, 1)]  # compiled by the first copy, loaded by the second
 
 
-@needs_numba
-def test_the_update_forms_the_predictor_a_restored_state_forms_afresh() -> None:
-    # the compiled update forms the next step's predictor in its pass; a state restored from a copy (an FMU's
-    # fmi2SetFMUstate) forms it with the predictor kernel: both must give the same bits, or a restored run
-    # would not repeat the run it was saved from
+def _stepped_en_line(steps: int):
+    """Model, compiled linearized stepper and its state after ``steps`` steps on the EN 50318 line."""
     from catsim_core.model import build_model
     from catsim_core.simulation import make_stepper
-    from catsim_core.solver.linearized import PantographInputs
 
     over = ["operation.start_m=240", "operation.end_m=300", "output.statistics_start_m=250",
             "output.statistics_end_m=290", "solver.kernels=compiled"]
     model = build_model(load_scenario(bundled_scenario("en50318_2002"), over))
     stepper = make_stepper(model)
     st = stepper.initial_state()
-    for _ in range(40):
+    for _ in range(steps):
         stepper.step(st, [PantographInputs()])
+    return model, stepper, st
+
+
+@needs_numba
+def test_the_update_forms_the_predictor_a_restored_state_forms_afresh() -> None:
+    # the compiled update forms the next step's predictor in its pass; a state restored from a copy (an FMU's
+    # fmi2SetFMUstate) forms it with the predictor kernel: both must give the same bits, or a restored run
+    # would not repeat the run it was saved from
+    _model, stepper, st = _stepped_en_line(40)
     assert stepper._next_predictor is not None  # the update formed it
     restored = st.copy()
     fused = stepper._line_predictor(st).copy()
@@ -209,17 +215,7 @@ def test_the_update_forms_the_predictor_a_restored_state_forms_afresh() -> None:
 def test_a_state_written_over_in_place_gets_its_predictor_afresh() -> None:
     # the same state object, the same arrays, the same step, but other values (a master copying a saved
     # state back into the arrays): the predictor the update formed must not be reused
-    from catsim_core.model import build_model
-    from catsim_core.simulation import make_stepper
-    from catsim_core.solver.linearized import PantographInputs
-
-    over = ["operation.start_m=240", "operation.end_m=300", "output.statistics_start_m=250",
-            "output.statistics_end_m=290", "solver.kernels=compiled"]
-    model = build_model(load_scenario(bundled_scenario("en50318_2002"), over))
-    stepper = make_stepper(model)
-    st = stepper.initial_state()
-    for _ in range(5):
-        stepper.step(st, [PantographInputs()])
+    model, stepper, st = _stepped_en_line(5)
     assert stepper._next_predictor is not None
     st.u += 1e-4
     got = stepper._line_predictor(st).copy()
