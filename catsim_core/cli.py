@@ -394,7 +394,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file")
     run.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
-                     help="override a scenario value, e.g. operation.speed_km_h=250 (repeatable)")
+                     help="override a scenario value, e.g. operation.speed_km_h=250 or "
+                          "pantographs[0].static_uplift_N=100 (repeatable)")
     run.add_argument("--no-plots", action="store_true", help="do not draw the PNG plots")
     run.set_defaults(func=_cmd_run)
 

@@ -359,6 +359,13 @@ def apply_overrides(table: Mapping[str, Any], overrides: Sequence[str]) -> dict[
         done = ""
         for n, step in enumerate(steps):
             if isinstance(step, str):
+                if isinstance(node, list):
+                    # the likely slip: a dotted index (pantographs.0.x) or none at all (pantographs.x)
+                    rest = ".".join(str(x) for x in steps[n + 1:]) if step.isdigit() else ".".join(
+                        str(x) for x in steps[n:])
+                    fix = f"{done}[{step if step.isdigit() else 0}]" + (f".{rest}" if rest else "")
+                    count = f"{len(node)} element" + ("" if len(node) == 1 else "s")
+                    raise bad(f"{done} is an array ({count}): index it, as in {fix}")
                 if not isinstance(node, dict):
                     raise bad(f"{done} is not a table")
                 if n + 1 < len(steps) and isinstance(steps[n + 1], str):

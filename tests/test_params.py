@@ -228,6 +228,8 @@ def test_apply_overrides_values_and_paths():
     ("pantographs[2].static_uplift_N=1", "out of range"),
     ("missing[0].x=1", "is not an array"),
     ("operation.speed_km_h.x=1", "operation.speed_km_h is not a table"),
+    ("pantographs.1.static_uplift_N=1", "pantographs is an array (2 elements): index it, as in pantographs[1]"),
+    ("pantographs.static_uplift_N=1", "as in pantographs[0].static_uplift_N"),
     ("a..b=1", "malformed"),
     ('a="unterminated', "invalid TOML value"),
 ])
