@@ -13,10 +13,11 @@ implementations with the same interface:
     numba kernels (``pip install catsim[fast]``): one fused loop each for the predictor and the update,
     and substitutions written as short dot products along rows of the factor, which the compiler
     vectorises. The backward sweep runs over a reversed copy of the factor, so that in both sweeps the
-    value solved last enters the dot product last: the rest of the row's product does not wait for it,
-    and the loop is not bound by the latency of one multiply-add chain. On the project's machine they
-    take about half the time of the LAPACK sweeps (0.21 + 0.24 ms against 0.45 + 0.45 ms for 29,336 DOF,
-    half-bandwidth 23; ``catsim bench`` prints the figures of a whole run). The step's small problems are
+    values solved last enter the dot product last, from registers: the rest of the row's product does
+    not wait for them, and the loop is not bound by the latency of one multiply-add chain. On the
+    project's machine they take about 55 % of the time of the LAPACK sweeps (0.19 + 0.20 ms against
+    0.35 + 0.36 ms for 29,336 DOF, half-bandwidth 20; ``catsim bench`` prints the figures of a whole run,
+    and ``line_passes_s_per_step``, the time of these passes alone). The step's small problems are
     compiled too: :meth:`LineKernels.solve_step` runs a linearized step's whole solve (sweeps, window
     compliances, the active-set laws of :mod:`catsim_core.solver.active_set`, dropper re-solves) as one
     call, :meth:`LineKernels.nearest` the contact search's crossings, and the update forms the next step's
