@@ -2,7 +2,9 @@
 
 Built once by :func:`build_model`; the time steppers (:mod:`catsim_core.solver`) read it and change only
 their small mutable state. DOF vectors of the line are *reduced*: the free DOFs of the structure, in
-global order (which keeps the band), measured from the static equilibrium.
+the equation order of :meth:`~catsim_core.fem.model.Structure.band_equations` (node by node, dropper
+tops split around their station, which keeps the band narrow; ``free`` and ``reduced`` map between the
+two), measured from the static equilibrium.
 """
 
 from __future__ import annotations
@@ -250,12 +252,12 @@ def build_model(scenario: Scenario) -> Model:
     st = network.structure
     ops = beam_operators(st)
     static = static_equilibrium(st, ops)
-    free = st.free_dofs()
+    clamps = np.concatenate([ln.dropper_clamps for ln in network.lines])
+    free = st.band_equations(split=st.springs.node_a[clamps])  # dropper tops split: a narrower band
     reduced = -np.ones(st.n_dof, int)
     reduced[free] = np.arange(len(free))
     mass = lumped_mass_diagonal(st, ops)[free]
 
-    clamps = np.concatenate([ln.dropper_clamps for ln in network.lines])
     slack = np.zeros(len(st.springs.node_a), bool)
     slack[clamps] = True
     k_struct = tangent_stiffness(st, ops, static.u, slack=slack)[free][:, free].tocsr()

@@ -127,6 +127,59 @@ class Structure:
         mask[self.fixed_dofs] = False
         return np.flatnonzero(mask)
 
+    def band_equations(self, split: np.ndarray) -> np.ndarray:
+        """The free DOFs in equation order for a narrow band: node by node, except the ``split`` nodes.
+
+        A node in ``split`` (a dropper top, between the contact wire and messenger nodes of its station)
+        lies inside both wires' couplings across its station: in node order its six DOFs widen both, to a
+        half-bandwidth of 23 on a simple catenary instead of 17. Here the first half of its free DOFs come
+        just before its lowest-numbered neighbour and the rest just after its highest-numbered one, which
+        widens each coupling by three only (20). The order is kept only if it gives a narrower band than
+        :meth:`free_dofs`, which is returned otherwise.
+
+        Parameters
+        ----------
+        split : ndarray (k,) int
+            Nodes whose DOFs are split.
+
+        Returns
+        -------
+        ndarray (n_free,) int
+            Global DOF of each equation.
+        """
+        free = self.free_dofs()
+        node = free // DOF_PER_NODE
+        pairs = np.concatenate([self.beams.nodes,
+                                np.stack([self.springs.node_a, self.springs.node_b], 1)[self.springs.node_b >= 0]])
+        key = node.astype(float)
+        for t in np.unique(split):
+            mine = np.flatnonzero(node == t)
+            near = np.concatenate([pairs[pairs[:, 0] == t, 1], pairs[pairs[:, 1] == t, 0]])
+            if len(mine) < 2 or len(near) == 0:
+                continue
+            half = len(mine) // 2
+            key[mine[:half]] = near.min() - 0.5
+            key[mine[half:]] = near.max() + 0.5
+        order = free[np.argsort(key, kind="stable")]  # a node's DOFs keep their order
+        return order if _half_bandwidth(order, pairs) < _half_bandwidth(free, pairs) else free
+
+
+def _half_bandwidth(equations: np.ndarray, pairs: np.ndarray) -> int:
+    """Half-bandwidth of the matrix of nodes coupled in ``pairs`` ((k, 2) nodes, every DOF of one to every
+    DOF of the other) with DOF ``equations[i]`` as equation ``i``."""
+    node = equations // DOF_PER_NODE
+    n_nodes = int(max(node.max(initial=0), pairs.max(initial=0))) + 1
+    first = np.full(n_nodes, np.iinfo(np.int64).max)
+    last = np.full(n_nodes, -1)
+    eq = np.arange(len(equations))
+    np.minimum.at(first, node, eq)
+    np.maximum.at(last, node, eq)
+    a, b = pairs[:, 0], pairs[:, 1]
+    ok = (last[a] >= 0) & (last[b] >= 0)
+    a, b = a[ok], b[ok]
+    own = int(np.max(last[node] - first[node], initial=0))
+    return max(own, int(np.max(np.maximum(last[a] - first[b], last[b] - first[a]), initial=0)))
+
 
 def _beam_dofs(nodes: np.ndarray) -> np.ndarray:
     """Global DOF indices of each beam, shape (n, 12)."""
