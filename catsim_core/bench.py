@@ -10,15 +10,20 @@ factorisation) is reported apart from the passage itself. It returns plain data 
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
+
+from catsim_core.model import build_model
 from catsim_core.params import ParameterError
-from catsim_core.scenario import bundled_scenario, load_scenario
+from catsim_core.scenario import Scenario, bundled_scenario, load_scenario
 from catsim_core.simulation import simulate
 from catsim_core.solver.kernels import resolve_kernels
+from catsim_core.solver.linearized import LinearizedStepper
 
-__all__ = ["run_benchmark"]
+__all__ = ["line_passes_s_per_step", "run_benchmark"]
 
 _REFERENCE_SPEED_KM_H = 300.0
 
@@ -51,7 +56,8 @@ def run_benchmark(
         ``simulated_time_s``, ``wall_time_s`` (the time loop), ``setup_time_s`` (model build), ``real_time_factor``
         (wall time over simulated time: below 1 is faster than real time), ``peak_memory_MB``
         (peak resident set size of this process so far, in MiB), ``repeat`` and ``real_time_factor_runs``
-        (every passage's, in the order run).
+        (every passage's, in the order run); for the linearized mode also ``line_passes_s_per_step`` and
+        ``line_passes_real_time_factor`` (see :func:`line_passes_s_per_step`), else None.
 
     Raises
     ------
@@ -73,6 +79,7 @@ def run_benchmark(
     result = min(results, key=lambda r: r.wall_time_s)
     dt_s = scenario.solver.time_step_s
     simulated_s = result.steps * dt_s
+    floor = line_passes_s_per_step(scenario)
     return {
         "scenario": str(path),
         "mode": scenario.solver.mode,
@@ -87,7 +94,45 @@ def run_benchmark(
         "peak_memory_MB": _peak_memory_MB(),
         "repeat": repeat,
         "real_time_factor_runs": [r.wall_time_s / simulated_s for r in results],
+        "line_passes_s_per_step": floor,
+        "line_passes_real_time_factor": None if floor is None else floor / dt_s,
     }
+
+
+def line_passes_s_per_step(scenario: Scenario, steps: int = 200, blocks: int = 5) -> float | None:
+    """Time a linearized step's passes over the whole line alone: the floor of a step on this machine.
+
+    Every exact step of the linearized mode sweeps the whole factor twice (``U^-T r``, then ``U^-1 y``) and
+    makes one Newmark update pass over the line (which also forms the next predictor); the rest of a step
+    works on the few unknowns near the pantographs. These passes are timed here on the scenario's own
+    factor, with nothing else, as the fastest of ``blocks`` blocks of ``steps`` repetitions, so that
+    ``real_time_factor`` can be read against what the line-wide passes alone cost.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    steps, blocks : int
+        Repetitions per block and number of blocks.
+
+    Returns
+    -------
+    float or None
+        Seconds per step; None for the nonlinear mode (whose step re-forms the nonlinear forces each
+        Newton iteration, so it has no such floor).
+    """
+    if scenario.solver.mode != "linearized":
+        return None
+    stepper = LinearizedStepper(build_model(scenario))
+    st = stepper.initial_state()
+    # a right-hand side of the size of the step's (the arithmetic does not depend on the values)
+    rhs = 1e-3 * stepper.s_mass * stepper.model.mass
+    best = np.inf
+    for _ in range(blocks):
+        start = time.perf_counter()
+        for _ in range(steps):
+            stepper.line_passes(st, rhs)
+        best = min(best, (time.perf_counter() - start) / steps)
+    return best
 
 
 def _peak_memory_MB() -> float:

@@ -334,8 +334,36 @@ def test_bench_reports_the_fastest_of_repeated_passages(monkeypatch: pytest.Monk
         return SimpleNamespace(steps=1000, n_dof=10, wall_time_s=next(walls), setup_time_s=0.1)
 
     monkeypatch.setattr(bench, "simulate", fake_simulate)
+    monkeypatch.setattr(bench, "line_passes_s_per_step", lambda scenario: 4e-4)
     result = bench.run_benchmark(repeat=3)
     assert result["wall_time_s"] == 2.0 and result["real_time_factor"] == pytest.approx(2.0 / 1.0)
     assert result["real_time_factor_runs"] == pytest.approx([3.0, 2.0, 2.5]) and result["repeat"] == 3
+    # the line-wide passes' floor, per step and as a real-time factor (dt = 1 ms)
+    assert result["line_passes_s_per_step"] == 4e-4 and result["line_passes_real_time_factor"] == pytest.approx(0.4)
     with pytest.raises(ParameterError, match="repeat"):
         bench.run_benchmark(repeat=0)
+
+
+@pytest.mark.parametrize("kernels", ["compiled", "numpy"])
+def test_line_passes_solve_the_step_system_and_are_timed_for_the_linearized_mode_only(kernels: str) -> None:
+    """``catsim bench``'s floor times the real passes: after one, the line's displacement is S^-1 rhs."""
+    import scipy.sparse as sp
+
+    from catsim_core import bench
+    from catsim_core.model import build_model
+    from catsim_core.scenario import load_scenario
+    from catsim_core.solver.linearized import LinearizedStepper
+
+    if kernels == "compiled":
+        pytest.importorskip("numba")
+    scenario = load_scenario(SCENARIO, SHORT + [f"solver.kernels={kernels}"])
+    stepper = LinearizedStepper(build_model(scenario))
+    st = stepper.initial_state()
+    rhs = np.random.default_rng(3).standard_normal(stepper.n)
+    stepper.line_passes(st, rhs)
+    m = stepper.model
+    s = stepper.s_stiff * m.k_struct + stepper.k_clamp + sp.diags(stepper.s_mass * m.mass)
+    assert np.abs(s @ st.u - rhs).max() < 1e-9 * np.abs(rhs).max() * np.abs(s).max()
+    assert bench.line_passes_s_per_step(scenario, steps=3, blocks=2) > 0.0
+    nonlinear = load_scenario(SCENARIO, SHORT + ["solver.mode=nonlinear"])
+    assert bench.line_passes_s_per_step(nonlinear) is None

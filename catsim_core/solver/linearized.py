@@ -587,6 +587,21 @@ class LinearizedStepper:
         with self._one_thread():
             return self._step(st, inputs)
 
+    def line_passes(self, st: StepperState, rhs: np.ndarray) -> None:
+        """A step's passes over the whole line and nothing else, for timing (``catsim bench``).
+
+        Both sweeps through the factor (``S u = rhs``) and the Newmark update of ``st``'s line arrays,
+        which also forms the next predictor: what every exact step costs whatever happens at the
+        pantographs. ``st`` is left a state of no physical meaning: its line arrays are updated (``st.u``
+        solves ``S u = rhs``), its step and pantographs are not.
+        """
+        k = self.kernels
+        with self._one_thread():
+            u = k.backward(k.forward(rhs))
+            st.u, st.v, st.a, st.ks_u, st.ks_v, st.ks_a = k.update(
+                u, rhs, self.model.mass, self.s_mass, self.s_stiff, _state_arrays(st), self._newmark,
+                self.model.newmark.c5 != 0.0, self._predictor_coefficients)
+
     def _step(self, st: StepperState, inputs: list[PantographInputs]) -> StepperState:
         r_pred = self._line_predictor(st)
         prob = self._frozen_step_problem(st, inputs)
