@@ -364,8 +364,7 @@ def apply_overrides(table: Mapping[str, Any], overrides: Sequence[str]) -> dict[
                     rest = ".".join(str(x) for x in steps[n + 1:]) if step.isdigit() else ".".join(
                         str(x) for x in steps[n:])
                     fix = f"{done}[{step if step.isdigit() else 0}]" + (f".{rest}" if rest else "")
-                    count = f"{len(node)} element" + ("" if len(node) == 1 else "s")
-                    raise bad(f"{done} is an array ({count}): index it, as in {fix}")
+                    raise bad(f"{done} is an array ({_elements(len(node))}): index it, as in {fix}")
                 if not isinstance(node, dict):
                     raise bad(f"{done} is not a table")
                 if n + 1 < len(steps) and isinstance(steps[n + 1], str):
@@ -373,13 +372,17 @@ def apply_overrides(table: Mapping[str, Any], overrides: Sequence[str]) -> dict[
             elif not isinstance(node, list):
                 raise bad(f"{done} is not an array")
             elif step >= len(node):
-                raise bad(f"index {done}[{step}] is out of range ({done} has {len(node)} elements)")
+                raise bad(f"index {done}[{step}] is out of range ({done} has {_elements(len(node))})")
             if n + 1 == len(steps):
                 node[step] = value
             else:
                 node = node.get(step) if isinstance(node, dict) else node[step]
             done = f"{done}[{step}]" if isinstance(step, int) else _join(done, step)
     return result
+
+
+def _elements(n: int) -> str:
+    return f"{n} element" + ("" if n == 1 else "s")
 
 
 def merge_tables(base: Mapping[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
