@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import scipy.sparse as sp
 
 from catsim_core.fem.model import DOF_PER_NODE
@@ -33,3 +34,26 @@ def test_dropper_tops_split_give_a_half_bandwidth_of_two_stations_plus_three_dof
     # every free DOF is one equation, and the maps are inverse to each other
     assert np.array_equal(np.sort(model.free), model.network.structure.free_dofs())
     assert np.array_equal(model.reduced[model.free], np.arange(model.n))
+
+
+@pytest.mark.parametrize("name, over", [
+    ("en50318_2002", ["operation.start_m=240", "operation.end_m=280", "output.statistics_start_m=250",
+                      "output.statistics_end_m=270"]),
+    ("en50318_2002", ["operation.start_m=240", "operation.end_m=260", "output.statistics_start_m=245",
+                      "output.statistics_end_m=255", "solver.mode=nonlinear"]),
+])
+def test_the_equation_order_changes_only_the_rounding(monkeypatch, name, over):
+    """The same passage with the equations node by node (free_dofs) and with the dropper tops split."""
+    from catsim_core.fem.model import Structure
+    from catsim_core.simulation import simulate
+
+    scenario = load_scenario(bundled_scenario(name), over)
+    split = simulate(scenario)
+    monkeypatch.setattr(Structure, "band_equations", lambda self, split: self.free_dofs())
+    plain = simulate(scenario)
+    assert split.n_dof == plain.n_dof
+    f_split, f_plain = split.history["pan1.contact_force_N"], plain.history["pan1.contact_force_N"]
+    np.testing.assert_allclose(f_split, f_plain, rtol=0.0, atol=1e-7 * np.abs(f_plain).max())
+    for channel in [c for c in plain.history.names if c.endswith("uplift_m")]:
+        np.testing.assert_allclose(split.history[channel], plain.history[channel], rtol=0.0, atol=1e-10)
+    assert split.counters == plain.counters
