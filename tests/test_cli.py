@@ -364,6 +364,21 @@ def test_line_passes_solve_the_step_system_and_are_timed_for_the_linearized_mode
     m = stepper.model
     s = stepper.s_stiff * m.k_struct + stepper.k_clamp + sp.diags(stepper.s_mass * m.mass)
     assert np.abs(s @ st.u - rhs).max() < 1e-9 * np.abs(rhs).max() * np.abs(s).max()
+    # the passes leave the stepper as it was for the states it steps: a state stepped before them steps on
+    # as on a stepper that never ran them
+    from catsim_core.solver.linearized import PantographInputs
+
+    clean = LinearizedStepper(stepper.model)
+    a, b = stepper.initial_state(), clean.initial_state()
+    inputs = [PantographInputs()]
+    for _ in range(3):
+        stepper.step(a, inputs)
+        clean.step(b, inputs)
+    stepper.line_passes(a.copy(), rhs)
+    stepper.step(a, inputs)
+    clean.step(b, inputs)
+    np.testing.assert_array_equal(a.u, b.u)
+    np.testing.assert_array_equal(a.contact_force_N, b.contact_force_N)
     assert bench.line_passes_s_per_step(scenario, steps=3, blocks=2) > 0.0
     nonlinear = load_scenario(SCENARIO, SHORT + ["solver.mode=nonlinear"])
     assert bench.line_passes_s_per_step(nonlinear) is None

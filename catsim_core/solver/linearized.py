@@ -593,9 +593,11 @@ class LinearizedStepper:
         Both sweeps through the factor (``S u = rhs``) and the Newmark update of ``st``'s line arrays,
         which also forms the next predictor: what every exact step costs whatever happens at the
         pantographs. ``st`` is left a state of no physical meaning: its line arrays are updated (``st.u``
-        solves ``S u = rhs``), its step and pantographs are not.
+        solves ``S u = rhs``), its step and pantographs are not. The update overwrites the predictor a
+        previous step formed for its state, so that state's next step forms it afresh.
         """
         k = self.kernels
+        self._next_predictor = None
         with self._one_thread():
             u = k.backward(k.forward(rhs))
             st.u, st.v, st.a, st.ks_u, st.ks_v, st.ks_a = k.update(
