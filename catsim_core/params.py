@@ -361,9 +361,12 @@ def apply_overrides(table: Mapping[str, Any], overrides: Sequence[str]) -> dict[
             if isinstance(step, str):
                 if isinstance(node, list):
                     # the likely slip: a dotted index (pantographs.0.x) or none at all (pantographs.x)
-                    rest = ".".join(str(x) for x in steps[n + 1:]) if step.isdigit() else ".".join(
-                        str(x) for x in steps[n:])
-                    fix = f"{done}[{step if step.isdigit() else 0}]" + (f".{rest}" if rest else "")
+                    index = int(step) if step.isdigit() else 0
+                    if index >= len(node):
+                        raise bad(f"{done} is an array ({_elements(len(node))}): index {index} is out of range")
+                    fix = f"{done}[{index}]"
+                    for x in steps[n + 1:] if step.isdigit() else steps[n:]:
+                        fix = f"{fix}[{x}]" if isinstance(x, int) else f"{fix}.{x}"
                     raise bad(f"{done} is an array ({_elements(len(node))}): index it, as in {fix}")
                 if not isinstance(node, dict):
                     raise bad(f"{done} is not a table")

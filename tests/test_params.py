@@ -230,6 +230,8 @@ def test_apply_overrides_values_and_paths():
     ("operation.speed_km_h.x=1", "operation.speed_km_h is not a table"),
     ("pantographs.1.static_uplift_N=1", "pantographs is an array (2 elements): index it, as in pantographs[1]"),
     ("pantographs.static_uplift_N=1", "as in pantographs[0].static_uplift_N"),
+    ("pantographs.0.strips[1].z=1", "as in pantographs[0].strips[1].z"),
+    ("pantographs.5.x=1", "pantographs is an array (2 elements): index 5 is out of range"),
     ("a..b=1", "malformed"),
     ('a="unterminated', "invalid TOML value"),
 ])
