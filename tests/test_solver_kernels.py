@@ -39,7 +39,7 @@ def _spd_band(n: int, kd: int, seed: int = 3) -> tuple[sp.csr_matrix, np.ndarray
 
 
 @pytest.mark.parametrize("kind", KINDS)
-@pytest.mark.parametrize("kd", [1, 7, 23])
+@pytest.mark.parametrize("kd", [1, 2, 3, 4, 7, 20, 23])  # the compiled sweeps: plain below 3, register tail from 3
 def test_sweeps_solve_the_banded_system(kind: str, kd: int) -> None:
     n = 500
     s, factor = _spd_band(n, kd)

@@ -2,7 +2,8 @@
 
 A :class:`Structure` is immutable. Node ``k`` owns global DOFs ``6k .. 6k+5`` (``ux uy uz rx ry rz``);
 the layout that builds a structure numbers nodes station by station along the line, so the assembled
-matrices are banded without any reordering.
+matrices are banded in node order; :meth:`Structure.band_equations` gives the equation order the
+solvers use, the same with each dropper top's DOFs split around its station for a narrower band.
 
 Sign convention: :func:`element_forces` returns the forces the beams and springs exert **on** the nodes,
 so the equation of motion reads ``M a + C v = f_elements(u) + f_external`` and the tangent stiffness is
