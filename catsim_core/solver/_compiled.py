@@ -86,12 +86,12 @@ _crossing = nb.njit(cache=True, nogil=True)(contact.crossing)
 
 
 @nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
-def forward_sweep(rows, dinv, rhs, out):  # pragma: no cover - compiled
-    """Solve ``L x = rhs`` for a unit-stride banded lower factor given by rows.
+def _sweep(rows, dinv, rhs, work, out, reverse):  # pragma: no cover - compiled
+    """Substitution row by row, the one loop of both sweeps.
 
-    ``rows[j, m]`` is the coefficient of ``x[j - kd + m]`` (m = 0..kd-1), ``dinv[j]`` the reciprocal of the
-    diagonal. ``out`` has length ``n + kd`` with ``out[:kd] = 0`` on entry; ``x[j]`` is written to
-    ``out[kd + j]``, so the dot product of row j reads ``out[j : j + kd]`` without a branch.
+    Row ``q`` solves for ``x_q = (rhs[i] - rows[q] . work[q : q + kd]) * dinv[q]`` and writes it to
+    ``work[kd + q]`` (``work[:kd] = 0`` on entry), where ``i = q``, or ``i = n - 1 - q`` with ``reverse``,
+    which also writes ``x_q`` to ``out[i]``.
 
     The three values solved last are kept in registers and their terms added apart: the vectorised part
     of the dot product then reads only values stored at least four rows before. A vector load that
@@ -100,27 +100,40 @@ def forward_sweep(rows, dinv, rhs, out):  # pragma: no cover - compiled
     vector width, where no scalar remainder happens to cover the newest values).
     """
     n, kd = rows.shape
-    if kd < 3:
-        for j in range(n):
-            s = 0.0
-            for m in range(kd):
-                s += rows[j, m] * out[j + m]
-            out[kd + j] = (rhs[j] - s) * dinv[j]
-        return
-    q = kd - 3
-    x1 = out[kd - 1]
-    x2 = out[kd - 2]
-    x3 = out[kd - 3]
-    for j in range(n):
+    tail = min(kd, 3)
+    p = kd - tail
+    x1 = work[kd - 1] if kd > 0 else 0.0
+    x2 = work[kd - 2] if kd > 1 else 0.0
+    x3 = work[kd - 3] if kd > 2 else 0.0
+    for q in range(n):
+        i = n - 1 - q if reverse else q
         s = 0.0
-        for m in range(q):
-            s += rows[j, m] * out[j + m]
-        s += rows[j, q] * x3 + rows[j, q + 1] * x2 + rows[j, q + 2] * x1
-        x = (rhs[j] - s) * dinv[j]
-        out[kd + j] = x
+        for m in range(p):
+            s += rows[q, m] * work[q + m]
+        if tail == 3:
+            s += rows[q, p] * x3 + rows[q, p + 1] * x2 + rows[q, p + 2] * x1
+        elif tail == 2:
+            s += rows[q, p] * x2 + rows[q, p + 1] * x1
+        elif tail == 1:
+            s += rows[q, p] * x1
+        x = (rhs[i] - s) * dinv[q]
+        work[kd + q] = x
+        if reverse:
+            out[i] = x
         x3 = x2
         x2 = x1
         x1 = x
+
+
+@nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
+def forward_sweep(rows, dinv, rhs, out):  # pragma: no cover - compiled
+    """Solve ``L x = rhs`` for a unit-stride banded lower factor given by rows.
+
+    ``rows[j, m]`` is the coefficient of ``x[j - kd + m]`` (m = 0..kd-1), ``dinv[j]`` the reciprocal of the
+    diagonal. ``out`` has length ``n + kd`` with ``out[:kd] = 0`` on entry; ``x[j]`` is written to
+    ``out[kd + j]``, so the dot product of row j reads ``out[j : j + kd]`` without a branch.
+    """
+    _sweep(rows, dinv, rhs, out, out, False)
 
 
 @nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
@@ -129,34 +142,9 @@ def backward_sweep(rows_rev, dinv_rev, y, work, out):  # pragma: no cover - comp
 
     ``rows_rev[q]`` and ``dinv_rev[q]`` belong to DOF ``i = n - 1 - q``; ``work`` (length ``n + kd``,
     ``work[:kd] = 0``) holds the solution in reversed order for the dot products, and ``x[i]`` is also
-    written to ``out[i]``, so the caller gets it in DOF order without another pass. The three values
-    solved last are taken from registers, as in :func:`forward_sweep`.
+    written to ``out[i]``, so the caller gets it in DOF order without another pass.
     """
-    n, kd = rows_rev.shape
-    if kd < 3:
-        for q in range(n):
-            s = 0.0
-            for m in range(kd):
-                s += rows_rev[q, m] * work[q + m]
-            x = (y[n - 1 - q] - s) * dinv_rev[q]
-            work[kd + q] = x
-            out[n - 1 - q] = x
-        return
-    p = kd - 3
-    x1 = work[kd - 1]
-    x2 = work[kd - 2]
-    x3 = work[kd - 3]
-    for q in range(n):
-        s = 0.0
-        for m in range(p):
-            s += rows_rev[q, m] * work[q + m]
-        s += rows_rev[q, p] * x3 + rows_rev[q, p + 1] * x2 + rows_rev[q, p + 2] * x1
-        x = (y[n - 1 - q] - s) * dinv_rev[q]
-        work[kd + q] = x
-        out[n - 1 - q] = x
-        x3 = x2
-        x2 = x1
-        x1 = x
+    _sweep(rows_rev, dinv_rev, y, work, out, True)
 
 
 @nb.njit(cache=True, nogil=True)
