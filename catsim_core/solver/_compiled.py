@@ -450,10 +450,7 @@ def solve_step(col, col_dinv, row_rev, row_dinv_rev, fwd, bwd, u_out, rhs,
             n_saved += 1
         backward_sweep(row_rev, row_dinv_rev, y, bwd, u_out)
         new_slack = np.empty(n_d, np.bool_)
-        changed = False
-        for j in range(n_d):
-            new_slack[j] = law_offset[j] + clamp_k[j] * (u_out[messenger[j]] - u_out[top[j]]) < 0.0
-            changed = changed or new_slack[j] != slack[j]
+        changed = slack_clamps(u_out, messenger, top, law_offset, clamp_k, slack, new_slack)
         if frozen or not changed:
             for c in range(n_c):
                 for i in range(c_dofs.shape[1]):
