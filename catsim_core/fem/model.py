@@ -128,6 +128,12 @@ class Structure:
         mask[self.fixed_dofs] = False
         return np.flatnonzero(mask)
 
+    def coupled_nodes(self) -> np.ndarray:
+        """Pairs of nodes joined by a beam or a spring (springs to the ground left out), (k, 2) int."""
+        sp_ = self.springs
+        tied = sp_.node_b >= 0
+        return np.concatenate([self.beams.nodes, np.stack([sp_.node_a[tied], sp_.node_b[tied]], 1)])
+
     def band_equations(self, split: np.ndarray) -> np.ndarray:
         """The free DOFs in equation order for a narrow band: node by node, except the ``split`` nodes.
 
@@ -150,8 +156,7 @@ class Structure:
         """
         free = self.free_dofs()
         node = free // DOF_PER_NODE
-        pairs = np.concatenate([self.beams.nodes,
-                                np.stack([self.springs.node_a, self.springs.node_b], 1)[self.springs.node_b >= 0]])
+        pairs = self.coupled_nodes()
         key = node.astype(float)
         for t in np.unique(split):
             mine = np.flatnonzero(node == t)

@@ -168,17 +168,13 @@ def build_network(scenario: Scenario) -> Network:
 def _renumber(structure: Structure) -> tuple[Structure, np.ndarray]:
     """Reverse Cuthill-McKee order of the nodes; returns the renumbered structure and old -> new node map."""
     n = structure.n_nodes
-    pairs = [structure.beams.nodes]
-    sp_ = structure.springs
-    tied = sp_.node_b >= 0
-    pairs.append(np.stack([sp_.node_a[tied], sp_.node_b[tied]], 1))
-    e = np.concatenate(pairs)
+    e = structure.coupled_nodes()
     graph = sp.csr_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
     graph = graph + graph.T
     order = reverse_cuthill_mckee(graph.tocsr(), symmetric_mode=True)
     inv = np.empty(n, int)
     inv[order] = np.arange(n)
-    b = structure.beams
+    b, sp_ = structure.beams, structure.springs
     fixed = structure.fixed_dofs
     new = Structure(
         positions_m=structure.positions_m[order],
