@@ -29,6 +29,7 @@ import importlib
 import shutil
 import sys
 import tempfile
+import warnings
 import zipfile
 from pathlib import Path
 from xml.dom.minidom import parseString
@@ -38,6 +39,9 @@ ROOT = Path(__file__).resolve().parent
 FMU_SRC = ROOT / "fmu_src"
 EXAMPLES = ROOT / "co_sim_examples"
 COMMON = FMU_SRC / "catsim_fmi_common.py"
+REQUIREMENTS = FMU_SRC / "catsim_fmu_requirements.py"
+SHARED = (REQUIREMENTS, COMMON)
+"""Packed into every FMU: the host check each entry module runs first, and the slave template."""
 
 # SI base-unit exponents of every unit the FMUs use (FMI 2.0 BaseUnit attributes)
 UNITS: dict[str, dict[str, int]] = {
@@ -68,13 +72,19 @@ def default_scenario() -> Path:
 
 
 def default_experiment(scenario: Path) -> dict[str, str]:
-    """Start, stop and step of the scenario's passage at the FMU's default speed (300 km/h)."""
+    """Start, stop and step of the scenario's passage at its own speed (a standing train: 10 s)."""
     _core_on_path()
     from catsim_core.scenario import load_scenario
 
-    sc = load_scenario(scenario, overrides=["operation.speed_km_h=300.0"])
-    stop = (sc.operation.end_m - sc.operation.start_m) / sc.operation.speed_m_s
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # said once, by scenario_layout
+        sc = load_scenario(scenario)
+    speed = sc.operation.speed_m_s
+    stop = (sc.operation.end_m - sc.operation.start_m) / speed if speed > 0 else STANDING_STOP_TIME_S
     return {"startTime": "0.0", "stopTime": repr(round(stop, 9)), "stepSize": repr(sc.solver.time_step_s)}
+
+
+STANDING_STOP_TIME_S = 10.0
 
 
 def _core_on_path() -> None:
@@ -97,23 +107,39 @@ def _load_specs(entry: Path, layout=None):
 
 
 def scenario_layout(scenario: Path):
-    """The CatenaryPantograph layout of ``scenario``: its model's pantographs and OCLs."""
+    """The CatenaryPantograph layout of ``scenario``: its model's pantographs, OCLs and parameter values.
+
+    The loader's and the model's warnings (a speed near the wave speed, ...) are printed as one line each.
+    """
     _core_on_path()
     from catsim_core.model import build_model
     from catsim_core.scenario import load_scenario
 
     layout_cls = _entry_module(CATENARY).Layout
-    return layout_cls.of_model(build_model(load_scenario(scenario)), source=scenario.name)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        layout = layout_cls.of_model(build_model(load_scenario(scenario)), source=scenario.name)
+    for w in caught:
+        print(f"build_fmu: warning: {scenario}: {w.message}", file=sys.stderr)
+    return layout
 
 
 def _stage_layout(tmp: Path, scenario: Path):
-    """The layout and the scenario file, staged as resources; returns the layout and the staged files."""
+    """The layout and the scenario, staged as resources; returns the layout and the staged files.
+
+    The scenario is staged resolved: a ``base`` it starts from (a shipped name or a file beside it) is merged
+    in, so the bundled copy needs no other file.
+    """
+    from catsim_core.params import dump_toml
+    from catsim_core.scenario import scenario_table
+
     module = _entry_module(CATENARY)
     layout = scenario_layout(scenario)
     folder = tmp / "layout"
     folder.mkdir()
     (folder / module.LAYOUT_FILE).write_text(layout.to_json(), encoding="utf-8")
-    shutil.copyfile(scenario, folder / module.DEFAULT_SCENARIO_FILE)
+    resolved = f"# {scenario.name}, resolved by build_fmu.py (its base merged in)\n" + dump_toml(scenario_table(scenario))
+    (folder / module.DEFAULT_SCENARIO_FILE).write_text(resolved, encoding="utf-8")
     return layout, [folder / module.LAYOUT_FILE, folder / module.DEFAULT_SCENARIO_FILE]
 
 
@@ -133,10 +159,10 @@ def build(entry: Path, dest_dir: Path, *, with_core: bool, scenario: Path | None
     from pythonfmu import FmuBuilder
 
     if str(FMU_SRC) not in sys.path:
-        sys.path.insert(0, str(FMU_SRC))  # catsim_fmi_common, imported by every entry module
+        sys.path.insert(0, str(FMU_SRC))  # the SHARED modules, imported by every entry module
     scenario = Path(scenario) if scenario is not None else default_scenario()
     with tempfile.TemporaryDirectory(prefix="catsim_fmu_") as tmp:
-        project = [COMMON]
+        project = list(SHARED)
         layout = None
         if with_core:
             project.append(_stage_core(Path(tmp)))
@@ -207,6 +233,8 @@ def _rewrite_xml(xml: bytes, specs, guid: str, scenario: Path) -> bytes:
                 value = getattr(spec, attr)
                 if value is not None:
                     real.set(attr, repr(float(value)))
+            if spec.relative:
+                real.set("relativeQuantity", "true")
             if real.get("start") is not None:
                 real.set("start", repr(float(real.get("start"))))
 

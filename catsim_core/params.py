@@ -18,6 +18,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
+import json
 import math
 import os
 import re
@@ -307,6 +308,59 @@ def load_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise ParameterError(f"invalid TOML in {file}: {err}", source=str(file)) from None
     except (OSError, UnicodeDecodeError) as err:
         raise ParameterError(f"cannot read scenario file {file}: {err}", source=str(file)) from None
+
+
+def dump_toml(table: Mapping[str, Any]) -> str:
+    """TOML text of ``table`` (what :func:`load_toml` reads back as the same data).
+
+    Tables become ``[a.b]`` sections, lists of tables ``[[a]]`` sections, other values ``key = value`` lines;
+    strings are written as TOML basic strings, floats with ``repr`` (``inf`` and ``nan`` as TOML spells them).
+    """
+    lines: list[str] = []
+    _dump_table(table, (), lines, header=False)
+    return "\n".join(lines).strip() + "\n"
+
+
+def _dump_table(table: Mapping[str, Any], path: tuple[str, ...], lines: list[str], header: bool) -> None:
+    def is_table_list(v: Any) -> bool:
+        return isinstance(v, list) and bool(v) and all(isinstance(x, Mapping) for x in v)
+
+    plain = [(k, v) for k, v in table.items() if not isinstance(v, Mapping) and not is_table_list(v)]
+    if header:
+        lines += ["", f"[{_dotted(path)}]"]
+    lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in plain]
+    for k, v in table.items():
+        if isinstance(v, Mapping):
+            _dump_table(v, (*path, k), lines, header=True)
+        elif is_table_list(v):
+            for item in v:
+                lines += ["", f"[[{_dotted((*path, k))}]]"]
+                _dump_table(item, (*path, k), lines, header=False)
+
+
+def _dotted(path: tuple[str, ...]) -> str:
+    return ".".join(_toml_key(k) for k in path)
+
+
+def _toml_key(key: str) -> str:
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list | tuple):
+        if any(isinstance(x, Mapping) for x in v):
+            return "[" + ", ".join("{" + ", ".join(f"{_toml_key(k)} = {_toml_value(y)}" for k, y in x.items())
+                                   + "}" for x in v) + "]"
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"no TOML form for {type(v).__name__} {v!r}")
 
 
 def _parse_value(text: str) -> Any:

@@ -287,7 +287,8 @@ class PantographParams:
 class OperationParams:
     """The train's run."""
 
-    speed_km_h: float = param(unit="km/h", min=0.0, min_exclusive=True, max=600.0, doc="train speed")
+    speed_km_h: float = param(unit="km/h", min=0.0, max=600.0,
+                              doc="train speed; 0: a standing train (the FMU; a passage needs > 0)")
     track: str = param("", doc="track the train runs on; empty: the first line's track")
     start_m: float = param(unit="m", min=0.0, doc="position of the leading pantograph at t = 0")
     end_m: float = param(unit="m", min=0.0, doc="position of the leading pantograph at the end of the run")
@@ -507,6 +508,14 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
             stacklevel=2,
         )
     return scenario
+
+
+def scenario_table(path: str | Path) -> dict[str, Any]:
+    """The tables of scenario file ``path`` with its ``base`` chain merged in, as plain TOML data (unchecked).
+
+    ``dump_toml(scenario_table(path))`` is the same scenario as one file that needs no other.
+    """
+    return _scenario_table(Path(path), ())
 
 
 def _scenario_table(path: Path, chain: tuple[Path, ...]) -> dict[str, Any]:

@@ -16,6 +16,7 @@ from threadpoolctl import threadpool_limits
 
 from catsim_core.elasticity import elasticity_along_span
 from catsim_core.model import Model, build_model
+from catsim_core.params import parameter_error
 from catsim_core.results import Channel, TimeHistory
 from catsim_core.scenario import Scenario
 from catsim_core.solver.linearized import LinearizedStepper, PantographInputs, StepperState
@@ -129,7 +130,16 @@ def simulate(
     SpeedWarning
         When the static tension (after a temperature change) puts the speed above 70 % of a contact
         wire's wave speed (see :mod:`catsim_core.static_state`).
+
+    Raises
+    ------
+    ParameterError
+        For a standing train (``operation.speed_km_h = 0``): a passage needs a speed.
     """
+    if scenario.operation.speed_km_h <= 0.0:
+        raise parameter_error("operation.speed_km_h", scenario.operation.speed_km_h, "km/h",
+                              "> 0 for a passage from start_m to end_m (a standing train runs through the FMU, "
+                              "train_speed = 0)")
     with threadpool_limits(1):
         t0 = time.perf_counter()
         if model is None:

@@ -34,20 +34,16 @@ rotation (linearised): ``dx = h_r theta``, ``dy = -h_r phi``, ``dz = z - x_p the
 
 from __future__ import annotations
 
+from catsim_fmu_requirements import check_host
+
+check_host("CarBody", packages=(("numpy", "1.26"),))  # before any third-party import
+
 import math
 from dataclasses import dataclass
 
-from catsim_fmi_common import (
-    CatsimSlave,
-    Clock,
-    Phase,
-    VarSpec,
-    escape_log,
-    register_specs,
-    state_from_bytes,
-    state_to_bytes,
-)
-from pythonfmu.enums import Fmi2Status
+from catsim_fmi_common import CatsimSlave, VarSpec, balance_pythonfmu_import, release_pythonfmu_at_exit
+
+balance_pythonfmu_import(globals(), locals())
 
 _P = "parameter"
 VARIABLES: tuple[VarSpec, ...] = (
@@ -131,65 +127,38 @@ class CarBody(CatsimSlave):
     description = "mock car body on its secondary suspension, excited by a track irregularity; roof motion out"
     version = "0.1.0"
 
+    DEFAULT_DT_S = DT_S
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.phase = Phase.INSTANTIATED
-        self.clock = Clock(0.0, DT_S, 0.0)
         self._q = self._qd = self._qdd = None
         self._step = 0
         self._constants: _Constants | None = None  # from the parameters, fixed after initialisation
         self._block: list[tuple[list[float], list[float], list[float]]] = []  # (q, qd, qdd) ahead, from ...
         self._block_start = 0  # ... this step on
         self._roof: list[float] | None = None  # the outputs at the current step, computed when first read
-        register_specs(self, VARIABLES, {name: self._output_getter(k) for k, name in enumerate(OUTPUTS)})
+        self.register_specs(VARIABLES, {name: self._output_getter(k) for k, name in enumerate(OUTPUTS)})
+        if self.resources:
+            release_pythonfmu_at_exit(self.resources)
 
-    def log_error(self, msg: str) -> None:
-        self.log(escape_log(msg), Fmi2Status.error)
-
-    # ---------------------------------------------------------------------------------------------- FMI calls
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self.clock = Clock(float(start_time), DT_S, float(start_time))
-
-    def enter_initialization_mode(self):
-        self.phase = Phase.INITIALISING
-
-    def exit_initialization_mode(self):
+    # ---------------------------------------------------------------------------------------------- hooks
+    def _initialise(self) -> float:
         self._start()
-        self.phase = Phase.STEPPING
+        return DT_S
 
-    def do_step(self, current_time, step_size):
-        try:
-            if self.phase != Phase.STEPPING:
-                self.log_error(f"fmi2DoStep called in {self.phase.value}; refused")
-                return False
-            why = self.clock.check(float(current_time), float(step_size))
-            if why is not None:
-                self.phase = Phase.FAILED
-                self.log_error(why)
-                return False
-            self._advance_to(self.clock.target_step(float(current_time), float(step_size)))
-            self._roof = None
-            self.clock.comm_time_s = float(current_time) + float(step_size)
-            return True
-        except Exception as err:  # noqa: BLE001
-            self.phase = Phase.FAILED
-            self.log_error(f"fmi2DoStep failed: {type(err).__name__}: {err}")
-            return False
+    def _advance(self, n_target: int) -> None:
+        self._advance_to(n_target)
+        self._roof = None
 
-    def terminate(self):
-        self.phase = Phase.TERMINATED
+    def _save(self) -> dict:
+        return {"step": self._step, "q": self._q, "qd": self._qd, "qdd": self._qdd}
 
-    def _get_fmu_state(self):
-        return (self.phase, Clock(**vars(self.clock)), self._step, self._q, self._qd, self._qdd)
-
-    def _set_fmu_state(self, state):
-        self.phase, clock, self._step, self._q, self._qd, self._qdd = state
-        self.clock = Clock(**vars(clock))
+    def _load(self, data: dict) -> None:
+        self._step = int(data["step"])
+        self._q, self._qd, self._qdd = (None if data[k] is None else [float(x) for x in data[k]]
+                                        for k in ("q", "qd", "qdd"))
         self._roof = None
         self._block = []
-
-    _fmu_state_to_bytes = staticmethod(state_to_bytes)
-    _fmu_state_from_bytes = staticmethod(state_from_bytes)
 
     # ---------------------------------------------------------------------------------------------- physics
     def _modal(self) -> tuple[tuple[float, float, float], ...]:

@@ -15,21 +15,15 @@ communication step: ``L_{n+1} = L* + (L_n - L*) exp(-dt / tau)``. The train star
 
 from __future__ import annotations
 
+from catsim_fmu_requirements import check_host
+
+check_host("TunnelAero", packages=(("numpy", "1.26"),))  # before any third-party import
+
 import math
 
-from catsim_fmi_common import (
-    CatsimSlave,
-    Clock,
-    Phase,
-    VarSpec,
-    escape_log,
-    first_non_finite,
-    real_inputs,
-    register_specs,
-    state_from_bytes,
-    state_to_bytes,
-)
-from pythonfmu.enums import Fmi2Status
+from catsim_fmi_common import CatsimSlave, VarSpec, balance_pythonfmu_import, release_pythonfmu_at_exit
+
+balance_pythonfmu_import(globals(), locals())
 
 VARIABLES: tuple[VarSpec, ...] = (
     VarSpec("train_speed", "Real", "parameter", "train speed V (m/s)", unit="m/s", start=300.0 / 3.6, min=0.0),
@@ -48,7 +42,6 @@ VARIABLES: tuple[VarSpec, ...] = (
 )
 
 DT_S = 1e-3
-INPUTS = real_inputs(VARIABLES)
 
 
 class TunnelAero(CatsimSlave):
@@ -58,71 +51,42 @@ class TunnelAero(CatsimSlave):
     description = "mock aerodynamics: pantograph lift ~ V^2, higher in a tunnel, with a first-order transient"
     version = "0.1.0"
 
+    DEFAULT_DT_S = DT_S
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.phase = Phase.INSTANTIATED
-        self.clock = Clock(0.0, DT_S, 0.0)
         self._lift = None
         self._step = 0
         self._constants: tuple[float, float] | None = None  # open-air lift and decay per step, from the parameters
-        register_specs(self, VARIABLES, {"lift": self._output})
+        self.register_specs(VARIABLES, {"lift": self._output})
+        if self.resources:
+            release_pythonfmu_at_exit(self.resources)
 
-    def log_error(self, msg: str) -> None:
-        self.log(escape_log(msg), Fmi2Status.error)
-
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self.clock = Clock(float(start_time), DT_S, float(start_time))
-
-    def enter_initialization_mode(self):
-        self.phase = Phase.INITIALISING
-
-    def exit_initialization_mode(self):
+    # ---------------------------------------------------------------------------------------------- hooks
+    def _initialise(self) -> float:
         self._lift = self._open_air()
         self._step = 0
         self._constants = None
-        self.phase = Phase.STEPPING
+        return DT_S
 
-    def do_step(self, current_time, step_size):
-        try:
-            t, h = float(current_time), float(step_size)
-            why = (f"fmi2DoStep called in {self.phase.value}; refused" if self.phase != Phase.STEPPING
-                   else self.clock.check(t, h))
-            x = self._v_position
-            if why is None and not math.isfinite(x):
-                bad = first_non_finite(self, INPUTS)
-                why = None if bad is None else f"input {bad} is not finite; step refused"
-            if why is not None:
-                self.phase = Phase.FAILED
-                self.log_error(why)
-                return False
-            if self._constants is None:  # parameters are fixed after initialisation
-                self._constants = (self._open_air(), math.exp(-DT_S / self._v_time_constant)
-                                   if self._v_time_constant > 0 else 0.0)
-            open_air, decay = self._constants
-            target = open_air * (self._v_tunnel_factor if self._v_tunnel_start <= x < self._v_tunnel_end else 1.0)
-            n_target = self.clock.target_step(t, h)
-            while self._step < n_target:
-                self._lift = target + (self._lift - target) * decay
-                self._step += 1
-            self.clock.comm_time_s = t + h
-            return True
-        except Exception as err:  # noqa: BLE001
-            self.phase = Phase.FAILED
-            self.log_error(f"fmi2DoStep failed: {type(err).__name__}: {err}")
-            return False
+    def _advance(self, n_target: int) -> None:
+        if self._constants is None:  # parameters are fixed after initialisation
+            self._constants = (self._open_air(), math.exp(-DT_S / self._v_time_constant)
+                               if self._v_time_constant > 0 else 0.0)
+        open_air, decay = self._constants
+        x = self._v_position
+        target = open_air * (self._v_tunnel_factor if self._v_tunnel_start <= x < self._v_tunnel_end else 1.0)
+        while self._step < n_target:
+            self._lift = target + (self._lift - target) * decay
+            self._step += 1
 
-    def terminate(self):
-        self.phase = Phase.TERMINATED
+    def _save(self) -> dict:
+        return {"step": self._step, "lift": self._lift}
 
-    def _get_fmu_state(self):
-        return (self.phase, Clock(**vars(self.clock)), self._step, self._lift, self._v_position)
-
-    def _set_fmu_state(self, state):
-        self.phase, clock, self._step, self._lift, self._v_position = state
-        self.clock = Clock(**vars(clock))
-
-    _fmu_state_to_bytes = staticmethod(state_to_bytes)
-    _fmu_state_from_bytes = staticmethod(state_from_bytes)
+    def _load(self, data: dict) -> None:
+        self._step = int(data["step"])
+        self._lift = None if data["lift"] is None else float(data["lift"])
+        self._constants = None
 
     def _open_air(self) -> float:
         return self._v_lift_coefficient * self._v_train_speed ** 2

@@ -20,8 +20,6 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 
-from co_sim_examples.pythonfmu_exit import release_pythonfmu_at_exit
-
 __all__ = ["FMICallException", "Slave"]
 
 
@@ -59,7 +57,6 @@ class Slave:
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip_dir,
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
         self.fmu.instantiate(callbacks=self._callbacks(), loggingOn=logging_on)
-        release_pythonfmu_at_exit()  # a pythonfmu FMU's library would otherwise write freed memory at exit
 
     def _callbacks(self) -> fmi2CallbackFunctions:
         from fmpy import calloc, free
@@ -105,9 +102,10 @@ class Slave:
 
         By default the instance is left to the end of the process. With pythonfmu 0.7.0, fmi2FreeInstance
         after an fmi2Fatal releases the Python objects a second time (pythonfmu released them when it turned
-        the exception into fmi2Fatal) and corrupts the heap; without a fatal error freeing is safe (the abort at
-        exit once blamed on it came from pythonfmu's library destructor, see
-        :mod:`co_sim_examples.pythonfmu_exit`).
+        the exception into fmi2Fatal) and corrupts the heap; catsim's FMUs raise only where pythonfmu leaves no
+        other way (a failed initialisation, a host without their requirements). Without a fatal error freeing
+        is safe, and so is exiting without it: each catsim FMU releases pythonfmu's state itself when the
+        interpreter exits (``catsim_fmi_common.release_pythonfmu_at_exit``).
         """
         if terminate:
             self.fmu.terminate()

@@ -43,7 +43,6 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from co_sim_examples.pythonfmu_exit import release_pythonfmu_at_exit
 from co_sim_examples.ssp import BASE, CATSIM_OUT, DIST, write_ssp
 
 STEP_NS = 1_000_000
@@ -130,7 +129,6 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, ssp: 
     try:
         t_setup = time.perf_counter()
         execution = CosimExecution.from_ssp_file(str(ssp), step_size=step_ns)
-        release_pythonfmu_at_exit()  # libcosim loaded the pythonfmu FMUs into this process
         index = {s.name.decode(): s.index for s in execution.slave_infos()}
         refs = {comp: {v.name.decode(): v.reference for v in execution.slave_variables(i)}
                 for comp, i in index.items()}

@@ -1,20 +1,24 @@
 """CatenaryPantograph: catsim's overhead contact line and pantographs as an FMI 2.0 co-simulation slave.
 
 A thin facade over catsim_core (see fmu_src/README.md for the variables): it copies the inputs into
-:class:`~catsim_core.solver.linearized.PantographInputs`, advances the core's stepper on its fixed grid and
-copies the outputs out. It owns no physics. The FMI conventions (time grid, checks, logging) are those of
-:mod:`catsim_fmi_common`.
+:class:`~catsim_core.solver.linearized.PantographInputs`, advances the core's stepper on the model's own grid
+and copies the outputs out. It owns no physics; the FMI machinery (state machine, clock, checks, logging,
+state files) is :class:`catsim_fmi_common.CatsimSlave`'s.
 
 The variable list depends on the scenario the FMU was built from: ``build_fmu.py --scenario FILE`` writes a
-:class:`Layout` (pantographs, OCL names, the scenario itself as the default) into the FMU's resources, and
-:func:`variables` turns it into the variables, pantograph 1's first, in the order of earlier single-pantograph
-builds, so their value references do not change.
+:class:`Layout` (pantographs, OCL names, the scenario's parameter values) and the scenario itself into the
+FMU's resources, and :func:`variables` turns the layout into the variables, pantograph 1's first, in the order
+of earlier single-pantograph builds, so their value references do not change.
 
 The entry module has a name no other FMU uses, because pythonfmu imports it by name into the host's
 interpreter.
 """
 
 from __future__ import annotations
+
+from catsim_fmu_requirements import check_host
+
+check_host("CatenaryPantograph")  # before any third-party import: a host without numpy gets the message
 
 import json
 import math
@@ -24,22 +28,16 @@ from dataclasses import dataclass, fields
 from operator import attrgetter
 from pathlib import Path
 
+import numpy as np
 from catsim_fmi_common import (
     CatsimSlave,
-    Clock,
-    Phase,
+    StepDiscarded,
     VarSpec,
-    all_finite,
-    escape_log,
-    first_non_finite,
-    real_inputs,
-    register_specs,
-    state_from_bytes,
-    state_to_bytes,
+    balance_pythonfmu_import,
+    release_pythonfmu_at_exit,
 )
-from pythonfmu.enums import Fmi2Status
 
-SPEED_300_KM_H = 300.0 / 3.6
+balance_pythonfmu_import(globals(), locals())
 
 LAYOUT_FILE = "catsim_fmu_layout.json"
 """Name of the layout in the FMU's resources folder."""
@@ -47,7 +45,15 @@ LAYOUT_FILE = "catsim_fmu_layout.json"
 DEFAULT_SCENARIO_FILE = "catsim_default_scenario.toml"
 """Name of the build-time scenario in the FMU's resources folder (used when ``scenario`` is empty)."""
 
-LAYOUT_FORMAT = 1
+LAYOUT_FORMAT = 2
+
+# Declared ranges of the inputs: the motion of a car-body roof relative to its nominal path and the lift on a
+# pantograph frame stay far inside them; a value outside is a master's error (a unit, a sign, an absolute
+# position given as a displacement), refused with a message rather than simulated.
+BASE_SHIFT_M = 1.0
+BASE_SPEED_M_S = 10.0
+BASE_ANGLE_RAD = 0.35
+LIFT_LIMIT_N = 1000.0
 
 
 def line_identifier(name: str) -> str:
@@ -60,7 +66,7 @@ def line_identifier(name: str) -> str:
 
 @dataclass(frozen=True)
 class Layout:
-    """What the variable list of a build depends on: the scenario's pantographs and OCLs.
+    """What the variable list of a build depends on: the scenario's pantographs, OCLs and parameter values.
 
     Attributes
     ----------
@@ -70,11 +76,16 @@ class Layout:
         Name of each OCL, in the order of ``model.line_names``.
     source : str
         File name of the scenario the FMU was built from (information only).
+    parameter_starts : tuple of (str, float)
+        Start value of each Real parameter: the build scenario's value (train speed in m/s, temperature
+        change, cross wind, pantograph 1's static uplift), so the FMU starts with the scenario it was built
+        from.
     """
 
     pantographs: tuple[str, ...]
     lines: tuple[str, ...]
     source: str = ""
+    parameter_starts: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self):
         if not self.pantographs:
@@ -93,13 +104,16 @@ class Layout:
     @classmethod
     def of_model(cls, model, source: str = "") -> Layout:
         """The layout of a built catsim model (``catsim_core.model.build_model``)."""
+        sc = model.scenario
         # the OCLs' own names (model.line_names holds their result-name keys, which lose characters)
-        return cls(tuple(p.name for p in model.pantographs), tuple(ln.name for ln in model.scenario.ocls), source)
+        return cls(tuple(p.name for p in model.pantographs), tuple(ln.name for ln in sc.ocls), source,
+                   tuple(scenario_parameters(sc).items()))
 
     def to_json(self) -> str:
         return json.dumps({"format": LAYOUT_FORMAT, "pantographs": list(self.pantographs),
                            "lines": list(self.lines), "line_identifiers": list(self.line_identifiers),
-                           "source": self.source, "default_scenario": DEFAULT_SCENARIO_FILE},
+                           "source": self.source, "default_scenario": DEFAULT_SCENARIO_FILE,
+                           "parameter_starts": dict(self.parameter_starts)},
                           indent=2, sort_keys=True) + "\n"
 
     @classmethod
@@ -107,7 +121,9 @@ class Layout:
         data = json.loads(text)
         if data.get("format") != LAYOUT_FORMAT:
             raise ValueError(f"FMU layout format {data.get('format')!r}; this code reads {LAYOUT_FORMAT}")
-        return cls(tuple(data["pantographs"]), tuple(data["lines"]), data.get("source", ""))
+        starts = data["parameter_starts"]
+        return cls(tuple(data["pantographs"]), tuple(data["lines"]), data.get("source", ""),
+                   tuple((name, float(starts[name])) for name in sorted(starts)))
 
     def mismatch(self, other: Layout) -> str | None:
         """What ``other`` (a scenario given at run time) has differently, or None when it fits."""
@@ -128,22 +144,53 @@ def _names(names: tuple[str, ...]) -> str:
     return "(" + ", ".join(repr(n) for n in names) + ")"
 
 
-PARAMETERS: tuple[VarSpec, ...] = (
-    VarSpec("scenario", "String", "parameter",
-            "path of a catsim scenario TOML file; empty: the scenario the FMU was built from (bundled in its "
-            "resources); another file must have the same pantograph count and OCL names", start=""),
-    VarSpec("train_speed", "Real", "parameter", "train speed (m/s); replaces the scenario's speed",
-            unit="m/s", start=SPEED_300_KM_H, min=0.0, max=600.0 / 3.6, nominal=SPEED_300_KM_H),
-    VarSpec("temperature_change", "Real", "parameter",
-            "wire temperature change from the installation temperature (K); replaces the scenario's value",
-            unit="K", start=0.0, min=-80.0, max=80.0),
-    VarSpec("cross_wind_speed", "Real", "parameter",
-            "lateral wind speed (m/s, towards +Y); replaces the scenario's value", unit="m/s", start=0.0,
-            min=0.0, max=60.0),
-    VarSpec("static_uplift", "Real", "parameter",
-            "static uplift force of pantograph 1 (N); 0 keeps the scenario's value", unit="N", start=0.0,
-            min=0.0, max=1000.0, nominal=120.0),
-)
+def scenario_parameters(scenario) -> dict[str, float]:
+    """The values of a loaded scenario that the FMU's Real parameters stand for (their start values)."""
+    return {"train_speed": scenario.operation.speed_m_s,
+            "temperature_change": scenario.environment.temperature_change_K,
+            "cross_wind_speed": scenario.environment.cross_wind_speed_m_s,
+            "static_uplift": scenario.pantographs[0].static_uplift_N}
+
+
+def parameter_specs(starts: dict[str, float]) -> tuple[VarSpec, ...]:
+    """The parameters, with start values ``starts`` (:func:`scenario_parameters` of the build scenario)."""
+    return (
+        VarSpec("scenario", "String", "parameter",
+                "path of a catsim scenario TOML file; empty: the scenario the FMU was built from (bundled in "
+                "its resources); another file must have the same pantograph count and OCL names; the Real "
+                "parameters a master does not set take that file's values", start=""),
+        VarSpec("train_speed", "Real", "parameter",
+                "train speed (m/s); start: the build scenario's; 0: a standing train (static contact)",
+                unit="m/s", start=starts["train_speed"], min=0.0, max=600.0 / 3.6, nominal=83.0),
+        VarSpec("temperature_change", "Real", "parameter",
+                "wire temperature change from the installation temperature (K); start: the build scenario's",
+                unit="K", start=starts["temperature_change"], min=-80.0, max=80.0, relative=True),
+        VarSpec("cross_wind_speed", "Real", "parameter",
+                "lateral wind speed (m/s, towards +Y); start: the build scenario's", unit="m/s",
+                start=starts["cross_wind_speed"], min=0.0, max=60.0),
+        VarSpec("static_uplift", "Real", "parameter",
+                "static uplift force of pantograph 1 (N); start: the build scenario's", unit="N",
+                start=starts["static_uplift"], min=0.0, max=1000.0, nominal=120.0),
+    )
+
+
+OVERRIDE_OF = {"train_speed": "operation.speed_km_h", "temperature_change": "environment.temperature_change_K",
+               "cross_wind_speed": "environment.cross_wind_speed_m_s",
+               "static_uplift": "pantographs[0].static_uplift_N"}
+"""The scenario key each Real parameter replaces (``load_scenario`` override)."""
+
+
+def scenario_overrides(values: dict[str, float]) -> list[str]:
+    """The ``load_scenario`` overrides that the parameter ``values`` (by FMI name) stand for.
+
+    A direct catsim_core run of the same case loads the scenario with these overrides.
+    """
+    out = []
+    for name, value in values.items():
+        value = float(value) * (3.6 if name == "train_speed" else 1.0)
+        out.append(f"{OVERRIDE_OF[name]}={value!r}")
+    return out
+
 
 # input name suffix -> PantographInputs field
 _INPUT_FIELDS = {
@@ -158,25 +205,28 @@ def _pantograph_inputs(p: str) -> tuple[VarSpec, ...]:
     return (
         VarSpec(f"{p}.base.dx", "Real", "input",
                 "running (X) displacement of the pantograph base point from its nominal path (m)", unit="m",
-                start=0.0),
+                start=0.0, min=-BASE_SHIFT_M, max=BASE_SHIFT_M),
         VarSpec(f"{p}.base.dy", "Real", "input",
                 "lateral (Y) displacement of the pantograph base point from the track centre line (m)",
-                unit="m", start=0.0),
+                unit="m", start=0.0, min=-BASE_SHIFT_M, max=BASE_SHIFT_M),
         VarSpec(f"{p}.base.dz", "Real", "input",
                 "vertical (Z) displacement of the pantograph base point from its nominal height (m)", unit="m",
-                start=0.0),
+                start=0.0, min=-BASE_SHIFT_M, max=BASE_SHIFT_M),
         VarSpec(f"{p}.base.vz", "Real", "input",
                 "vertical velocity of the pantograph base point (m/s); drives the base damper, give d/dt of "
-                f"{p}.base.dz", unit="m/s", start=0.0),
+                f"{p}.base.dz", unit="m/s", start=0.0, min=-BASE_SPEED_M_S, max=BASE_SPEED_M_S),
         VarSpec(f"{p}.base.roll", "Real", "input",
-                "rotation of the pantograph base about the running axis X (rad)", unit="rad", start=0.0),
+                "rotation of the pantograph base about the running axis X (rad)", unit="rad", start=0.0,
+                min=-BASE_ANGLE_RAD, max=BASE_ANGLE_RAD),
         VarSpec(f"{p}.base.pitch", "Real", "input",
-                "rotation of the pantograph base about the lateral axis Y (rad)", unit="rad", start=0.0),
+                "rotation of the pantograph base about the lateral axis Y (rad)", unit="rad", start=0.0,
+                min=-BASE_ANGLE_RAD, max=BASE_ANGLE_RAD),
         VarSpec(f"{p}.base.yaw", "Real", "input",
-                "rotation of the pantograph base about the vertical axis Z (rad)", unit="rad", start=0.0),
+                "rotation of the pantograph base about the vertical axis Z (rad)", unit="rad", start=0.0,
+                min=-BASE_ANGLE_RAD, max=BASE_ANGLE_RAD),
         VarSpec(f"{p}.aero_lift", "Real", "input",
                 "aerodynamic lift on the pantograph frame (N), added to the static uplift and the scenario's "
-                "lift law", unit="N", start=0.0),
+                "lift law", unit="N", start=0.0, min=-LIFT_LIMIT_N, max=LIFT_LIMIT_N),
     )
 
 
@@ -226,7 +276,7 @@ def variables(layout: Layout) -> tuple[VarSpec, ...]:
     single-pantograph FMU), then pan1's per-OCL outputs and horn flag, then pan2, pan3, ... each with inputs,
     totals, per-OCL outputs and horn flag. The list depends on nothing but the layout.
     """
-    specs = PARAMETERS + _pantograph_inputs("pan1") + _pantograph_totals("pan1")
+    specs = parameter_specs(dict(layout.parameter_starts)) + _pantograph_inputs("pan1") + _pantograph_totals("pan1")
     specs += _pantograph_per_line("pan1", layout)
     for k in range(2, len(layout.pantographs) + 1):
         p = f"pan{k}"
@@ -234,22 +284,11 @@ def variables(layout: Layout) -> tuple[VarSpec, ...]:
     return specs
 
 
-@dataclass(frozen=True)
-class _Snapshot:
-    """A complete FMU state (what fmi2GetFMUstate returns and fmi2SerializeFMUstate pickles)."""
-
-    parameters: tuple
-    phase: Phase
-    clock: Clock
-    inputs: tuple[float, ...]
-    stepper_state: object
-
-
 class CatenaryPantograph(CatsimSlave):
     """Overhead contact line with the scenario's pantographs (catsim_core linearized or nonlinear stepper)."""
 
     author = "catsim"
-    description = ("catsim: 3D finite-element overhead contact line and lumped pantographs; inputs are the base "
+    description = ("catsim: 3D finite-element overhead contact line and pantographs; inputs are the base "
                    "motion and aerodynamic lift of each pantograph, outputs the contact forces and geometry")
     version = "0.1.0"
     license = "MIT"
@@ -257,18 +296,15 @@ class CatenaryPantograph(CatsimSlave):
     def __init__(self, **kwargs):
         # cheap and free of side effects: the builder instantiates the class once to read start values
         super().__init__(**kwargs)
-        self.phase = Phase.INSTANTIATED
-        self.clock = Clock(0.0, 1e-3, 0.0)
         self._model = None
         self._stepper = None
         self._state = None
         self._scenario = None
         self._built_for: tuple | None = None
         self.layout = Layout.from_json((Path(self.resources) / LAYOUT_FILE).read_text(encoding="utf-8"))
-        self.specs = variables(self.layout)
-        self._parameter_specs = tuple(s for s in self.specs if s.causality == "parameter")
-        self._input_specs = tuple(s for s in self.specs if s.causality == "input")
-        self._real_input_specs = real_inputs(self.specs)
+        specs = variables(self.layout)
+        self._parameter_specs = tuple(s for s in specs if s.causality == "parameter")
+        self._input_specs = tuple(s for s in specs if s.causality == "input")
         # per pantograph: {PantographInputs field: slave attribute}
         attr = {s.name: s.attr for s in self._input_specs}
         self._input_attrs = tuple({field: attr[f"pan{i + 1}.{suffix}"] for suffix, field in _INPUT_FIELDS.items()}
@@ -278,10 +314,14 @@ class CatenaryPantograph(CatsimSlave):
         self._pantograph_inputs = None  # ... the PantographInputs class
         self._discarding_errors: tuple = ()  # exceptions of the core that discard a step
         self._base_uplift_N: list[float] = []  # static uplift plus the scenario's lift law, per pantograph
+        self._start_m: list[float] = []  # each pantograph's position at t0 (m)
+        self._speed_m_s = math.nan
         getters = {}
         for i in range(len(self.layout.pantographs)):
             getters.update(self._output_getters(i))
-        register_specs(self, self.specs, getters)
+        self.register_specs(specs, getters)
+        if self.resources:
+            release_pythonfmu_at_exit(self.resources)
 
     def _output_getters(self, i: int) -> dict:
         p = f"pan{i + 1}"
@@ -300,139 +340,73 @@ class CatenaryPantograph(CatsimSlave):
             getters[f"{p}.{ident}.contact_height"] = self._state_getter("line_height_m", i, line)
         return getters
 
-    # ---------------------------------------------------------------------------------------------- logging
-    def log_error(self, msg: str) -> None:
-        self.log(escape_log(msg), Fmi2Status.error)
-
-    def log_discard(self, msg: str) -> None:
-        self.log(escape_log(msg), Fmi2Status.discard)
-
-    def log_info(self, msg: str) -> None:
-        self.log(escape_log(msg), Fmi2Status.ok)
-
-    def log_warning(self, msg: str) -> None:
-        self.log(escape_log(msg), Fmi2Status.warning)
-
-    # ---------------------------------------------------------------------------------------------- FMI calls
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        if self.phase != Phase.INSTANTIATED:
-            self.log_error(f"fmi2SetupExperiment called in {self.phase.value}; ignored")
-            return
-        self.clock = Clock(float(start_time), self.clock.dt_s, float(start_time))
-
-    def enter_initialization_mode(self):
-        if self.phase != Phase.INSTANTIATED:
-            self.log_error(f"fmi2EnterInitializationMode called in {self.phase.value}; ignored")
-            return
-        self.phase = Phase.INITIALISING
-
-    def exit_initialization_mode(self):
-        if self.phase != Phase.INITIALISING:
-            self.log_error(f"fmi2ExitInitializationMode called in {self.phase.value}; ignored")
-            return
-        try:
-            self._build()
-            self._state = self._stepper.initial_state(self._inputs())
-        except Exception as err:  # noqa: BLE001 - every failure is reported to the host, none escapes raw
-            self.phase = Phase.FAILED
-            msg = f"initialisation failed: {type(err).__name__}: {err}"
-            self.log_error(msg)
-            # pythonfmu turns an exception into fmi2Fatal; its text reaches the host's logger as a format
-            raise _InitialisationError(escape_log(msg)) from None
-        self.phase = Phase.STEPPING
+    # ---------------------------------------------------------------------------------------------- hooks
+    def _initialise(self) -> float:
+        self._build()
+        self._state = self._stepper.initial_state(self._inputs())
         self.log_info(f"model built: {self._model.n} DOFs, internal step {self._model.dt} s, start "
-                      f"{self.clock.start_s} s")
+                      f"{self.clock.start_s} s, {self._stepper.kernels.kind} kernels")
+        return self._model.dt
 
-    def do_step(self, current_time, step_size):
-        try:
-            return self._do_step(float(current_time), float(step_size))
-        except Exception as err:  # noqa: BLE001
-            self.phase = Phase.FAILED
-            self.log_error(f"fmi2DoStep({current_time}, {step_size}) failed: {type(err).__name__}: {err}")
-            return False
-
-    def terminate(self):
-        self.phase = Phase.TERMINATED
-
-    # state: the default of pythonfmu keeps only scalar variables; this keeps everything
-    def _get_fmu_state(self):
-        return _Snapshot(
-            parameters=self._parameters(), phase=self.phase, clock=Clock(**vars(self.clock)),
-            inputs=tuple(getattr(self, s.attr) for s in self._input_specs),
-            stepper_state=None if self._state is None else self._state.copy(),
-        )
-
-    def _set_fmu_state(self, state):
-        try:
-            for s, value in zip(self._parameter_specs, state.parameters):
-                setattr(self, s.attr, value)
-            for s, value in zip(self._input_specs, state.inputs):
-                setattr(self, s.attr, value)
-            if state.stepper_state is not None:
-                self._build()
-            self._state = None if state.stepper_state is None else state.stepper_state.copy()
-            self.clock = Clock(**vars(state.clock))
-            self.phase = state.phase
-        except Exception as err:  # noqa: BLE001
-            self.phase = Phase.FAILED
-            self.log_error(f"fmi2SetFMUstate failed: {type(err).__name__}: {err}")
-
-    _fmu_state_to_bytes = staticmethod(state_to_bytes)
-    _fmu_state_from_bytes = staticmethod(state_from_bytes)
-
-    # ---------------------------------------------------------------------------------------------- work
-    def _do_step(self, t: float, h: float) -> bool:
-        if self.phase != Phase.STEPPING:
-            self.log_error(f"fmi2DoStep called in {self.phase.value}; call fmi2ExitInitializationMode first"
-                           if self.phase in (Phase.INSTANTIATED, Phase.INITIALISING)
-                           else f"fmi2DoStep called in {self.phase.value}; refused")
-            return False
-        why = self.clock.check(t, h)
-        values = [read(self) for read in self._read_inputs]
-        if why is None and not all(map(all_finite, values)):
-            bad = first_non_finite(self, self._real_input_specs)
-            why = None if bad is None else f"input {bad} is not finite; fmi2DoStep({t}, {h}) refused"
-        if why is not None:
-            self.phase = Phase.FAILED
-            self.log_error(why)
-            return False
-        n_target = self.clock.target_step(t, h)
-        inputs = [self._pantograph_inputs(*v) for v in values]
+    def _advance(self, n_target: int) -> None:
         st = self._state
+        if st.step >= n_target:
+            return
+        inputs = [self._pantograph_inputs(*read(self)) for read in self._read_inputs]
+        # a failed internal step leaves the state as it was before that step; with several internal steps per
+        # communication step the earlier ones are undone too, so a discarded step leaves the instance at its
+        # start (fmi2LastSuccessfulTime) with the outputs of that time
+        backup = st.copy() if n_target - st.step > 1 else None
         try:
             while st.step < n_target:
                 self._stepper.step(st, inputs)
         except self._discarding_errors as err:
-            self.phase = Phase.FAILED
-            self.log_discard(f"step to t = {self.clock.time_of(st.step + 1)} s discarded: {err}")
-            return False
-        self.clock.comm_time_s = t + h
-        return True
+            failed_at = self.clock.time_of(st.step + 1)
+            if backup is not None:
+                self._state = backup
+            raise StepDiscarded(f"step to t = {failed_at:.6g} s discarded: {err}") from None
 
-    def _parameters(self) -> tuple:
-        return tuple(getattr(self, s.attr) for s in self._parameter_specs)
+    def _save(self) -> dict:
+        st = None if self._state is None else self._state.copy()  # the stepper works on its arrays in place
+        return {"stepper_state": None if st is None else {f.name: getattr(st, f.name) for f in fields(st)}}
+
+    def _load(self, data: dict) -> None:
+        saved = data["stepper_state"]
+        if saved is None:
+            self._state = None
+            return
+        self._build()
+        reference = self._state if self._state is not None else self._stepper.initial_state(self._inputs())
+        self._state = _checked_state(type(reference), saved, reference)
+
+    # ---------------------------------------------------------------------------------------------- model
+    def _parameter_values(self) -> dict[str, float]:
+        return {s.name: getattr(self, s.attr) for s in self._parameter_specs if s.kind == "Real"}
 
     def _build(self) -> None:
-        """Load the scenario with the parameters applied and build model and stepper (once per parameter set).
+        """Load the scenario with the parameters the master set and build model and stepper (once per set).
 
-        Raises :class:`ScenarioMismatch` when the scenario's pantographs or OCLs differ from the layout the
-        variables were built for.
+        Parameters the master did not set take the scenario's values, which they then show. Raises
+        :class:`ScenarioMismatch` when the scenario's pantographs or OCLs differ from the layout the
+        variables were built for, and the loader's ParameterError for a bad file or value.
         """
-        params = self._parameters()
-        if self._built_for == params:
+        path = str(self._v_scenario).strip() or str(Path(self.resources) / DEFAULT_SCENARIO_FILE)
+        chosen = {k: v for k, v in self._parameter_values().items() if k in self.set_by_master}
+        key = (path, tuple(sorted(chosen.items())))
+        if self._built_for == key:
             return
         from catsim_core.model import build_model
         from catsim_core.scenario import load_scenario
         from catsim_core.simulation import make_stepper
+        from catsim_core.solver.kernels import compiled_available
+        from catsim_core.solver.linearized import PantographInputs, StepError
         from catsim_core.static_state import evaluate_static_state
 
-        path = str(self._v_scenario).strip() or str(Path(self.resources) / DEFAULT_SCENARIO_FILE)
         # the loader's and the static state's warnings (speed against the wave speed, working width) go
         # to the host's logger as fmi2Warning lines, not to the host process's stderr
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            scenario = load_scenario(path, overrides=scenario_overrides(
-                self._v_train_speed, self._v_temperature_change, self._v_cross_wind_speed, self._v_static_uplift))
+            scenario = load_scenario(path, overrides=scenario_overrides(chosen))
             model = build_model(scenario)
         messages = [str(w.message) for w in caught]
         messages += [m for _category, m in evaluate_static_state(model).warnings() if m not in messages]
@@ -447,16 +421,24 @@ class CatenaryPantograph(CatsimSlave):
                 f"build_fmu.py --scenario {path}")
         self._scenario, self._model = scenario, model
         self._stepper = make_stepper(model)
-        self._built_for = params
-        from catsim_core.solver.linearized import PantographInputs, StepError
-
+        if self._stepper.kernels.kind != "compiled" and scenario.solver.kernels == "auto" \
+                and not compiled_available():
+            self.log_info("numba is not installed in the host's Python: the solver runs on its numpy kernels, "
+                          "about half as fast (install numba there for the compiled ones)")
+        self._built_for = key
+        for name, value in scenario_parameters(scenario).items():
+            if name not in self.set_by_master:  # parameters the master left show the values in use
+                setattr(self, f"_v_{name}", value)
         # a step that cannot be solved (a pantograph off the wires, states that do not settle, a diverged
         # run) is discarded with fmi2Discard and a log line; the host keeps what it has
         self._pantograph_inputs, self._discarding_errors = PantographInputs, (StepError,)
         order = [f.name for f in fields(PantographInputs)]
         self._read_inputs = tuple(attrgetter(*(attrs[name] for name in order)) for attrs in self._input_attrs)
-        self._base_uplift_N = [pan.static_uplift_N + sc.aero_lift_N(scenario.operation.speed_km_h)
+        speed_km_h = scenario.operation.speed_km_h
+        self._base_uplift_N = [pan.static_uplift_N + sc.aero_lift_N(speed_km_h)
                                for pan, sc in zip(model.pantographs, scenario.pantographs)]
+        self._start_m = [model.pantograph_position_m(i, 0) for i in range(len(model.pantographs))]
+        self._speed_m_s = model.speed_m_s
 
     def _inputs(self) -> list:
         """Inputs of every pantograph, from the FMU inputs ``pan1.*``, ``pan2.*``, ... (after _build)."""
@@ -479,10 +461,12 @@ class CatenaryPantograph(CatsimSlave):
         return bool(st is not None and (st.part_force_N[i, :, 1] > 0.0).any())
 
     def _position(self, i: int) -> float:
-        st = self._state
-        if st is None:
+        """Start plus ``v (t - t0)`` at the communication point, plus the base's running displacement."""
+        if self._state is None:
             return math.nan
-        return self._model.pantograph_position_m(i, st.step) + self._input(i, "base_dx_m")
+        clock = self.clock
+        return self._start_m[i] + self._speed_m_s * (clock.comm_time_s - clock.start_s) \
+            + self._input(i, "base_dx_m")
 
     def _base_force(self, i: int) -> float:
         st = self._state
@@ -493,24 +477,35 @@ class CatenaryPantograph(CatsimSlave):
                                                         self._input(i, "base_vz_m_s"))
 
 
+def _checked_state(cls, saved: dict, reference):
+    """A ``cls`` (the stepper's state class) from the saved fields, each of the reference state's kind and shape.
+
+    A state file is checked field by field against the model it is restored into: an array of another shape or
+    type would otherwise reach the solver's compiled kernels.
+    """
+    names = [f.name for f in fields(cls)]
+    if sorted(saved) != sorted(names):
+        raise ValueError(f"the saved state has the fields {sorted(saved)}, this model's {sorted(names)}")
+    for name in names:
+        _check_like(name, saved[name], getattr(reference, name))
+    return cls(**{name: saved[name] for name in names}).copy()
+
+
+def _check_like(name: str, value, ref) -> None:
+    if isinstance(ref, np.ndarray):
+        if not isinstance(value, np.ndarray) or value.shape != ref.shape or value.dtype != ref.dtype:
+            shape = getattr(value, "shape", None)
+            raise ValueError(f"saved {name}: {type(value).__name__} of shape {shape}, this model has "
+                             f"{ref.dtype} of shape {ref.shape}")
+    elif isinstance(ref, list) and ref and isinstance(ref[0], np.ndarray):
+        if not isinstance(value, list) or len(value) != len(ref):
+            raise ValueError(f"saved {name}: {len(value) if isinstance(value, list) else value!r} entries, "
+                             f"this model has {len(ref)}")
+        for k, (v, r) in enumerate(zip(value, ref)):
+            _check_like(f"{name}[{k}]", v, r)
+    elif isinstance(ref, int) and not isinstance(value, int):
+        raise ValueError(f"saved {name} = {value!r}, an integer is needed")
+
+
 class ScenarioMismatch(ValueError):
     """A scenario given at run time has other pantographs or OCLs than the one the FMU was built from."""
-
-
-class _InitialisationError(RuntimeError):
-    """Raised from fmi2ExitInitializationMode (pythonfmu reports it as fmi2Fatal)."""
-
-
-def scenario_overrides(train_speed_m_s: float, temperature_change_K: float, cross_wind_speed_m_s: float,
-                       static_uplift_N: float) -> list[str]:
-    """The ``load_scenario`` overrides that the FMU's parameters stand for.
-
-    ``static_uplift_N = 0`` keeps the scenario's static uplift. A direct catsim_core run of the same case
-    loads the scenario with these overrides.
-    """
-    out = [f"operation.speed_km_h={float(train_speed_m_s) * 3.6!r}",
-           f"environment.temperature_change_K={float(temperature_change_K)!r}",
-           f"environment.cross_wind_speed_m_s={float(cross_wind_speed_m_s)!r}"]
-    if static_uplift_N > 0.0:
-        out.append(f"pantographs[0].static_uplift_N={float(static_uplift_N)!r}")
-    return out

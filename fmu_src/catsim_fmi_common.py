@@ -1,35 +1,53 @@
-"""FMI machinery shared by catsim's pythonfmu slaves: variable specs, the internal time grid, checks, logging.
+"""FMI machinery shared by catsim's pythonfmu slaves: the slave template, variable specs, the clock, state files.
 
 Written once and packed into every FMU that ``build_fmu.py`` makes (CatenaryPantograph, CarBody,
-TunnelAero). It knows nothing of physics. The FMUs of one build carry identical copies, so the first copy a
-Python host imports serves all of them (pythonfmu imports resources by module name).
+TunnelAero). It knows nothing of physics: each FMU derives its slave from :class:`CatsimSlave` and supplies
+``_initialise`` (build from the parameters, return the internal step), ``_advance`` (run the internal steps up
+to an index), ``_save`` / ``_load`` (its state as plain data) and its output getters. The FMUs of one build
+carry identical copies, so the first copy a Python host imports serves all of them (pythonfmu imports
+resources by module name).
 
 Conventions every slave follows
 -------------------------------
-- Internal fixed grid ``t_n = t0 + n dt`` from the start time of ``fmi2SetupExperiment``; never accumulated.
-- ``fmi2DoStep(t, h)`` runs the internal steps with ``t_n <= t + h`` (within ``GRID_TOLERANCE`` steps) using
-  the inputs set before the call (zero-order hold); outputs are those of the last internal step, so results do
-  not depend on the communication step beyond the sampling of the inputs.
-- pythonfmu can only answer ``fmi2OK`` or ``fmi2Discard`` from ``do_step`` (``False`` gives ``fmi2Discard``);
-  an exception escaping a callback becomes ``fmi2Fatal`` and leaves the instance unusable. Misuse (calls out
-  of order, a non-positive step, a non-contiguous communication point, a non-finite input) is therefore
-  answered with ``fmi2Discard`` plus a log message of status ``fmi2Error``; the instance refuses further steps
-  until ``fmi2SetFMUstate`` or ``fmi2Reset``. A failed initialisation raises, which pythonfmu reports as
-  ``fmi2Fatal`` with the message in the log.
+- Time has one owner: the internal fixed grid ``t_n = t0 + n dt`` (``dt`` from ``_initialise``, ``t0`` from
+  ``fmi2SetupExperiment``), never accumulated. ``fmi2DoStep(t, h)`` runs the internal steps with
+  ``t_n <= t + h`` (within ``GRID_TOLERANCE`` steps) using the inputs set before the call (zero-order hold);
+  state outputs are those of the last internal step at or before the communication point.
+- **No Python exception ever leaves a callback.** pythonfmu 0.7.0 turns one into fmi2Fatal and, in doing so,
+  releases the instance's Python objects without forgetting them: any later call on the instance, its
+  fmi2FreeInstance included, then works on freed memory and can corrupt the host's heap. So every callback
+  catches everything, logs it and answers what pythonfmu lets Python answer: ``fmi2Discard`` from
+  ``do_step`` (by returning False), ``fmi2OK`` with a log line of status ``fmi2Error`` elsewhere (pythonfmu
+  maps no Python result to fmi2Error). Misuse (calls out of order, a non-positive step, a communication point
+  that does not continue the previous step, an input that is not finite or outside its declared range) is
+  answered with ``fmi2Discard`` and an error log line; the instance refuses further steps until
+  ``fmi2SetFMUstate`` or ``fmi2Reset``. Only ``fmi2Instantiate`` of a host without the FMU's requirements
+  and a failed ``fmi2ExitInitializationMode`` raise: there pythonfmu gives the host nothing else to see.
 - Log text goes through :func:`escape_log`: pythonfmu hands it to the host as a printf format string.
+- States are serialised as a JSON header and raw arrays (:func:`state_to_bytes`), read back without pickle:
+  a state file cannot run code in the host.
 - The calls a master makes on every communication step (fmi2SetReal, fmi2DoStep, fmi2GetReal,
   fmi2GetBoolean) do no per-variable lookups, no string formatting and no logging unless something is wrong:
-  at 1 ms steps their cost adds up to a sizeable part of a fast core step (:class:`CatsimSlave`).
+  at 1 ms steps their cost adds up to a sizeable part of a fast core step.
 """
 
 from __future__ import annotations
 
+import atexit
+import ctypes
+import json
 import math
-import pickle
+import operator
+import os
+import struct
+import threading
 from dataclasses import dataclass
 from enum import Enum
+from pathlib import Path
 
+import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real, String
+from pythonfmu.enums import Fmi2Status
 
 GRID_TOLERANCE = 1e-6
 """Fraction of an internal step by which ``t + h`` may fall short of a grid point and still reach it."""
@@ -43,6 +61,78 @@ def escape_log(text: str) -> str:
     return str(text).replace("%", "%%")
 
 
+# ------------------------------------------------------------------------------------------------ pythonfmu
+def balance_pythonfmu_import(module_globals: dict, module_locals: dict) -> None:
+    """Give back the reference to an entry module's namespace that pythonfmu 0.7.0 takes at each instantiation.
+
+    Call it at the top level of an FMU's entry module with ``globals(), locals()``. At every fmi2Instantiate,
+    pythonfmu's ``findClass`` imports the entry module, executes its source once more with the module's
+    namespace as globals and a fresh dict as locals (to find the slave class), and then releases one
+    reference to the namespace that it only borrowed (``Py_DECREF`` on the result of ``PyModule_GetDict``).
+    Each instantiation leaves the namespace's reference count one lower than the references to it; once
+    the count reaches zero while functions still refer to it, Python frees a dict in use. That execution
+    is the one where ``locals()`` is not ``globals()``: this call then stores one more reference, which
+    balances the one released (a list kept in the namespace; the count is exact, never one short).
+    """
+    if module_locals is not module_globals:
+        module_globals.setdefault("_pythonfmu_namespace_references", []).append(module_globals)
+
+
+def release_pythonfmu_at_exit(resources: str) -> None:
+    """Reset pythonfmu's interpreter state of this FMU's native library while the host's Python exits.
+
+    pythonfmu 0.7.0's library (``binaries/<platform>/<model>.so`` of every pythonfmu FMU) keeps a static
+    ``std::shared_ptr`` and resets it in a library destructor. The library is never unloaded before the
+    process exits (it holds GNU unique symbols), and at exit the C++ runtime destroys the static pointer
+    first, freeing its control block, and only then does the loader run the destructor, which writes into
+    that freed block (valgrind: "Invalid read ... in finalizePythonInterpreter ... by _dl_fini"; the same trace
+    as NTNU-IHB/PythonFMU#229). Now and then the write corrupts a malloc bin list and glibc aborts the exiting
+    host ("corrupted double-linked list"), whatever its master did before. An interpreter ``atexit`` handler
+    runs before the C runtime's handlers: calling the library's exported ``finalizePythonInterpreter`` there
+    releases the state while it is alive, and the destructor later finds an empty pointer.
+
+    Registered only in a host whose Python was started on the process's main thread (a Python program, or a
+    program embedding Python itself); where pythonfmu started the interpreter (a C host), pythonfmu's own
+    worker thread finalises it and the release would run inside that finalisation. Elsewhere than Linux it
+    does nothing. Registering again is harmless: the handler is one function, registered last.
+    """
+    if not Path("/proc/self/maps").exists() or threading.main_thread().native_id != os.getpid():
+        return
+    atexit.unregister(_release_pythonfmu_libraries)
+    atexit.register(_release_pythonfmu_libraries)
+
+
+def loaded_pythonfmu_binaries() -> list[str]:
+    """Shared objects mapped into this process from an FMU's ``binaries/`` folder (Linux; else empty)."""
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as f:
+            lines = f.read().splitlines()
+    except OSError:
+        return []
+    paths: list[str] = []
+    for line in lines:
+        fields = line.split(maxsplit=5)
+        if len(fields) < 6:
+            continue
+        path = fields[5].removesuffix(" (deleted)")  # the FMU's extraction may be gone by exit
+        if "/binaries/" in path and path.endswith(".so") and path not in paths:
+            paths.append(path)
+    return paths
+
+
+def _release_pythonfmu_libraries() -> None:
+    for path in loaded_pythonfmu_binaries():
+        try:
+            # RTLD_NOLOAD: a handle on the library already loaded, never a load
+            lib = ctypes.CDLL(path, mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
+            release = lib.finalizePythonInterpreter
+        except (OSError, AttributeError):  # not loaded under that name, or not a pythonfmu binary
+            continue
+        release.restype = None
+        release()
+
+
+# ------------------------------------------------------------------------------------------------ variables
 @dataclass(frozen=True)
 class VarSpec:
     """One FMI variable: name, type, causality, unit and meaning.
@@ -60,8 +150,11 @@ class VarSpec:
     start : float, bool or str
         Start value of parameters and inputs.
     min, max, nominal : float or None
+        Declared range (checked at run time for inputs and parameters) and nominal size.
     depends_on : tuple of str
         Outputs only: the inputs they depend on directly within a communication step (feedthrough).
+    relative : bool
+        A Real that is a difference (``relativeQuantity="true"``, e.g. a temperature change).
     """
 
     name: str
@@ -74,99 +167,18 @@ class VarSpec:
     max: float | None = None
     nominal: float | None = None
     depends_on: tuple[str, ...] = ()
+    relative: bool = False
 
     @property
     def attr(self) -> str:
         """Python attribute name holding the value."""
         return "_v_" + self.name.replace(".", "_")
 
-
-class CatsimSlave(Fmi2Slave):
-    """Base of catsim's pythonfmu slaves: value-reference tables for the calls made on every step.
-
-    pythonfmu's own ``get_real`` / ``set_real`` / ``get_boolean`` look every value reference up in an
-    OrderedDict, check the variable's type with ``isinstance`` and convert through a getter or setter
-    closure. :func:`register_specs` also fills, per type, a dict from value reference to getter and, for the
-    inputs, to the attribute holding the value; these methods use them, and hand anything else (a parameter,
-    an unknown reference, one of another type) to pythonfmu's checked path, so misuse is answered as before.
-    Abstract: each FMU derives its slave from it (pythonfmu picks the class with the longest hierarchy).
-    """
-
-    _real_getters: dict
-    _boolean_getters: dict
-    _real_inputs: dict
-
-    def get_real(self, vrs):
-        try:
-            getters = self._real_getters
-            return [getters[vr]() for vr in vrs]
-        except KeyError:
-            return super().get_real(vrs)
-
-    def get_boolean(self, vrs):
-        try:
-            getters = self._boolean_getters
-            return [getters[vr]() for vr in vrs]
-        except KeyError:
-            return super().get_boolean(vrs)
-
-    def set_real(self, vrs, values):
-        try:
-            attrs = [self._real_inputs[vr] for vr in vrs]
-        except KeyError:  # a parameter (checked against the phase) or not a Real input
-            super().set_real(vrs, values)
-            return
-        # inputs are plain instance attributes: one update sets them all
-        vars(self).update(zip(attrs, values))
-
-
-def register_specs(slave: CatsimSlave, specs: tuple[VarSpec, ...], output_getters: dict) -> None:
-    """Register ``specs`` on a pythonfmu slave and fill its value-reference tables (see :class:`CatsimSlave`).
-
-    Parameters and inputs are plain attributes (``spec.attr``) set to their start values; outputs are read
-    through ``output_getters[name]`` (callables returning a float or bool), computed on demand so feedthrough
-    outputs see the current inputs.
-    """
-    slave._real_getters, slave._boolean_getters, slave._real_inputs = {}, {}, {}
-    for s in specs:
-        if s.causality == "output":
-            getter = output_getters[s.name]
-            var_cls = Boolean if s.kind == "Boolean" else Real
-            kwargs = {"causality": Fmi2Causality.output, "description": s.description, "getter": getter}
-            kwargs["variability"] = Fmi2Variability.discrete if s.kind == "Boolean" else Fmi2Variability.continuous
-            kwargs["initial"] = Fmi2Initial.calculated
-            var = var_cls(s.name, **kwargs)
-            slave.register_variable(var)
-        else:
-            setattr(slave, s.attr, s.start)
-            causality = Fmi2Causality.parameter if s.causality == "parameter" else Fmi2Causality.input
-            variability = Fmi2Variability.fixed if s.causality == "parameter" else (
-                Fmi2Variability.discrete if s.kind == "Boolean" else Fmi2Variability.continuous)
-            var_cls = {"Real": Real, "Boolean": Boolean, "String": String}[s.kind]
-            var = var_cls(s.name, causality=causality, variability=variability, description=s.description,
-                          getter=_attr_getter(slave, s.attr), setter=_attr_setter(slave, s))
-            slave.register_variable(var)
-            if s.kind == "Real" and s.causality == "input":
-                slave._real_inputs[var.value_reference] = s.attr
-        if s.kind == "Real":
-            slave._real_getters[var.value_reference] = var.getter
-        elif s.kind == "Boolean":
-            slave._boolean_getters[var.value_reference] = var.getter
-
-
-def _attr_getter(slave, attr: str):
-    return lambda: getattr(slave, attr)
-
-
-def _attr_setter(slave, spec: VarSpec):
-    def setter(value):
-        # a fixed parameter may be set only before initialisation ends (FMI 2.0, section 2.2.7)
-        if spec.causality == "parameter" and slave.phase not in (Phase.INSTANTIATED, Phase.INITIALISING):
-            slave.log_error(f"parameter {spec.name} is fixed: it can only be set before "
-                            f"fmi2ExitInitializationMode; the new value {value!r} is ignored")
-            return
-        setattr(slave, spec.attr, value)
-    return setter
+    def range_text(self) -> str:
+        """The declared range, e.g. ``[-0.5, 0.5] m``."""
+        lo = "-inf" if self.min is None else repr(self.min)
+        hi = "inf" if self.max is None else repr(self.max)
+        return f"[{lo}, {hi}]" + (f" {self.unit}" if self.unit else "")
 
 
 class Phase(Enum):
@@ -188,7 +200,7 @@ class Clock:
     start_s : float
         ``t0`` of ``fmi2SetupExperiment``.
     dt_s : float
-        Internal step.
+        Internal step, the model's (set at initialisation).
     comm_time_s : float
         End of the last completed communication step (where the next must start).
     """
@@ -216,30 +228,491 @@ class Clock:
         return self.start_s + n * self.dt_s
 
 
-def real_inputs(specs: tuple[VarSpec, ...]) -> tuple[VarSpec, ...]:
-    """The Real inputs of ``specs`` (what :func:`first_non_finite` checks)."""
-    return tuple(s for s in specs if s.causality == "input" and s.kind == "Real")
+class StepDiscarded(RuntimeError):
+    """Raised by a slave's ``_advance`` when a step cannot be completed; the message is the host's log line.
+
+    ``_advance`` leaves its state at the communication point where the step started.
+    """
 
 
-def first_non_finite(slave, inputs: tuple[VarSpec, ...]) -> str | None:
-    """Name and value of the first of the Real ``inputs`` (:func:`real_inputs`) that is NaN or infinite, or None."""
-    for s in inputs:
-        value = getattr(slave, s.attr)
-        if not math.isfinite(value):
-            return f"{s.name} = {value!r}"
-    return None
+@dataclass(frozen=True)
+class RefusedState:
+    """What fmi2DeSerializeFMUstate gives for bytes that are not a state of this FMU; ``why`` says why.
+
+    pythonfmu calls the deserialiser on the class, where no instance can log: the refusal is logged with
+    status fmi2Error when the master sets the state, which then leaves the instance as it was.
+    """
+
+    why: str
 
 
-def all_finite(values) -> bool:
-    """True if every float of ``values`` is finite (one sum; only a sum that overflows looks closer)."""
-    return math.isfinite(sum(values)) or all(map(math.isfinite, values))
+class CatsimSlave(Fmi2Slave):
+    """Template of catsim's pythonfmu slaves: the FMI state machine, clock, checks, logging and state files.
+
+    A slave calls :meth:`register_specs` in its ``__init__`` and supplies:
+
+    - ``_initialise() -> float``: build from the parameters at fmi2ExitInitializationMode; returns the
+      internal step ``dt`` (s). An exception fails initialisation with its message.
+    - ``_advance(n_target)``: run the internal steps up to index ``n_target`` (from ``t0``) with the current
+      inputs; raise :class:`StepDiscarded` to discard the step.
+    - ``_save() -> dict`` and ``_load(data)``: the slave's own state as plain data (floats, strings, lists,
+      tuples, dicts, numpy arrays), for fmi2GetFMUstate / fmi2SetFMUstate; ``_load`` takes what ``_save`` gave.
+    - ``DEFAULT_DT_S``: the internal step before initialisation.
+
+    Abstract: pythonfmu picks the class with the longest hierarchy, the FMU's own.
+    """
+
+    DEFAULT_DT_S = 1e-3
+    STATE_FORMAT = 1
+
+    def __init__(self, **kwargs):
+        # cheap and free of side effects: the builder instantiates the class once to read start values
+        super().__init__(**kwargs)
+        self.phase = Phase.INSTANTIATED
+        self.clock = Clock(0.0, self.DEFAULT_DT_S, 0.0)
+        self.set_by_master: set[str] = set()  # parameters the master has set (the rest follow the scenario)
+        self._model_guid: str | None = None
+
+    # ---------------------------------------------------------------------------------------------- hooks
+    def _initialise(self) -> float:
+        raise NotImplementedError
+
+    def _advance(self, n_target: int) -> None:
+        raise NotImplementedError
+
+    def _save(self) -> dict:
+        raise NotImplementedError
+
+    def _load(self, data: dict) -> None:
+        raise NotImplementedError
+
+    # ---------------------------------------------------------------------------------------------- variables
+    def register_specs(self, specs: tuple[VarSpec, ...], output_getters: dict) -> None:
+        """Register ``specs`` and fill the value-reference tables of the per-step calls.
+
+        Parameters and inputs are plain attributes (``spec.attr``) set to their start values; outputs are read
+        through ``output_getters[name]`` (callables returning a float or bool), computed on demand so
+        feedthrough outputs see the current inputs. pythonfmu's own ``get_real`` / ``set_real`` look every
+        reference up in an OrderedDict, check its type and convert through a closure; the methods below use
+        per-type dicts and hand anything else to a checked path that logs and never raises.
+        """
+        self.specs = specs
+        self._real_getters: dict = {}
+        self._boolean_getters: dict = {}
+        self._string_getters: dict = {}
+        self._real_inputs: dict = {}
+        self._spec_of: dict = {}
+        for s in specs:
+            if s.causality == "output":
+                var_cls = Boolean if s.kind == "Boolean" else Real
+                var = var_cls(s.name, causality=Fmi2Causality.output, description=s.description,
+                              getter=output_getters[s.name], initial=Fmi2Initial.calculated,
+                              variability=(Fmi2Variability.discrete if s.kind == "Boolean"
+                                           else Fmi2Variability.continuous))
+            else:
+                setattr(self, s.attr, s.start)
+                causality = Fmi2Causality.parameter if s.causality == "parameter" else Fmi2Causality.input
+                variability = Fmi2Variability.fixed if s.causality == "parameter" else (
+                    Fmi2Variability.discrete if s.kind == "Boolean" else Fmi2Variability.continuous)
+                var_cls = {"Real": Real, "Boolean": Boolean, "String": String}[s.kind]
+                var = var_cls(s.name, causality=causality, variability=variability, description=s.description,
+                              getter=_attr_getter(self, s.attr), setter=_attr_setter(self, s))
+            self.register_variable(var)
+            self._spec_of[var.value_reference] = s
+            if s.kind == "Real" and s.causality == "input":
+                self._real_inputs[var.value_reference] = s.attr
+            getters = {"Real": self._real_getters, "Boolean": self._boolean_getters,
+                       "String": self._string_getters}[s.kind]
+            getters[var.value_reference] = var.getter
+        inputs = tuple(s for s in specs if s.causality == "input" and s.kind == "Real")
+        self._checked_inputs = inputs
+        self._read_checked = operator.attrgetter(*(s.attr for s in inputs)) if inputs else (lambda _s: ())
+        self._input_lo = tuple(-math.inf if s.min is None else s.min for s in inputs)
+        self._input_hi = tuple(math.inf if s.max is None else s.max for s in inputs)
+
+    def get_real(self, vrs):
+        try:
+            getters = self._real_getters
+            return [getters[vr]() for vr in vrs]
+        except Exception:  # noqa: BLE001 - an unknown reference, or a getter that failed: never raise
+            return self._get_checked(vrs, "Real", self._real_getters, math.nan)
+
+    def get_boolean(self, vrs):
+        try:
+            getters = self._boolean_getters
+            return [bool(getters[vr]()) for vr in vrs]
+        except Exception:  # noqa: BLE001
+            return self._get_checked(vrs, "Boolean", self._boolean_getters, False)
+
+    def get_string(self, vrs):
+        try:
+            getters = self._string_getters
+            return [str(getters[vr]()) for vr in vrs]
+        except Exception:  # noqa: BLE001
+            return self._get_checked(vrs, "String", self._string_getters, "")
+
+    def get_integer(self, vrs):
+        return self._get_checked(vrs, "Integer", {}, 0)
+
+    def set_real(self, vrs, values):
+        try:
+            attrs = [self._real_inputs[vr] for vr in vrs]
+        except KeyError:  # a parameter (checked against the phase), or not a Real input
+            self._set_checked(vrs, values, "Real")
+            return
+        # inputs are plain instance attributes: one update sets them all
+        vars(self).update(zip(attrs, values))
+
+    def set_boolean(self, vrs, values):
+        self._set_checked(vrs, values, "Boolean")
+
+    def set_string(self, vrs, values):
+        self._set_checked(vrs, values, "String")
+
+    def set_integer(self, vrs, values):
+        self._set_checked(vrs, values, "Integer")
+
+    def _what_is(self, vr) -> str:
+        s = self._spec_of.get(vr)
+        return (f"value reference {vr!r} is no variable of this FMU" if s is None
+                else f"value reference {vr} is the {s.kind} {s.causality} {s.name!r}")
+
+    def _get_checked(self, vrs, kind: str, getters: dict, missing):
+        out = []
+        for vr in vrs:
+            getter = getters.get(vr)
+            if getter is None:
+                self.log_error(f"fmi2Get{kind}: {self._what_is(vr)}, not a {kind} variable; {missing!r} returned")
+                out.append(missing)
+                continue
+            try:
+                out.append(getter())
+            except Exception as err:  # noqa: BLE001
+                self.log_error(f"fmi2Get{kind}: {self._spec_of[vr].name}: {type(err).__name__}: {err}")
+                out.append(missing)
+        return out
+
+    def _set_checked(self, vrs, values, kind: str) -> None:
+        for vr, value in zip(vrs, values):
+            s = self._spec_of.get(vr)
+            if s is None or s.kind != kind or s.causality == "output":
+                why = ("an output cannot be set" if s is not None and s.causality == "output"
+                       else f"not a {kind} variable")
+                self.log_error(f"fmi2Set{kind}: {self._what_is(vr)}: {why}; the value {value!r} is ignored")
+                continue
+            try:
+                self.vars[vr].setter(value)
+            except Exception as err:  # noqa: BLE001
+                self.log_error(f"fmi2Set{kind}: {s.name} = {value!r}: {type(err).__name__}: {err}")
+
+    # ---------------------------------------------------------------------------------------------- logging
+    def log_error(self, msg: str) -> None:
+        self.log(escape_log(msg), Fmi2Status.error)
+
+    def log_discard(self, msg: str) -> None:
+        self.log(escape_log(msg), Fmi2Status.discard)
+
+    def log_info(self, msg: str) -> None:
+        self.log(escape_log(msg), Fmi2Status.ok)
+
+    def log_warning(self, msg: str) -> None:
+        self.log(escape_log(msg), Fmi2Status.warning)
+
+    # ---------------------------------------------------------------------------------------------- FMI calls
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        try:
+            if self.phase != Phase.INSTANTIATED:
+                self.log_error(f"fmi2SetupExperiment called in {self.phase.value}; ignored")
+                return
+            t0 = float(start_time)
+            if not math.isfinite(t0):
+                self.log_error(f"fmi2SetupExperiment: startTime = {t0!r} is not finite; 0 s is used")
+                t0 = 0.0
+            self.clock = Clock(t0, self.clock.dt_s, t0)
+        except Exception as err:  # noqa: BLE001
+            self.log_error(f"fmi2SetupExperiment failed: {type(err).__name__}: {err}")
+
+    def enter_initialization_mode(self):
+        if self.phase != Phase.INSTANTIATED:
+            self.log_error(f"fmi2EnterInitializationMode called in {self.phase.value}; ignored")
+            return
+        self.phase = Phase.INITIALISING
+
+    def exit_initialization_mode(self):
+        if self.phase != Phase.INITIALISING:
+            self.log_error(f"fmi2ExitInitializationMode called in {self.phase.value}; ignored")
+            return
+        try:
+            dt = float(self._initialise())
+        except Exception as err:  # noqa: BLE001 - reported to the host, never raw
+            self.phase = Phase.FAILED
+            msg = f"initialisation failed: {err}" if isinstance(err, ValueError) else \
+                f"initialisation failed: {type(err).__name__}: {err}"
+            self.log_error(msg)
+            # pythonfmu can report a failed initialisation only as fmi2Fatal (an exception); its text reaches
+            # the host's logger as a format string
+            raise InitialisationError(escape_log(msg)) from None
+        self.clock = Clock(self.clock.start_s, dt, self.clock.comm_time_s)
+        self.phase = Phase.STEPPING
+
+    def do_step(self, current_time, step_size):
+        try:
+            t, h = float(current_time), float(step_size)
+            why = self._refusal(t, h)
+            if why is not None:
+                if self.phase == Phase.STEPPING:  # before initialisation nothing is spoilt
+                    self.phase = Phase.FAILED
+                self.log_error(why)
+                return False
+            self._advance(self.clock.target_step(t, h))
+            self.clock.comm_time_s = t + h
+            return True
+        except StepDiscarded as err:
+            self.phase = Phase.FAILED
+            self.log_discard(str(err))
+            return False
+        except Exception as err:  # noqa: BLE001
+            self.phase = Phase.FAILED
+            self.log_error(f"fmi2DoStep({current_time}, {step_size}) failed: {type(err).__name__}: {err}")
+            return False
+
+    def _refusal(self, t: float, h: float) -> str | None:
+        """Why ``fmi2DoStep(t, h)`` is refused (phase, time, inputs), or None."""
+        if self.phase != Phase.STEPPING:
+            return (f"fmi2DoStep called in {self.phase.value}; call fmi2ExitInitializationMode first"
+                    if self.phase in (Phase.INSTANTIATED, Phase.INITIALISING)
+                    else f"fmi2DoStep called in {self.phase.value}; refused")
+        why = self.clock.check(t, h)
+        if why is not None:
+            return why
+        values = self._read_checked(self)
+        if not isinstance(values, tuple):
+            values = (values,)
+        # one pass: NaN fails both comparisons, so this also refuses non-finite inputs
+        if all(map(operator.le, self._input_lo, values)) and all(map(operator.le, values, self._input_hi)):
+            return None
+        for s, v in zip(self._checked_inputs, values):
+            if not math.isfinite(v):
+                return f"input {s.name} = {v!r} is not finite; fmi2DoStep({t}, {h}) refused"
+            if not (s.min is None or v >= s.min) or not (s.max is None or v <= s.max):
+                return (f"input {s.name} = {v!r} {s.unit} is outside its range {s.range_text()}; "
+                        f"fmi2DoStep({t}, {h}) refused")
+        return None
+
+    def terminate(self):
+        self.phase = Phase.TERMINATED
+
+    # ---------------------------------------------------------------------------------------------- state
+    def _get_fmu_state(self):
+        try:
+            return {"format": self.STATE_FORMAT, "slave": type(self).__name__, "guid": self.model_guid(),
+                    "phase": self.phase.name, "clock": [self.clock.start_s, self.clock.dt_s,
+                                                        self.clock.comm_time_s],
+                    "set_by_master": sorted(self.set_by_master),
+                    "values": {s.name: getattr(self, s.attr) for s in self.specs if s.causality != "output"},
+                    "model": self._save()}
+        except Exception as err:  # noqa: BLE001
+            self.log_error(f"fmi2GetFMUstate failed: {type(err).__name__}: {err}")
+            return RefusedState(f"fmi2GetFMUstate had failed: {type(err).__name__}: {err}")
+
+    def _set_fmu_state(self, state):
+        try:
+            why = self._state_refusal(state)
+            if why is not None:
+                self.log_error(f"fmi2SetFMUstate: {why}; the instance is left as it was")
+                return
+            for s in self.specs:
+                if s.causality != "output" and s.name in state["values"]:
+                    setattr(self, s.attr, state["values"][s.name])
+            self.set_by_master = set(state["set_by_master"])
+            self._load(state["model"])
+            self.clock = Clock(*state["clock"])
+            self.phase = Phase[state["phase"]]
+        except Exception as err:  # noqa: BLE001
+            self.phase = Phase.FAILED
+            self.log_error(f"fmi2SetFMUstate failed: {type(err).__name__}: {err}")
+
+    def _state_refusal(self, state) -> str | None:
+        if isinstance(state, RefusedState):
+            return state.why
+        if not isinstance(state, dict) or state.get("format") != self.STATE_FORMAT:
+            return "not a catsim FMU state"
+        if state.get("slave") != type(self).__name__:
+            return f"a state of {state.get('slave')!r}, not of {type(self).__name__}"
+        if state.get("guid") != self.model_guid():
+            return f"a state of the FMU with GUID {state.get('guid')!r}, not of this one ({self.model_guid()!r})"
+        return None
+
+    def model_guid(self) -> str:
+        """The GUID of this FMU's modelDescription.xml (read once; empty where it cannot be read)."""
+        if self._model_guid is None:
+            self._model_guid = ""
+            try:
+                text = (Path(self.resources).parent / "modelDescription.xml").read_text(encoding="utf-8")
+                start = text.index('guid="') + 6
+                self._model_guid = text[start:text.index('"', start)]
+            except (OSError, ValueError, TypeError):
+                pass
+        return self._model_guid
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        try:
+            return state_to_bytes(state)
+        except Exception:  # noqa: BLE001 - pythonfmu calls this on the class: nothing to log to
+            return b""
+
+    @staticmethod
+    def _fmu_state_from_bytes(data) -> dict | RefusedState:
+        try:
+            return state_from_bytes(bytes(data))
+        except StateFileError as err:
+            return RefusedState(str(err))
+        except Exception as err:  # noqa: BLE001
+            return RefusedState(f"unreadable state: {type(err).__name__}: {err}")
+
+
+class InitialisationError(RuntimeError):
+    """Raised from fmi2ExitInitializationMode (pythonfmu reports it as fmi2Fatal)."""
+
+
+def _attr_getter(slave, attr: str):
+    return lambda: getattr(slave, attr)
+
+
+def _attr_setter(slave: CatsimSlave, spec: VarSpec):
+    def setter(value):
+        # a fixed parameter may be set only before initialisation ends (FMI 2.0, section 2.2.7)
+        if spec.causality == "parameter" and slave.phase not in (Phase.INSTANTIATED, Phase.INITIALISING):
+            slave.log_error(f"parameter {spec.name} is fixed: it can only be set before "
+                            f"fmi2ExitInitializationMode; the new value {value!r} is ignored")
+            return
+        if spec.causality == "parameter" and spec.kind == "Real":
+            value = float(value)
+            if not math.isfinite(value) or not (spec.min is None or value >= spec.min) \
+                    or not (spec.max is None or value <= spec.max):
+                slave.log_error(f"parameter {spec.name} = {value!r} {spec.unit} is outside its range "
+                                f"{spec.range_text()}; the value is ignored (it stays {getattr(slave, spec.attr)!r})")
+                return
+        setattr(slave, spec.attr, value)
+        if spec.causality == "parameter":
+            slave.set_by_master.add(spec.name)
+    return setter
+
+
+# ------------------------------------------------------------------------------------------------ state files
+STATE_MAGIC = b"catsim FMU state\n"
+MAX_HEADER_BYTES = 1 << 24
+MAX_STATE_BYTES = 1 << 32
+_DTYPES = frozenset({"<f8", "<i8", "|b1", "<f4", "<i4"})
+
+
+class StateFileError(ValueError):
+    """Bytes that fmi2DeSerializeFMUstate refuses."""
 
 
 def state_to_bytes(state) -> bytes:
-    """fmi2SerializeFMUstate of the catsim FMUs: their states are plain picklable snapshots."""
-    return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+    """fmi2SerializeFMUstate: ``state`` (plain data and numpy arrays) as a JSON header plus raw arrays.
+
+    Layout: :data:`STATE_MAGIC`, the header's length (8 bytes, little endian), the header (UTF-8 JSON: the
+    data with each array replaced by ``{"a": k}``, tuples by ``{"t": [...]}``, dicts by ``{"m": {...}}`` or,
+    with keys other than strings, ``{"k": [[key, value], ...]}``; and the list of arrays as ``[dtype, shape,
+    offset]``), then the arrays' bytes. Deterministic: the same state gives the same bytes (pythonfmu asks for
+    the size and the bytes in two calls).
+    """
+    arrays: list[np.ndarray] = []
+    tree = _encode(state, arrays)
+    table, offset, blobs = [], 0, []
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        dtype = a.dtype.newbyteorder("<") if a.dtype.byteorder == ">" else a.dtype
+        a = a.astype(dtype, copy=False)
+        table.append([a.dtype.str, list(a.shape), offset])
+        blob = a.tobytes()
+        blobs.append(blob)
+        offset += len(blob)
+    header = json.dumps({"tree": tree, "arrays": table, "data_bytes": offset}, separators=(",", ":"),
+                        sort_keys=True).encode("utf-8")
+    return b"".join([STATE_MAGIC, struct.pack("<Q", len(header)), header, *blobs])
 
 
 def state_from_bytes(data: bytes):
-    """fmi2DeSerializeFMUstate: the inverse of :func:`state_to_bytes`."""
-    return pickle.loads(data)
+    """fmi2DeSerializeFMUstate: the inverse of :func:`state_to_bytes`; nothing in the bytes is executed.
+
+    Raises
+    ------
+    StateFileError
+        Bytes that are not such a state (magic, sizes, array table), with what is wrong.
+    """
+    if not data.startswith(STATE_MAGIC):
+        raise StateFileError("not a catsim FMU state (the bytes do not start with the catsim state mark)")
+    at = len(STATE_MAGIC)
+    if len(data) < at + 8:
+        raise StateFileError(f"truncated catsim FMU state ({len(data)} bytes)")
+    (n_header,) = struct.unpack("<Q", data[at:at + 8])
+    at += 8
+    if n_header > MAX_HEADER_BYTES or at + n_header > len(data):
+        raise StateFileError(f"catsim FMU state with a header of {n_header} bytes in {len(data)} bytes")
+    try:
+        header = json.loads(data[at:at + n_header].decode("utf-8"))
+        table, n_data = header["arrays"], int(header["data_bytes"])
+    except (ValueError, KeyError, TypeError) as err:
+        raise StateFileError(f"catsim FMU state with an unreadable header: {err}") from None
+    body = at + n_header
+    if n_data > MAX_STATE_BYTES or body + n_data != len(data):
+        raise StateFileError(f"catsim FMU state of {len(data)} bytes; its header announces "
+                             f"{body + n_data}")
+    arrays = []
+    for entry in table:
+        try:
+            dtype, shape, offset = str(entry[0]), tuple(int(n) for n in entry[1]), int(entry[2])
+        except (TypeError, ValueError, IndexError):
+            raise StateFileError(f"catsim FMU state with a bad array entry {entry!r}") from None
+        if dtype not in _DTYPES or any(n < 0 for n in shape):
+            raise StateFileError(f"catsim FMU state with an array of type {dtype} and shape {shape}")
+        count = math.prod(shape)
+        if offset < 0 or offset + count * np.dtype(dtype).itemsize > n_data:
+            raise StateFileError("catsim FMU state with an array beyond its data")
+        arrays.append(np.frombuffer(data, dtype=dtype, count=count, offset=body + offset).reshape(shape).copy())
+    return _decode(header["tree"], arrays)
+
+
+def _encode(x, arrays: list):
+    if isinstance(x, np.ndarray):
+        arrays.append(x)
+        return {"a": len(arrays) - 1}
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, tuple):
+        return {"t": [_encode(v, arrays) for v in x]}
+    if isinstance(x, list):
+        return [_encode(v, arrays) for v in x]
+    if isinstance(x, dict):
+        if all(isinstance(k, str) for k in x):
+            return {"m": {k: _encode(v, arrays) for k, v in x.items()}}
+        return {"k": [[_encode(k, arrays), _encode(v, arrays)] for k, v in x.items()]}
+    if x is None or isinstance(x, bool | int | float | str):
+        return x
+    raise TypeError(f"an FMU state holds plain data and arrays only, not {type(x).__name__}")
+
+
+def _decode(x, arrays: list):
+    if isinstance(x, list):
+        return [_decode(v, arrays) for v in x]
+    if isinstance(x, dict):
+        if len(x) != 1:
+            raise StateFileError("catsim FMU state with an unknown entry in its header")
+        (tag, value), = x.items()
+        try:
+            if tag == "a":
+                return arrays[int(value)]
+            if tag == "t":
+                return tuple(_decode(v, arrays) for v in value)
+            if tag == "m":
+                return {str(k): _decode(v, arrays) for k, v in value.items()}
+            if tag == "k":
+                return {_decode(k, arrays): _decode(v, arrays) for k, v in value}
+        except (IndexError, TypeError, ValueError, AttributeError):
+            raise StateFileError(f"catsim FMU state with a bad {tag!r} entry") from None
+        raise StateFileError(f"catsim FMU state with an unknown entry {tag!r} in its header")
+    return x

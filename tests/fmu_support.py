@@ -18,12 +18,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def short_scenario_text(statistics_start_m: float = 60.0, statistics_end_m: float = 180.0) -> str:
+def short_scenario_text(statistics_start_m: float = 60.0, statistics_end_m: float = 180.0,
+                        time_step_s: float = 1e-3) -> str:
     """The bundled EN 50318 line cut to 4 spans with 0.5 m elements (a fast model for FMU tests)."""
     src = (ROOT / "catsim_core" / "scenarios" / "en50318_2002.toml").read_text()
     for key, value in (("n_spans", "4"), ("start_m", "30.0"), ("end_m", "200.0"),
                        ("statistics_start_m", str(statistics_start_m)), ("statistics_end_m", str(statistics_end_m)),
-                       ("element_length_m", "0.5")):
+                       ("element_length_m", "0.5"), ("time_step_s", repr(time_step_s))):
         src, n = re.subn(rf"(?m)^{key}\s*=\s*[^#\n]*", f"{key} = {value}  ", src)
         assert n == 1, key
     return src

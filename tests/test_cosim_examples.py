@@ -85,39 +85,48 @@ def test_benchmark_prints_both_runs_and_the_overhead_per_step(dist, scenario, ca
 def child_loaded_binaries(dist):
     sys.path.insert(0, str(ROOT))
     from co_sim_examples.fmpy_slave import Slave
-    from co_sim_examples.pythonfmu_exit import loaded_pythonfmu_binaries
 
     s = Slave(dist / "TunnelAero.fmu", "aero")
     s.initialize()
-    return loaded_pythonfmu_binaries()
+    return sys.modules["catsim_fmi_common"].loaded_pythonfmu_binaries()  # the FMU's own packed copy
 
 
 def test_pythonfmu_binaries_are_found_for_the_exit_release(dist):
-    """co_sim_examples.pythonfmu_exit finds the pythonfmu library an FMU brought into the process."""
+    """catsim_fmi_common finds the pythonfmu library an FMU brought into the process."""
     paths = in_fresh_process(child_loaded_binaries, dist)
     assert [Path(p).name for p in paths] == ["TunnelAero.so"]
 
 
+# an outside master, with nothing of catsim's: fmpy's own calls only
 EXIT_SCRIPT = """
 import sys
-sys.path.insert(0, {root!r})
-from co_sim_examples.fmpy_slave import Slave
-s = Slave({fmu!r}, "aero")
-s.initialize()
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+md = read_model_description({fmu!r})
+s = FMU2Slave(guid=md.guid, unzipDirectory=extract({fmu!r}), modelIdentifier=md.coSimulation.modelIdentifier,
+              instanceName="x")
+s.instantiate()
+s.setupExperiment(startTime=0.0)
+s.enterInitializationMode()
+s.exitInitializationMode()
 for i in range(3):
-    s.fmu.doStep(i * 1e-3, 1e-3)
-s.free()
+    s.doStep(i * 1e-3, 1e-3)
+if {free!r}:
+    s.terminate()
+    s.freeInstance()
 print("done", flush=True)
 """
 
 
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind")
-def test_exit_with_a_pythonfmu_fmu_touches_no_freed_memory(dist, tmp_path):
-    """Normal interpreter exit after loading a pythonfmu FMU: pythonfmu 0.7.0's library destructor would write
-    into the freed control block of its state (valgrind: invalid read in finalizePythonInterpreter, at
-    _dl_fini); the release registered by fmpy_slave.Slave resets it in time."""
+@pytest.mark.parametrize("free", [True, False], ids=["freed", "exit-without-free"])
+def test_exit_with_a_pythonfmu_fmu_touches_no_freed_memory(dist, tmp_path, free):
+    """Normal interpreter exit of a plain fmpy master, with and without fmi2FreeInstance: pythonfmu 0.7.0's
+    library destructor would write into the freed control block of its state (valgrind: invalid read in
+    finalizePythonInterpreter, at _dl_fini; the host's 'corrupted double-linked list' abort); the FMU itself
+    registers the release that resets it in time."""
     script = tmp_path / "exit.py"
-    script.write_text(EXIT_SCRIPT.format(root=str(ROOT), fmu=str(dist / "TunnelAero.fmu")))
+    script.write_text(EXIT_SCRIPT.format(fmu=str(dist / "TunnelAero.fmu"), free=free))
     log = tmp_path / "valgrind.log"
     env = {**os.environ, "PYTHONMALLOC": "malloc"}
     run = subprocess.run(["valgrind", f"--log-file={log}", sys.executable, str(script)], check=False, env=env,

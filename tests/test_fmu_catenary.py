@@ -363,22 +363,94 @@ _CORE_SUFFIX = {"pan1.contact_force": "_N", "pan1.contact_height": "_m", "pan1.p
                 "pan1.gap": "_m", "pan1.position": "_m"}
 
 
-def test_communication_step_does_not_change_results(fmu, scenario):
-    """0.5, 1, 2 ms and a variable step: outputs at a communication point are those of internal step
-    floor(t / dt), whatever the step, since the inputs are held constant."""
-    end = 0.2
-    grids = [np.arange(0, round(end / h) + 1) * h for h in (0.5e-3, 1e-3, 2e-3)]
-    variable = [0.0]
-    for h in [0.3e-3, 1.7e-3, 1e-3, 2.5e-3, 0.7e-3] * 40:
-        if variable[-1] + h > end:
+def _schedules(end_s: float) -> dict[str, list[float]]:
+    """Communication points: fixed steps of 0.5, 1, 2 and 5 ms and a varying step, from 0 to ``end_s``."""
+    out = {f"{h * 1e3:g} ms": [k * h for k in range(round(end_s / h) + 1)] for h in (0.5e-3, 1e-3, 2e-3, 5e-3)}
+    ticks = [0]  # in 0.1 ms, so that the points are t0 + k * 0.1 ms, not sums of rounded steps
+    for h in [3, 17, 10, 25, 7, 50, 8] * 40:
+        if (ticks[-1] + h) * 1e-4 > end_s + 1e-12:
             break
-        variable.append(variable[-1] + h)
+        ticks.append(ticks[-1] + h)
+    out["varying"] = [k * 1e-4 for k in ticks]
+    return out
+
+
+def child_schedules(fmu, scenarios, schedules, inputs):
+    """Every scenario (by internal step) under every schedule: position and contact force at each point."""
+    results = {}
+    for dt_name, scenario in scenarios.items():
+        for name, times in schedules.items():
+            s = _slave(fmu, f"{dt_name}-{name}")
+            s.initialize(parameters={"scenario": str(scenario)}, inputs=inputs)
+            out = _run(s, times, inputs)
+            results[dt_name, name] = out[:, [OUTPUTS.index("pan1.position"), OUTPUTS.index("pan1.contact_force")]]
+            s.free()
+    return results
+
+
+INTERNAL_STEPS_S = (0.5e-3, 1e-3, 2e-3)
+
+
+def test_model_time_follows_the_master_at_every_step_size(fmu, tmp_path):
+    """Internal steps 0.5, 1, 2 ms under communication steps 0.5, 1, 2, 5 ms and a varying one: the position is
+    start + v t at every communication point; the contact force is the direct core run's at the last internal
+    point at or before it (equal where the two grids coincide)."""
+    from catsim_core.scenario import load_scenario
+    from catsim_core.simulation import simulate
+    from catsim_core.solver.linearized import PantographInputs
+
+    end, v, start = 0.1, 300.0 / 3.6, 30.0
+    scenarios = {}
+    for dt in INTERNAL_STEPS_S:
+        path = tmp_path / f"dt{dt * 1e3:g}ms.toml"
+        path.write_text(short_scenario_text(time_step_s=dt))
+        scenarios[f"{dt * 1e3:g} ms"] = path
+    schedules = _schedules(end)
     inputs = {"pan1.aero_lift": 15.0, "pan1.base.dz": 2e-3}
-    runs = in_fresh_process(child_step_sizes, fmu, scenario, [list(g) for g in grids] + [variable], inputs)
-    reference = runs[1]  # 1 ms: row n is internal step n
-    for times, out in zip(grids + [np.array(variable)], runs):
-        steps = np.floor(np.asarray(times) / 1e-3 + 1e-6).astype(int)
-        np.testing.assert_array_equal(out, reference[steps])
+    results = in_fresh_process(child_schedules, fmu, scenarios, schedules, inputs)
+    held = PantographInputs(lift_N=15.0, base_dz_m=2e-3)
+    for dt, (dt_name, path) in zip(INTERNAL_STEPS_S, scenarios.items()):
+        n_end = round(end / dt) + 1
+        sc = load_scenario(path, overrides=[f"operation.end_m={start + v * n_end * dt!r}",
+                                            "output.statistics_start_m=31", "output.statistics_end_m=35"])
+        assert sc.solver.time_step_s == dt
+        direct = simulate(sc, inputs=lambda n, p=held: [p]).history["pan1.contact_force_N"]
+        for name, times in schedules.items():
+            out, t = results[dt_name, name], np.asarray(times)
+            np.testing.assert_allclose(out[:, 0], start + v * t, rtol=0.0, atol=1e-9, err_msg=f"{dt_name}, {name}")
+            n = np.floor(t / dt + 1e-6).astype(int)
+            on_grid = np.abs(t / dt - np.round(t / dt)) < 1e-6
+            assert on_grid.sum() >= 4, (dt_name, name)
+            np.testing.assert_allclose(out[on_grid, 1], direct[n[on_grid]], rtol=0.0, atol=1e-9,
+                                       err_msg=f"{dt_name}, {name}")
+            # between grid points: the outputs of the last internal step at or before the point (held)
+            np.testing.assert_array_equal(out[:, 1], direct[n])
+
+
+@pytest.fixture(scope="module")
+def fmu_2ms(tmp_path_factory) -> Path:
+    """CatenaryPantograph.fmu built from the short line with a 2 ms internal step."""
+    folder = tmp_path_factory.mktemp("dt2ms")
+    path = folder / "short_2ms.toml"
+    path.write_text(short_scenario_text(time_step_s=2e-3))
+    return build_fmus(folder / "dist", only="catenary", scenario=path) / "CatenaryPantograph.fmu"
+
+
+def child_default_run(fmu, times):
+    s = _slave(fmu, "default")
+    s.initialize()
+    out = _run(s, times)
+    s.free()
+    return out
+
+
+def test_fmu_built_with_2ms_step_keeps_time(fmu_2ms):
+    """The case of the report: built from a 2 ms scenario and stepped at 2 ms, the pantograph has run
+    v t = 4.17 m at 300 km/h after 0.05 s (it ran 8.33 m when the facade counted 1 ms steps)."""
+    times = [k * 2e-3 for k in range(26)]
+    out = in_fresh_process(child_default_run, fmu_2ms, times)
+    np.testing.assert_allclose(out[:, OUTPUTS.index("pan1.position")], 30.0 + 300 / 3.6 * np.asarray(times),
+                               rtol=0.0, atol=1e-9)
 
 
 def test_state_rollback_is_bit_identical(fmu, scenario):

@@ -410,7 +410,7 @@ class LinearizedStepper:
             pairs = self._search(i, x0[i], u, q[i], lever, poses[i])
             if not pairs:
                 raise ContactSearchError(f"pantograph {i + 1} has no contact wire over its panhead at its start "
-                                         f"position {x0[i]:.2f} m")
+                                         f"position {x0[i] + poses[i][0]:.2f} m")
             low = min(p.gap_m for p in pairs)
             return [p for p in pairs if p.gap_m <= low + 1e-3]
 
@@ -654,9 +654,10 @@ class LinearizedStepper:
             pose = inputs[i].pose()
             pairs = self._search(i, x_next[i], st.u, st.q[i], lever, pose)
             if not pairs and m.wire_index.candidates(*self._head_box(i, x_next[i], lever, pose)).size == 0:
+                # the real position: the nominal path plus the base's running displacement
                 raise ContactSearchError(
-                    f"pantograph {i + 1} at {x_next[i]:.2f} m has no contact wire over its panhead: it has left "
-                    "the modelled lines")
+                    f"pantograph {i + 1} at {x_next[i] + pose[0]:.2f} m has no contact wire over its panhead: it "
+                    "has left the modelled lines")
             rot = None
             for pair in pairs:
                 key = (i, pair.line, pair.part)
