@@ -549,3 +549,167 @@ def test_static_state_warnings_reach_the_host_logger(fmu, scenario):
     logs = in_fresh_process(child_warm_line, fmu, scenario)
     warned = [m for st, _c, m in logs if st == 1]
     assert any("wave speed of the contact wire" in m and "static tension" in m for m in warned), logs
+
+
+# ------------------------------------------------------------------------------------------------ misuse, part 2
+def child_value_references(fmu, scenario):
+    """Unknown references, an output set, a Real read as Boolean: statuses, returned values and the log."""
+    from fmpy.fmi2 import fmi2Fatal  # noqa: F401 (fmpy raises FMICallException with .status on errors)
+
+    def call(f, *args):
+        try:
+            return 0, f(*args)
+        except Exception as err:  # noqa: BLE001
+            return getattr(err, "status", -1), None
+
+    s = _slave(fmu, "refs")
+    s.initialize(parameters={"scenario": str(scenario)})
+    force = s.vr["pan1.contact_force"]
+    r = {"get_unknown": call(s.fmu.getReal, [999]),
+         "set_output": call(s.fmu.setReal, [force], [5.0]),
+         "set_unknown": call(s.fmu.setReal, [999], [1.0]),
+         "bool_of_real": call(s.fmu.getBoolean, [force]),
+         "string_unknown": call(s.fmu.setString, [12345], ["x"]),
+         "step_after": call(s.fmu.doStep, 0.0, 1e-3),
+         "force_after": s.fmu.getReal([force])[0],
+         "errors": [m for st, _c, m in s.logs if st == 3]}
+    s.free()
+    return r
+
+
+def test_bad_value_references_are_logged_and_the_instance_stays_usable(fmu, scenario):
+    """pythonfmu 0.7.0 answers a Python exception with fmi2Fatal and leaves the instance unusable: the FMU answers
+    instead with an fmi2Error log line naming the reference (the call itself returns fmi2OK: pythonfmu lets
+    Python give no other status there) and stays usable."""
+    r = in_fresh_process(child_value_references, fmu, scenario)
+    assert r["get_unknown"][0] == 0 and math.isnan(r["get_unknown"][1][0])
+    assert r["set_output"][0] == 0 and r["set_unknown"][0] == 0
+    assert r["bool_of_real"] == (0, [False])
+    assert r["step_after"][0] == 0 and r["force_after"] == pytest.approx(120.0, rel=0.05)
+    errors = "\n".join(r["errors"])
+    assert "fmi2GetReal: value reference 999 is no variable of this FMU" in errors
+    assert "value reference 6 is the Real output 'pan1.contact_force': an output cannot be set" in errors \
+        or "'pan1.contact_force': an output cannot be set" in errors
+    assert "fmi2SetString: value reference 12345 is no variable" in errors
+    assert "Traceback" not in errors and "KeyError" not in errors
+
+
+def child_states_refused(fmu, scenario, marker):
+    """A pickle that would create ``marker``, a truncated state and another FMU's state are all refused."""
+    import pickle
+
+    class Evil:
+        def __reduce__(self):
+            return (open, (str(marker), "w"))
+
+    s = _slave(fmu, "states")
+    s.initialize(parameters={"scenario": str(scenario)})
+    s.fmu.doStep(0.0, 1e-3)
+    good = s.fmu.serializeFMUstate(s.fmu.getFMUstate())
+    before = s.fmu.getReal([s.vr["pan1.contact_force"]])[0]
+    statuses = {}
+    header_end = good.index(b"}", 30)
+    forged_guid = good.replace(b'"guid":{"m"', b'"guid":{"m"')  # unchanged: the guid is a plain string below
+    text = bytes(good)
+    guid_at = text.index(b'"guid":"') + 8
+    forged_guid = text[:guid_at] + b"0" + text[guid_at + 1:]
+    for name, blob in (("pickle", pickle.dumps(Evil())), ("truncated", good[: len(good) // 2]),
+                       ("garbage", b"\x00" * 64), ("other guid", forged_guid), ("header", good[:header_end])):
+        state = s.fmu.deSerializeFMUstate(blob)
+        s.fmu.setFMUstate(state)
+        statuses[name] = s.fmu.getReal([s.vr["pan1.contact_force"]])[0]
+    step = s.fmu.doStep(1e-3, 1e-3)  # still where it was: the next step continues from 1 ms
+    errors = [m for st, _c, m in s.logs if st == 3]
+    s.free()
+    return before, statuses, step, errors
+
+
+def test_state_files_are_data_not_code(fmu, scenario, tmp_path):
+    """fmi2DeSerializeFMUstate reads a JSON header and raw arrays, never pickle: a crafted pickle runs nothing and
+    is refused with an fmi2Error log line when set; so are truncated bytes and a state of another FMU (GUID)."""
+    marker = tmp_path / "pickle-ran"
+    before, statuses, step, errors = in_fresh_process(child_states_refused, fmu, scenario, marker)
+    assert not marker.exists()
+    assert all(v == before for v in statuses.values()), statuses
+    assert step is None  # fmpy returns None on fmi2OK
+    text = "\n".join(errors)
+    assert "not a catsim FMU state" in text
+    assert "truncated" in text or "announces" in text
+    assert "GUID" in text
+    assert len([m for m in errors if m.startswith("fmi2SetFMUstate")]) == 5
+
+
+def child_input_out_of_range(fmu, scenario):
+    s = _slave(fmu, "range")
+    s.initialize(parameters={"scenario": str(scenario)})
+    s.fmu.doStep(0.0, 1e-3)
+    s.set({"pan1.base.dz": 1e6})
+    try:
+        s.fmu.doStep(1e-3, 1e-3)
+        status = 0
+    except Exception as err:  # noqa: BLE001
+        status = err.status
+    msg = s.messages()
+    s.free()
+    return status, msg
+
+
+def test_input_outside_its_declared_range_is_refused(fmu, scenario):
+    """A base displacement of 1e6 m (a unit or an absolute position given as a displacement) is refused with
+    fmi2Discard and the input's name, value and declared range; the modelDescription declares the range."""
+    from fmpy import read_model_description
+
+    status, msg = in_fresh_process(child_input_out_of_range, fmu, scenario)
+    assert status == 2
+    assert "input pan1.base.dz = 1000000.0 m is outside its range [-1.0, 1.0] m" in msg
+    dz = next(v for v in read_model_description(str(fmu)).modelVariables if v.name == "pan1.base.dz")
+    assert (float(dz.min), float(dz.max)) == (-1.0, 1.0)
+
+
+def child_discard_keeps_last_outputs(fmu, scenario):
+    """A 5 ms step that runs off the line in its middle: outputs before and after the discarded step."""
+    s = _slave(fmu, "keep")
+    s.initialize(parameters={"scenario": str(scenario), "train_speed": 200.0})
+    refs = s.refs(OUTPUTS)
+    t, h = 0.0, 5e-3
+    while True:
+        before = s.fmu.getReal(refs)
+        try:
+            s.fmu.doStep(t, h)
+        except Exception as err:  # noqa: BLE001
+            status = err.status
+            break
+        t += h
+    after = s.fmu.getReal(refs)
+    msg = s.messages()
+    s.free()
+    return status, t, before, after, msg
+
+
+def test_discarded_step_leaves_the_outputs_of_the_last_successful_time(fmu, scenario):
+    """Internal steps done before the failing one are undone: the outputs after fmi2Discard are those of the
+    step's start, and the message names the pantograph's position and the time."""
+    status, t, before, after, msg = in_fresh_process(child_discard_keeps_last_outputs, fmu, scenario)
+    assert status == 2
+    assert after == before
+    assert re.search(r"step to t = [\d.]+ s discarded: pantograph 1 at 2\d\d\.\d\d m has no contact wire", msg), msg
+
+
+def child_standing_train(fmu, scenario):
+    s = _slave(fmu, "standing")
+    s.initialize(parameters={"scenario": str(scenario), "train_speed": 0.0})
+    out = _run(s, [k * 1e-3 for k in range(201)])
+    s.free()
+    return out
+
+
+def test_standing_train_presses_its_static_uplift(fmu, scenario):
+    """train_speed = 0: a standing train with its pantograph raised; the contact force is the static uplift
+    (120 N, the EN 50318 pantograph has no lift at rest) and the pantograph stays at its start position."""
+    out = in_fresh_process(child_standing_train, fmu, scenario)
+    force = out[:, OUTPUTS.index("pan1.contact_force")]
+    assert force[0] == pytest.approx(120.0, rel=1e-9)
+    # the static state is solved to solver.newton_tolerance_N = 0.01 N; what is left of it rings on in the
+    # line's lightly damped modes (0.018 N at most over 2 s, measured)
+    np.testing.assert_allclose(force, 120.0, rtol=0.0, atol=5 * 1e-2)
+    np.testing.assert_array_equal(out[:, OUTPUTS.index("pan1.position")], 30.0)

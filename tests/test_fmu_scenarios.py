@@ -1,0 +1,99 @@
+"""Every shipped scenario through the FMU: built for it, started with its values, stepped on its own grid.
+
+The FMUs are built from the current sources and loaded in fresh interpreters (see tests/fmu_support.py), two at
+a time; each runs 20 communication steps of its scenario's internal step.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmu_support import ROOT, build_fmus, in_fresh_process
+
+SCENARIOS = sorted((ROOT / "catsim_core" / "scenarios").glob("*.toml"))
+PARAMETERS = ("train_speed", "temperature_change", "cross_wind_speed", "static_uplift")
+N_STEPS = 20
+
+
+def _expected(path: Path) -> dict[str, float]:
+    from catsim_core.scenario import load_scenario
+
+    sc = load_scenario(path)
+    return {"train_speed": sc.operation.speed_m_s, "temperature_change": sc.environment.temperature_change_K,
+            "cross_wind_speed": sc.environment.cross_wind_speed_m_s,
+            "static_uplift": sc.pantographs[0].static_uplift_N, "dt": sc.solver.time_step_s,
+            "start_m": sc.operation.start_m}
+
+
+def child_default_run(fmu, dt, n_steps, scenario=""):
+    """Initialise with the start values (and ``scenario``, if given); the parameters as read back, and the
+    position and contact force of pan1 over ``n_steps`` steps of ``dt``."""
+    sys.path.insert(0, str(ROOT))
+    from co_sim_examples.fmpy_slave import Slave
+
+    s = Slave(fmu, "default")
+    s.initialize(parameters={"scenario": scenario} if scenario else None)
+    params = dict(zip(PARAMETERS, s.fmu.getReal(s.refs(PARAMETERS))))
+    refs = s.refs(("pan1.position", "pan1.contact_force"))
+    rows = [s.fmu.getReal(refs)]
+    for k in range(n_steps):
+        s.fmu.doStep(k * dt, dt)
+        rows.append(s.fmu.getReal(refs))
+    s.free()
+    return params, np.array(rows)
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory) -> dict[str, Path]:
+    """CatenaryPantograph.fmu built for every shipped scenario."""
+    root = tmp_path_factory.mktemp("per_scenario")
+    return {p.stem: build_fmus(root / p.stem, only="catenary", scenario=p) / "CatenaryPantograph.fmu"
+            for p in SCENARIOS}
+
+
+def test_start_values_are_the_scenarios(built):
+    """The modelDescription's start values of the parameters are the values of the scenario built from (an FMU
+    built from koyama2021_table1 starts at its 110 km/h, one from en50318_2002_plus30K at +30 K)."""
+    from fmpy import read_model_description
+
+    for path in SCENARIOS:
+        md = read_model_description(str(built[path.stem]))
+        starts = {v.name: float(v.start) for v in md.modelVariables if v.name in PARAMETERS}
+        expected = _expected(path)
+        for name in PARAMETERS:
+            assert starts[name] == pytest.approx(expected[name], rel=1e-12, abs=1e-12), (path.stem, name)
+        assert float(md.defaultExperiment.stepSize) == expected["dt"]
+
+
+def test_every_shipped_scenario_runs_through_the_fmu(built):
+    """Each FMU, initialised with its start values, runs its scenario: parameters read back as the scenario's,
+    position start + v t on the scenario's grid, a finite, positive contact force."""
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(2, mp_context=ctx, max_tasks_per_child=1) as pool:
+        futures = {p.stem: pool.submit(child_default_run, built[p.stem], _expected(p)["dt"], N_STEPS)
+                   for p in SCENARIOS}
+        results = {name: f.result(timeout=600) for name, f in futures.items()}
+    for path in SCENARIOS:
+        params, rows = results[path.stem]
+        expected = _expected(path)
+        for name in PARAMETERS:
+            assert params[name] == pytest.approx(expected[name], rel=1e-12, abs=1e-12), (path.stem, name)
+        t = np.arange(N_STEPS + 1) * expected["dt"]
+        np.testing.assert_allclose(rows[:, 0], expected["start_m"] + expected["train_speed"] * t, rtol=0.0,
+                                   atol=1e-9, err_msg=path.stem)
+        assert np.all(np.isfinite(rows[:, 1])) and np.all(rows[:, 1] > 0.0), path.stem
+
+
+def test_parameters_left_by_the_master_follow_the_scenario_it_points_to(built):
+    """The EN 50318 FMU pointed at the +30 K scenario (a file that starts from another, base = ...): the master
+    sets no parameter, so the temperature change is that file's +30 K, and so reads back."""
+    plus30 = ROOT / "catsim_core" / "scenarios" / "en50318_2002_plus30K.toml"
+    params, rows = in_fresh_process(child_default_run, built["en50318_2002"], 1e-3, 5, str(plus30))
+    assert params["temperature_change"] == 30.0
+    assert params["train_speed"] == pytest.approx(300 / 3.6, rel=1e-12)
+    assert np.all(rows[:, 1] > 0.0)
