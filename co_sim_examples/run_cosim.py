@@ -31,7 +31,6 @@ import csv
 import ctypes
 import sys
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,7 +40,7 @@ from fmpy.fmi2 import fmi2Boolean, fmi2Real, fmi2True, fmi2ValueReference, fmi2W
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from co_sim_examples.coupling import BASE, BUNDLED, CATSIM_OUT, DIST, ROOT
+from co_sim_examples.coupling import BASE, BUNDLED, CATSIM_OUT, DIST, ROOT, scenario_facts
 from co_sim_examples.fmpy_slave import FMICallException, Slave
 
 
@@ -73,13 +72,7 @@ class CoSimResult:
     files: dict[str, Path] = field(default_factory=dict)
 
 
-def passage_time_s(scenario: Path, speed_m_s: float) -> float:
-    """Time for the leading pantograph to run from ``start_m`` to ``end_m`` (s)."""
-    op = tomllib.loads(Path(scenario).read_text())["operation"]
-    return (op["end_m"] - op["start_m"]) / speed_m_s
-
-
-def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed_m_s: float = 300.0 / 3.6,
+def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed_m_s: float | None = None,
         stop_time_s: float | None = None, step_s: float = 1e-3, car_body: bool = True, tunnel: bool = True,
         car_parameters: dict | None = None, aero_parameters: dict | None = None,
         out_dir: str | Path | None = None, plots: bool = False) -> CoSimResult:
@@ -91,8 +84,8 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed
         Scenario TOML for CatenaryPantograph; default: the bundled EN 50318 line.
     fmu_dir : path
         Folder with CatenaryPantograph.fmu, CarBody.fmu, TunnelAero.fmu (``python build_fmu.py``).
-    speed_m_s : float
-        Train speed, given to all three FMUs.
+    speed_m_s : float, optional
+        Train speed, given to all three FMUs; default: the scenario's.
     stop_time_s : float, optional
         Default: the whole passage of the scenario.
     car_body, tunnel : bool
@@ -101,9 +94,11 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed
         Write ``cosim.csv`` (and ``contact_force.png`` if ``plots``) there.
     """
     scenario_path = Path(scenario) if scenario else BUNDLED
+    facts = scenario_facts(scenario_path)
+    speed = facts["speed_m_s"] if speed_m_s is None else float(speed_m_s)
     fmu_dir = Path(fmu_dir)
     t0 = 0.0
-    stop = passage_time_s(scenario_path, speed_m_s) if stop_time_s is None else stop_time_s
+    stop = (facts["end_m"] - facts["start_m"]) / speed if stop_time_s is None else stop_time_s
     n_steps = int(np.floor((stop - t0) / step_s + 1e-9))
 
     t_setup = time.perf_counter()
@@ -112,11 +107,12 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed
     aero = Slave(fmu_dir / "TunnelAero.fmu", "tunnel_aero") if tunnel else None
     slaves = [s for s in (car, aero, cat) if s is not None]
     try:
-        params = {cat: {"scenario": str(scenario_path) if scenario else "", "train_speed": speed_m_s}}
+        params = {cat: {"scenario": str(scenario_path) if scenario else "", "train_speed": speed}}
         if car:
-            params[car] = {"train_speed": speed_m_s, **(car_parameters or {})}
+            params[car] = {"train_speed": speed, "pantograph_start_position": facts["start_m"],
+                           **(car_parameters or {})}
         if aero:
-            params[aero] = {"train_speed": speed_m_s, **(aero_parameters or {})}
+            params[aero] = {"train_speed": speed, **(aero_parameters or {})}
         for s in slaves:
             s.fmu.setupExperiment(startTime=t0)
             s.set(params[s])
@@ -178,24 +174,23 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed
             channels[f"car.pan_base.{b}"] = rec[:, n_cat + k]
     if aero:
         channels["aero.lift"] = rec[:, -1]
-    result = CoSimResult(times, channels, _statistics(scenario_path, channels, step_s), wall_time_s=wall,
+    result = CoSimResult(times, channels, _statistics(facts, channels, step_s), wall_time_s=wall,
                          cpu_time_s=cpu, setup_time_s=setup, step_s=step_s)
     if out_dir is not None:
         result.files.update(write_results(result, Path(out_dir), plots=plots))
     return result
 
 
-def _statistics(scenario: Path, channels: dict, step_s: float):
+def _statistics(facts: dict, channels: dict, step_s: float):
     """Contact-force statistics over the scenario's evaluation window, or None if the run ends before it."""
     from catsim_core.statistics import contact_force_statistics
 
-    out = tomllib.loads(Path(scenario).read_text()).get("output", {})
     x = channels["catsim.pan1.position"]
-    mask = (x >= out["statistics_start_m"]) & (x <= out["statistics_end_m"])
-    if x[-1] < out["statistics_end_m"] or mask.sum() < 10:
+    mask = (x >= facts["statistics_start_m"]) & (x <= facts["statistics_end_m"])
+    if x[-1] < facts["statistics_end_m"] or mask.sum() < 10:
         return None
     return contact_force_statistics(channels["catsim.pan1.contact_force"], step_s, mask,
-                                    cutoff_Hz=out.get("filter_cutoff_Hz", 20.0))
+                                    cutoff_Hz=facts["filter_cutoff_Hz"])
 
 
 def write_results(result: CoSimResult, out_dir: Path, *, plots: bool = False) -> dict[str, Path]:
@@ -355,11 +350,11 @@ def _direct_wall_time(scenario, stop_time_s, channels=None) -> tuple[float, floa
     from catsim_core.simulation import simulate
 
     path = Path(scenario) if scenario else BUNDLED
-    overrides = ["operation.speed_km_h=300.0"]
+    overrides = []
     if stop_time_s is not None:
-        op = tomllib.loads(path.read_text())["operation"]
-        end = op["start_m"] + stop_time_s * 300.0 / 3.6 + 1e-6
-        overrides += [f"operation.end_m={end}", f"output.statistics_start_m={op['start_m']}",
+        op = load_scenario(path).operation
+        end = op.start_m + stop_time_s * op.speed_m_s + 1e-6
+        overrides += [f"operation.end_m={end}", f"output.statistics_start_m={op.start_m}",
                       f"output.statistics_end_m={end}"]
     direct = simulate(load_scenario(path, overrides=overrides),
                       inputs=None if channels is None else replay_inputs(channels))

@@ -98,7 +98,7 @@ def _real_samples(observer, slave: int, ref: int, n: int):
 
 
 def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, ssp: str | Path | None = None,
-        speed_m_s: float = 300.0 / 3.6, stop_time_s: float = 0.3, step_ns: int = STEP_NS,
+        speed_m_s: float | None = None, stop_time_s: float = 0.3, step_ns: int = STEP_NS,
         car_parameters: dict | None = None, aero_parameters: dict | None = None,
         log_level: str = "WARNING", release: bool = False) -> LibcosimResult:
     """Write the SSP of this coupling (unless ``ssp`` is given), run it under libcosim, return the time series.

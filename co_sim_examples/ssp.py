@@ -35,7 +35,7 @@ from xml.etree import ElementTree as ET
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from co_sim_examples.coupling import BASE, BUNDLED, CATSIM_OUT, DIST, ROOT
+from co_sim_examples.coupling import BASE, CATSIM_OUT, DIST, ROOT, scenario_facts
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -181,7 +181,7 @@ def system_structure(fmu_dir: str | Path = DIST, parameters: dict[str, dict] | N
 
 
 def write_ssp(dest: str | Path, fmu_dir: str | Path = DIST, scenario: str | Path | None = None, *,
-              speed_m_s: float = 300.0 / 3.6, car_parameters: dict | None = None,
+              speed_m_s: float | None = None, car_parameters: dict | None = None,
               aero_parameters: dict | None = None, start_time_s: float = 0.0, stop_time_s: float | None = None,
               step_s: float = 1e-3) -> Path:
     """Write the SSP archive of run_cosim.run's coupling with these arguments; returns ``dest``.
@@ -189,11 +189,11 @@ def write_ssp(dest: str | Path, fmu_dir: str | Path = DIST, scenario: str | Path
     ``stop_time_s`` only goes into the DefaultExperiment (default: the whole passage of the scenario).
     """
     fmu_dir, dest = Path(fmu_dir), Path(dest)
+    facts = scenario_facts(scenario)
+    speed_m_s = facts["speed_m_s"] if speed_m_s is None else speed_m_s
     if stop_time_s is None:
-        import tomllib
-
-        op = tomllib.loads(Path(scenario or BUNDLED).read_text())["operation"]
-        stop_time_s = (op["end_m"] - op["start_m"]) / speed_m_s
+        stop_time_s = (facts["end_m"] - facts["start_m"]) / speed_m_s
+    car_parameters = {"pantograph_start_position": facts["start_m"], **(car_parameters or {})}
     params = system_parameters(scenario, speed_m_s=speed_m_s, car_parameters=car_parameters,
                                aero_parameters=aero_parameters)
     ssd = system_structure(fmu_dir, params, start_time_s=start_time_s, stop_time_s=stop_time_s, step_s=step_s)

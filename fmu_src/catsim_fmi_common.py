@@ -21,8 +21,10 @@ Conventions every slave follows
   maps no Python result to fmi2Error). Misuse (calls out of order, a non-positive step, a communication point
   that does not continue the previous step, an input that is not finite or outside its declared range) is
   answered with ``fmi2Discard`` and an error log line; the instance refuses further steps until
-  ``fmi2SetFMUstate`` or ``fmi2Reset``. Only ``fmi2Instantiate`` of a host without the FMU's requirements
-  and a failed ``fmi2ExitInitializationMode`` raise: there pythonfmu gives the host nothing else to see.
+  ``fmi2SetFMUstate`` or ``fmi2Reset``. A failed ``fmi2ExitInitializationMode`` returns too (fmi2OK, an
+  fmi2Error log line, every later step refused with the reason): raised, it would be fmi2Fatal, and the
+  fmi2FreeInstance that follows would release the instance's objects twice. Only ``fmi2Instantiate`` in a
+  host without the FMU's requirements raises: then there is no instance to free.
 - Log text goes through :func:`escape_log`: pythonfmu hands it to the host as a printf format string.
 - States are serialised as a JSON header and raw arrays (:func:`state_to_bytes`), read back without pickle:
   a state file cannot run code in the host.
@@ -272,6 +274,7 @@ class CatsimSlave(Fmi2Slave):
         self.clock = Clock(0.0, self.DEFAULT_DT_S, 0.0)
         self.set_by_master: set[str] = set()  # parameters the master has set (the rest follow the scenario)
         self._model_guid: str | None = None
+        self._initialisation_error = ""  # why fmi2ExitInitializationMode failed, repeated by every refused step
 
     # ---------------------------------------------------------------------------------------------- hooks
     def _initialise(self) -> float:
@@ -444,14 +447,16 @@ class CatsimSlave(Fmi2Slave):
             return
         try:
             dt = float(self._initialise())
-        except Exception as err:  # noqa: BLE001 - reported to the host, never raw
+        except Exception as err:  # noqa: BLE001 - reported to the host, never raised (see the module docstring)
+            # An exception would be fmi2Fatal, and pythonfmu's fmi2FreeInstance of the failed instance then
+            # releases its Python objects a second time (a segmentation fault in the host's garbage collector,
+            # seen with PYTHONMALLOC=debug). So the call returns (fmi2OK, the only other answer pythonfmu has),
+            # the log says why with status fmi2Error, and every fmi2DoStep is refused with the same reason.
             self.phase = Phase.FAILED
-            msg = f"initialisation failed: {err}" if isinstance(err, ValueError) else \
-                f"initialisation failed: {type(err).__name__}: {err}"
-            self.log_error(msg)
-            # pythonfmu can report a failed initialisation only as fmi2Fatal (an exception); its text reaches
-            # the host's logger as a format string
-            raise InitialisationError(escape_log(msg)) from None
+            self._initialisation_error = (f"initialisation failed: {err}" if isinstance(err, ValueError)
+                                          else f"initialisation failed: {type(err).__name__}: {err}")
+            self.log_error(self._initialisation_error)
+            return
         self.clock = Clock(self.clock.start_s, dt, self.clock.comm_time_s)
         self.phase = Phase.STEPPING
 
@@ -479,9 +484,11 @@ class CatsimSlave(Fmi2Slave):
     def _refusal(self, t: float, h: float) -> str | None:
         """Why ``fmi2DoStep(t, h)`` is refused (phase, time, inputs), or None."""
         if self.phase != Phase.STEPPING:
-            return (f"fmi2DoStep called in {self.phase.value}; call fmi2ExitInitializationMode first"
-                    if self.phase in (Phase.INSTANTIATED, Phase.INITIALISING)
-                    else f"fmi2DoStep called in {self.phase.value}; refused")
+            if self.phase in (Phase.INSTANTIATED, Phase.INITIALISING):
+                return f"fmi2DoStep called in {self.phase.value}; call fmi2ExitInitializationMode first"
+            if self._initialisation_error:
+                return f"fmi2DoStep refused: {self._initialisation_error}"
+            return f"fmi2DoStep called in {self.phase.value}; refused"
         why = self.clock.check(t, h)
         if why is not None:
             return why
@@ -570,10 +577,6 @@ class CatsimSlave(Fmi2Slave):
             return RefusedState(str(err))
         except Exception as err:  # noqa: BLE001
             return RefusedState(f"unreadable state: {type(err).__name__}: {err}")
-
-
-class InitialisationError(RuntimeError):
-    """Raised from fmi2ExitInitializationMode (pythonfmu reports it as fmi2Fatal)."""
 
 
 def _attr_getter(slave, attr: str):

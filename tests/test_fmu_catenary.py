@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 import re
 import subprocess
 import sys
@@ -187,8 +188,9 @@ def child_misuse(fmu, scenario):
     s.set({"scenario": str(Path(scenario).parent / "no such 100% file.toml")})
     s.fmu.enterInitializationMode()
     report["bad_path"] = status(s.fmu.exitInitializationMode)
+    report["step_after_bad_path"] = status(s.fmu.doStep, 0.0, 1e-3)
     report["log_bad_path"] = s.messages()
-    s.free(terminate=False)
+    s.free(release=True)  # fmi2FreeInstance of a failed instance: safe, since nothing was raised
     return report
 
 
@@ -252,14 +254,16 @@ def child_mismatch(fmu, scenario):
     s.fmu.setupExperiment(startTime=0.0)
     s.set({"scenario": str(scenario)})
     s.fmu.enterInitializationMode()
-    try:
-        s.fmu.exitInitializationMode()
-        status = 0
-    except Exception as err:  # noqa: BLE001
-        status = getattr(err, "status", -1)
+    statuses = []
+    for call, args in ((s.fmu.exitInitializationMode, ()), (s.fmu.doStep, (0.0, 1e-3))):
+        try:
+            call(*args)
+            statuses.append(0)
+        except Exception as err:  # noqa: BLE001
+            statuses.append(getattr(err, "status", -1))
     logs = list(s.logs)
-    s.free(terminate=False)
-    return status, logs
+    s.free(release=True)
+    return tuple(statuses), logs
 
 
 def child_warm_line(fmu, scenario):
@@ -476,8 +480,12 @@ def test_misuse_is_refused_not_crashing(fmu, scenario):
     assert r["after_refusal"] == 2
     assert r["nan_input"] == 2 and "pan1.aero_lift = nan" in r["log_nan"]
     assert "train_speed is fixed" in r["log_fixed"] and r["speed_after"] == pytest.approx(300 / 3.6)
-    assert r["bad_path"] == 4  # pythonfmu reports any failed initialisation as fmi2Fatal
+    # pythonfmu could only report a failed initialisation as fmi2Fatal, which ruins the heap on the
+    # fmi2FreeInstance that follows: the FMU answers with an fmi2Error log line and refuses every step
+    assert r["bad_path"] == 0 and r["step_after_bad_path"] == 2
+    assert "initialisation failed: scenario file not found" in r["log_bad_path"]
     assert "no such 100% file.toml" in r["log_bad_path"]
+    assert "fmi2DoStep refused: initialisation failed" in r["log_bad_path"]
 
 
 def test_running_off_the_line_is_discarded(fmu, scenario):
@@ -525,10 +533,10 @@ def test_trailing_pantograph_has_its_own_inputs_and_outputs(two_pantographs):
 
 
 def test_scenario_that_does_not_fit_the_build_is_refused(fmu, two_pantographs, scenario, tmp_path):
-    """Another pantograph count or another OCL name than the build's: initialisation fails (fmi2Fatal, the
-    only failure status pythonfmu can give there) with a log line of status fmi2Error naming the difference."""
+    """Another pantograph count or another OCL name than the build's: initialisation fails with a log line of
+    status fmi2Error naming the difference, and the steps are refused."""
     status, logs = in_fresh_process(child_mismatch, two_pantographs[0], scenario)
-    assert status == 4
+    assert status == (0, 2)
     errors = [m for st, _c, m in logs if st == 3]
     assert any("has 1 pantograph instead of 2" in m and "build_fmu.py --scenario" in m for m in errors), logs
     assert not any("Traceback" in m for m in errors)
@@ -537,7 +545,7 @@ def test_scenario_that_does_not_fit_the_build_is_refused(fmu, two_pantographs, s
     renamed.write_text(Path(scenario).read_text().replace('name = "EN 50318:2002 reference catenary"',
                                                           'name = "100% other line"'))
     status, logs = in_fresh_process(child_mismatch, fmu, renamed)
-    assert status == 4
+    assert status == (0, 2)
     errors = [m for st, _c, m in logs if st == 3]
     assert any("OCLs ('100% other line') instead of ('EN 50318:2002 reference catenary')" in m
                for m in errors), logs
@@ -713,3 +721,34 @@ def test_standing_train_presses_its_static_uplift(fmu, scenario):
     # line's lightly damped modes (0.018 N at most over 2 s, measured)
     np.testing.assert_allclose(force, 120.0, rtol=0.0, atol=5 * 1e-2)
     np.testing.assert_array_equal(out[:, OUTPUTS.index("pan1.position")], 30.0)
+
+
+FREE_AFTER_FAILED_INIT = """
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+md = read_model_description({fmu!r})
+vr = {{v.name: v.valueReference for v in md.modelVariables}}
+s = FMU2Slave(guid=md.guid, unzipDirectory=extract({fmu!r}), modelIdentifier=md.coSimulation.modelIdentifier,
+              instanceName="x")
+s.instantiate()
+s.setupExperiment(startTime=0.0)
+s.setString([vr["scenario"]], ["/no/such/file.toml"])
+s.enterInitializationMode()
+s.exitInitializationMode()
+s.freeInstance()
+import gc
+gc.collect()
+print("done", flush=True)
+"""
+
+
+def test_free_after_a_failed_initialisation_leaves_the_heap_intact(fmu, tmp_path):
+    """A plain fmpy master frees an instance whose initialisation failed (a bad scenario path), under
+    PYTHONMALLOC=debug. Raised as fmi2Fatal, the failure made pythonfmu release the instance's objects, and
+    fmi2FreeInstance released them again: a segmentation fault in the next garbage collection."""
+    script = tmp_path / "free.py"
+    script.write_text(FREE_AFTER_FAILED_INIT.format(fmu=str(fmu)))
+    env = {**os.environ, "PYTHONMALLOC": "debug"}
+    run = subprocess.run([sys.executable, "-X", "faulthandler", str(script)], check=False, env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0 and run.stdout.strip() == "done", run.stderr[-2000:]

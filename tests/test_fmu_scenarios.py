@@ -7,6 +7,7 @@ a time; each runs 20 communication steps of its scenario's internal step.
 from __future__ import annotations
 
 import multiprocessing
+import shutil
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -49,11 +50,17 @@ def child_default_run(fmu, dt, n_steps, scenario=""):
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory) -> dict[str, Path]:
-    """CatenaryPantograph.fmu built for every shipped scenario."""
+def built(tmp_path_factory, dist) -> dict[str, Path]:
+    """CatenaryPantograph.fmu built for every shipped scenario, beside the example FMUs (which do not depend
+    on the scenario) in one folder per scenario."""
     root = tmp_path_factory.mktemp("per_scenario")
-    return {p.stem: build_fmus(root / p.stem, only="catenary", scenario=p) / "CatenaryPantograph.fmu"
-            for p in SCENARIOS}
+    out = {}
+    for p in SCENARIOS:
+        fmu = build_fmus(root / p.stem, only="catenary", scenario=p) / "CatenaryPantograph.fmu"
+        for name in ("CarBody.fmu", "TunnelAero.fmu"):
+            shutil.copyfile(dist / name, fmu.parent / name)
+        out[p.stem] = fmu
+    return out
 
 
 def test_start_values_are_the_scenarios(built):
@@ -97,3 +104,45 @@ def test_parameters_left_by_the_master_follow_the_scenario_it_points_to(built):
     assert params["temperature_change"] == 30.0
     assert params["train_speed"] == pytest.approx(300 / 3.6, rel=1e-12)
     assert np.all(rows[:, 1] > 0.0)
+
+
+def child_cosim(fmu_dir, scenario, stop_time_s):
+    sys.path.insert(0, str(ROOT))
+    from co_sim_examples.run_cosim import run
+
+    r = run(scenario, fmu_dir=fmu_dir, stop_time_s=stop_time_s)
+    return r.time_s, r.channels
+
+
+def test_cosimulation_example_runs_every_shipped_scenario(built):
+    """run_cosim.run (car body, tunnel, catenary) on every shipped scenario with the FMU built for it, the
+    scenarios that start from another (base = ...) included: they read through catsim_core's loader, so the
+    run follows the scenario's speed and start."""
+    ctx = multiprocessing.get_context("spawn")
+    stop = 0.05
+    with ProcessPoolExecutor(2, mp_context=ctx, max_tasks_per_child=1) as pool:
+        futures = {p.stem: pool.submit(child_cosim, built[p.stem].parent, p, stop) for p in SCENARIOS}
+        results = {name: f.result(timeout=600) for name, f in futures.items()}
+    for path in SCENARIOS:
+        t, ch = results[path.stem]
+        expected = _expected(path)
+        np.testing.assert_allclose(ch["catsim.pan1.position"],
+                                   expected["start_m"] + expected["train_speed"] * t + ch["car.pan_base.dx"],
+                                   rtol=0.0, atol=1e-9, err_msg=path.stem)
+        assert t[-1] == pytest.approx(stop) and np.all(ch["catsim.pan1.contact_force"] > 0.0), path.stem
+        assert ch["aero.lift"][0] > 0.0 if expected["train_speed"] > 0 else True
+
+
+def test_ssp_of_a_scenario_with_a_base_reads_its_values(tmp_path, dist):
+    """The SSP writer reads the scenario through the loader too: the +30 K scenario (base = en50318_2002) gets
+    its passage time and speed, and the car body its start position."""
+    sys.path.insert(0, str(ROOT))
+    from co_sim_examples.ssp import write_ssp
+
+    plus30 = ROOT / "catsim_core" / "scenarios" / "en50318_2002_plus30K.toml"
+    ssp = write_ssp(tmp_path / "x.ssp", dist, plus30)
+    import zipfile
+
+    ssd = zipfile.ZipFile(ssp).read("SystemStructure.ssd").decode()
+    assert 'name="pantograph_start_position"' in ssd
+    assert f'stopTime="{(570.0 - 30.0) / (300 / 3.6)!r}"' in ssd
