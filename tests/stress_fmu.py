@@ -43,7 +43,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from fmu_support import build_fmus  # noqa: E402
+from fmu_support import build_fmus
 
 KINDS = ("full", "exit", "state", "serialise", "cycles", "failed", "cold", "three")
 

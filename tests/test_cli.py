@@ -10,6 +10,7 @@ import contextlib
 import io
 import json
 import math
+import re
 import warnings
 from pathlib import Path
 from typing import Any
@@ -208,6 +209,26 @@ def test_run_contact_search_error_is_one_line(tmp_path: Path, monkeypatch: pytes
     assert code == 2
     assert "left the contact wire" in _assert_one_error_line(stderr)
     assert not (tmp_path / "summary.json").exists()
+
+
+@pytest.mark.parametrize("mode", ["linearized", "nonlinear"])
+def test_dewirement_stops_the_run_with_one_line(short_run: dict[str, Any], mode: str) -> None:
+    """The stagger (0.45 m) beyond the collector's half width (0.4 m): the wire slips off the strip's end. The run
+    stops with one line naming the pantograph, the time, the position and the wire's lateral offset (exit 2)
+    instead of averaging the panhead's ride above the wire into statistics, and the user's files stay."""
+    summary = short_run["out"] / "summary.json"
+    before = (summary.read_bytes(), summary.stat().st_mtime_ns)
+    code, _, stderr = _main(["run", SCENARIO, "--out", str(short_run["out"]), *_sets(SHORT),
+                             "--set", "line.stagger_m=0.45", "--set", "pantographs[0].collector_width_m=0.8",
+                             "--set", f"solver.mode={mode}"])
+    assert code == 2
+    # the static state's working-width warning comes first, then the one error line
+    errors = [ln for ln in stderr.strip().splitlines() if not ln.startswith("catsim: warning: ")]
+    line = _assert_one_error_line("\n".join(errors))
+    assert re.search(r"pantograph 1 at \d+\.\d\d m, t = \d\.\d{4} s: the contact wire of OCL '.+' is [-+]0\.4\d\d m "
+                     r"from the panhead's centre, beyond the end of its collector \(half width 0\.400 m\)", line), line
+    assert "dewirement" in line
+    assert (summary.read_bytes(), summary.stat().st_mtime_ns) == before
 
 
 def test_version() -> None:

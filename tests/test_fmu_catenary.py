@@ -697,7 +697,7 @@ def child_discard_keeps_last_outputs(fmu, scenario):
 def test_discarded_step_leaves_the_outputs_of_the_last_successful_time(fmu, scenario):
     """Internal steps done before the failing one are undone: the outputs after fmi2Discard are those of the
     step's start, and the message names the pantograph's position and the time."""
-    status, t, before, after, msg = in_fresh_process(child_discard_keeps_last_outputs, fmu, scenario)
+    status, _t, before, after, msg = in_fresh_process(child_discard_keeps_last_outputs, fmu, scenario)
     assert status == 2
     assert after == before
     assert re.search(r"step to t = [\d.]+ s discarded: pantograph 1 at 2\d\d\.\d\d m has no contact wire", msg), msg
@@ -752,3 +752,30 @@ def test_free_after_a_failed_initialisation_leaves_the_heap_intact(fmu, tmp_path
     run = subprocess.run([sys.executable, "-X", "faulthandler", str(script)], check=False, env=env,
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 0 and run.stdout.strip() == "done", run.stderr[-2000:]
+
+
+def child_dewirement(fmu, scenario):
+    s = _slave(fmu, "dewired")
+    s.initialize(parameters={"scenario": str(scenario)})
+    status, k = 0, 0
+    while status == 0 and k < 2000:
+        try:
+            s.fmu.doStep(k * 1e-3, 1e-3)
+        except Exception as err:  # noqa: BLE001
+            status = err.status
+        k += 1
+    msg = s.messages()
+    s.free()
+    return status, msg
+
+
+def test_dewirement_is_discarded_with_its_cause(fmu, tmp_path):
+    """A stagger (0.45 m) beyond the collector's half width (0.4 m): the step where the wire slips off the strip
+    is discarded, the log names the pantograph, position, time and the wire's lateral offset."""
+    path = tmp_path / "wide.toml"
+    text = re.sub(r"(?m)^stagger_m\s*=.*$", "stagger_m = 0.45", short_scenario_text())
+    path.write_text(re.sub(r"(?m)^collector_width_m\s*=.*$", "collector_width_m = 0.8", text))
+    status, msg = in_fresh_process(child_dewirement, fmu, path)
+    assert status == 2
+    assert re.search(r"discarded: pantograph 1 at \d+\.\d\d m, t = [\d.]+ s: the contact wire of OCL .+ is "
+                     r"[-+]0\.4\d\d m from the panhead's centre.*dewirement", msg), msg

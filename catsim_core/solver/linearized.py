@@ -179,6 +179,18 @@ class ContactSearchError(StepError):
     """A pantograph left the modelled contact wires."""
 
 
+class DewirementError(ContactSearchError):
+    """A contact wire no longer crosses a panhead: it has slipped beyond the end of the collector (dewirement).
+
+    Without a crossing there is no contact pair, so the panhead would rise freely past the wire and meet it
+    again from above; such a run is no passage, and its statistics would be meaningless.
+    """
+
+
+_WIRE_SEARCH_RADIUS_M = 5.0
+"""How far from a panhead, in plan, a wire is looked for when none crosses it (dewirement or line end)."""
+
+
 @dataclass(slots=True)
 class _Pair:
     """A contact-wire element crossing a panhead contact element in projection (paper, section 3.1)."""
@@ -409,8 +421,7 @@ class LinearizedStepper:
         def touching(i: int, u: np.ndarray, lever: float) -> list[_Pair]:
             pairs = self._search(i, x0[i], u, q[i], lever, poses[i])
             if not pairs:
-                raise ContactSearchError(f"pantograph {i + 1} has no contact wire over its panhead at its start "
-                                         f"position {x0[i] + poses[i][0]:.2f} m")
+                raise self._no_crossing_error(i, x0[i], u, q[i], lever, poses[i], 0.0)
             low = min(p.gap_m for p in pairs)
             return [p for p in pairs if p.gap_m <= low + 1e-3]
 
@@ -653,11 +664,8 @@ class LinearizedStepper:
             lever = st.head_reference_m[i] - pan.base_height_m
             pose = inputs[i].pose()
             pairs = self._search(i, x_next[i], st.u, st.q[i], lever, pose)
-            if not pairs and m.wire_index.candidates(*self._head_box(i, x_next[i], lever, pose)).size == 0:
-                # the real position: the nominal path plus the base's running displacement
-                raise ContactSearchError(
-                    f"pantograph {i + 1} at {x_next[i] + pose[0]:.2f} m has no contact wire over its panhead: it "
-                    "has left the modelled lines")
+            if not pairs:
+                raise self._no_crossing_error(i, x_next[i], st.u, st.q[i], lever, pose, n_next * m.dt)
             rot = None
             for pair in pairs:
                 key = (i, pair.line, pair.part)
@@ -730,10 +738,39 @@ class LinearizedStepper:
             stop_engaged=np.concatenate(st.stoppers) if n_st else np.zeros(0, bool),
         )
 
-    def _head_box(self, pan: int, x_p: float, lever: float, pose) -> tuple[np.ndarray, np.ndarray]:
+    def _no_crossing_error(self, pan: int, x_p: float, u: np.ndarray, q: np.ndarray, lever: float, pose,
+                           t_s: float) -> ContactSearchError:
+        """Why no contact wire crosses pantograph ``pan``'s panhead: the line has ended, or a wire runs beside it.
+
+        A wire within :data:`_WIRE_SEARCH_RADIUS_M` whose element spans the panhead's running position is a
+        :class:`DewirementError` naming the wire's lateral offset from the panhead's centre (head frame) and the
+        collector's half width (its contact elements' largest lateral reach); otherwise the pantograph has left
+        the modelled lines. ``x_p`` is the nominal position: the message gives the real one (plus the base's
+        running displacement ``pose[0]``).
+        """
+        m = self.model
+        where = f"pantograph {pan + 1} at {x_p + pose[0]:.2f} m, t = {t_s:.4f} s"
         origin, rot = self._head_frame(pan, x_p, lever, pose)
-        nodes = self._head_nodes(pan, origin, rot, np.zeros(self.model.pantographs[pan].n_dof))
-        return nodes[:, :2].min(axis=0), nodes[:, :2].max(axis=0)
+        local_head = (self._head_nodes(pan, origin, rot, q) - origin) @ rot
+        half_width = float(np.abs(local_head[:, 1]).max())
+        reach = np.array([_WIRE_SEARCH_RADIUS_M, _WIRE_SEARCH_RADIUS_M])
+        cand = m.wire_index.candidates(origin[:2] - reach, origin[:2] + reach)
+        if cand.size:
+            d = m.wire_dofs[cand]
+            ends = m.wire_static_m[cand] + np.where(d >= 0, u[np.maximum(d, 0)], 0.0)
+            local = (ends - origin) @ rot  # (k, 2, 3): element ends in the head frame (x running, y lateral)
+            xa, xb = local[:, 0, 0], local[:, 1, 0]
+            spans = np.flatnonzero((np.minimum(xa, xb) <= 0.0) & (np.maximum(xa, xb) >= 0.0) & (xa != xb))
+            if spans.size:
+                w = -xa[spans] / (xb[spans] - xa[spans])
+                y = (1 - w) * local[spans, 0, 1] + w * local[spans, 1, 1]
+                k = int(np.argmin(np.abs(y)))
+                line = m.line_names[int(m.wire_line[cand[spans[k]]])]
+                return DewirementError(
+                    f"{where}: the contact wire of OCL {line!r} is {y[k]:+.3f} m from the panhead's centre, beyond the "
+                    f"end of its collector (half width {half_width:.3f} m): the panhead has lost the wire "
+                    "(dewirement; stagger, wind or lateral motion beyond the working width)")
+        return ContactSearchError(f"{where} has no contact wire over its panhead: it has left the modelled lines")
 
     def _solve_step(self, prob: _StepProblem, rhs: np.ndarray, slack: np.ndarray, in_c: np.ndarray,
                     pen: np.ndarray, counters: dict, *, frozen: bool) -> _StepSolution:
