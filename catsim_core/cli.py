@@ -10,8 +10,8 @@ Usage::
 This is the only module that talks to a terminal. User errors (a bad scenario or ``--set``, a missing
 file, an unwritable folder, a pantograph leaving the wire) are reported as one line
 ``catsim: error: <message>`` on stderr with exit code 2, never as a traceback; a
-:class:`~catsim_core.scenario.SpeedWarning` or :class:`~catsim_core.static_state.WorkingWidthWarning` is
-printed as ``catsim: warning: <message>``, and ``catsim run`` lists every warning of the run in
+:class:`~catsim_core.scenario.SpeedWarning`, :class:`~catsim_core.scenario.MeshWarning` or
+:class:`~catsim_core.static_state.WorkingWidthWarning` is printed as ``catsim: warning: <message>``, and ``catsim run`` lists every warning of the run in
 ``summary.json``.
 
 ``catsim run`` writes its result files only once the passage has been simulated, so a run that fails
@@ -38,7 +38,7 @@ import numpy as np
 from catsim_core import __version__, bench, plotting, validation
 from catsim_core.params import to_dict
 from catsim_core.results import ensure_output_dir, write_json, write_timeseries_csv
-from catsim_core.scenario import Scenario, SpeedWarning, load_scenario
+from catsim_core.scenario import MeshWarning, Scenario, SpeedWarning, load_scenario
 from catsim_core.simulation import SimulationResult, simulate
 from catsim_core.solver.kernels import resolve_kernels
 from catsim_core.solver.linearized import StepError
@@ -207,6 +207,14 @@ def _run_summary(scenario_file: Path, overrides: list[str], scenario: Scenario,
             "contact_wire_height_deviation_from_design_max_m": _design_deviation_m(profile),
             "elasticity_x_m": np.asarray(profile["elasticity_x_m"]).tolist(),
             "elasticity_mm_N": np.asarray(profile["elasticity_mm_N"]).tolist(),
+            # every OCL (index k is line_index k of static_profile.csv and elasticity.csv)
+            "lines": [{"line_index": k, "name": ln["name"],
+                       "contact_wire_height_min_m": float(np.min(ln["contact_wire_height_m"])),
+                       "contact_wire_height_max_m": float(np.max(ln["contact_wire_height_m"])),
+                       "contact_wire_height_deviation_from_design_max_m": _design_deviation_m(ln),
+                       "elasticity_x_m": np.asarray(ln["elasticity_x_m"]).tolist(),
+                       "elasticity_mm_N": np.asarray(ln["elasticity_mm_N"]).tolist()}
+                      for k, ln in enumerate(profile["lines"])],
             **(result.static_state.summary() if result.static_state is not None else {}),
         },
         "wave_speed_km_h": scenario.wave_speed_m_s * 3.6,
@@ -234,19 +242,50 @@ def _write_run(out: Path, scenario_file: Path, overrides: list[str], scenario: S
     history = result.history
     profile = result.static_profile
     written = list(write_timeseries_csv(out / "timeseries.csv", history))
-    columns = {name: np.asarray(profile[name])
-               for name in ("station_x_m", "contact_wire_height_m", "design_contact_wire_height_m")}
-    if result.static_state is not None:  # the main line's contact wire, on the same stations
-        columns["contact_wire_lateral_displacement_m"] = result.static_state.wires[0].lateral_displacement_m
-    written.append(_write_columns_csv(out / "static_profile.csv", columns))
-    written.append(_write_columns_csv(out / "elasticity.csv", {
-        "x_m": np.asarray(profile["elasticity_x_m"]),
-        "elasticity_mm_N": np.asarray(profile["elasticity_mm_N"]),
-    }))
+    written += _write_profiles(out, scenario, result)
     written.append(write_json(out / "summary.json", _run_summary(scenario_file, overrides, scenario, result,
                                                                  warnings_shown)))
     if plots and plotting.plots_available():
         written += _write_plots(out, scenario, result)
+    # an earlier run's plots would sit beside this run's data as if they showed it
+    for name in PLOT_FILES:
+        if out / name not in written:
+            with contextlib.suppress(FileNotFoundError):
+                (out / name).unlink()
+    return written
+
+
+PLOT_FILES = ("contact_force.png", "heights.png", "static_profile.png", "elasticity.png", "wire_histories.png",
+              "geometry.png")
+"""Every plot ``catsim run`` may write (the ones a run does not write are removed from its folder)."""
+
+
+def _write_profiles(out: Path, scenario: Scenario, result: SimulationResult) -> list[Path]:
+    """static_profile.csv and elasticity.csv: the rows of every OCL, the main one first; the last column,
+    ``line_index``, is the OCL's index in the scenario (``summary.json`` ``static.lines`` names them)."""
+    lines = result.static_profile["lines"]
+    lateral = {}
+    if result.static_state is not None:  # each line's contact wire, on its stations
+        lateral = {w.line: w.lateral_displacement_m for w in result.static_state.wires if w.wire == "contact_wire"}
+    keys = [ln.key for ln in scenario.ocls]
+    rows: dict[str, list[np.ndarray]] = {}
+    for k, ln in enumerate(lines):
+        n = len(ln["station_x_m"])
+        part = {name: np.asarray(ln[name]) for name in
+                ("station_x_m", "contact_wire_height_m", "design_contact_wire_height_m")}
+        if lateral:
+            part["contact_wire_lateral_displacement_m"] = np.asarray(lateral.get(keys[k], np.full(n, np.nan)))
+        if len(lines) > 1:
+            part["line_index"] = np.full(n, float(k))
+        for name, column in part.items():
+            rows.setdefault(name, []).append(column)
+    written = [_write_columns_csv(out / "static_profile.csv", {k: np.concatenate(v) for k, v in rows.items()})]
+    elasticity = {"x_m": np.concatenate([ln["elasticity_x_m"] for ln in lines]),
+                  "elasticity_mm_N": np.concatenate([ln["elasticity_mm_N"] for ln in lines])}
+    if len(lines) > 1:
+        elasticity["line_index"] = np.concatenate([np.full(len(ln["elasticity_x_m"]), float(k))
+                                                   for k, ln in enumerate(lines)])
+    written.append(_write_columns_csv(out / "elasticity.csv", elasticity))
     return written
 
 
@@ -260,6 +299,16 @@ def _write_plots(out: Path, scenario: Scenario, result: SimulationResult) -> lis
     force = history["pan1.contact_force_N"]
     filtered = lowpass_zero_phase(force, scenario.solver.time_step_s, window.filter_cutoff_Hz)
     mask = (x >= window.statistics_start_m) & (x <= window.statistics_end_m)
+    ocls = profile["lines"]
+    deviation = max(_design_deviation_m(ln) for ln in ocls)
+    curves, x_by = {}, {}
+    for ln in ocls:
+        prefix = f"{ln['name']}: " if len(ocls) > 1 else ""
+        curves[prefix + "static (gravity, tensions, temperature, wind)"] = ln["contact_wire_height_m"]
+        x_by[prefix + "static (gravity, tensions, temperature, wind)"] = ln["station_x_m"]
+        if _design_deviation_m(ln) > 1e-3:
+            curves[prefix + "design"] = ln["design_contact_wire_height_m"]
+            x_by[prefix + "design"] = ln["station_x_m"]
     extra = []
     wire_channels = [n for n in history.names if n.startswith("pan1.") and n.endswith(".strip_force_N")]
     if wire_channels:
@@ -289,15 +338,17 @@ def _write_plots(out: Path, scenario: Scenario, result: SimulationResult) -> lis
         }, title=title),
         # Form-finding puts the static wire on its design heights, so the design is drawn only when a
         # temperature change or wind moves the wire off them; the title gives their largest difference.
-        plotting.plot_profile(out / "static_profile.png", profile["station_x_m"], {
-            "static (gravity, tensions, temperature, wind)": profile["contact_wire_height_m"],
-            **({"design": profile["design_contact_wire_height_m"]} if _design_deviation_m(profile) > 1e-3 else {}),
-        }, ylabel="contact wire height above rail (m)",
-            title=f"{scenario.main_line.name}: static contact wire (largest deviation from the design height "
-                  f"{1e3 * _design_deviation_m(profile):.1f} mm)"),
-        plotting.plot_profile(out / "elasticity.png", profile["elasticity_x_m"], {
-            "static uplift per unit force": profile["elasticity_mm_N"],
-        }, ylabel="elasticity (mm/N)", title=f"{scenario.main_line.name}: elasticity along the central span"),
+        plotting.plot_profile(out / "static_profile.png", profile["station_x_m"], curves, ylabel="contact wire "
+                              "height above rail (m)", title=f"{scenario.main_line.name}: static contact wire "
+                              f"(largest deviation from the design height {1e3 * deviation:.1f} mm)"
+                              if len(ocls) == 1 else f"static contact wires of {len(ocls)} OCLs (largest "
+                              f"deviation from the design heights {1e3 * deviation:.1f} mm)", x_by_curve=x_by),
+        plotting.plot_profile(out / "elasticity.png", ocls[0]["elasticity_x_m"], {
+            (f"{ln['name']}: " if len(ocls) > 1 else "") + "static uplift per unit force": ln["elasticity_mm_N"]
+            for ln in ocls}, ylabel="elasticity (mm/N)", x_by_curve={
+            (f"{ln['name']}: " if len(ocls) > 1 else "") + "static uplift per unit force": ln["elasticity_x_m"]
+            for ln in ocls}, title=f"{scenario.main_line.name}: elasticity along the central span"
+            if len(ocls) == 1 else "elasticity along each OCL's central span"),
     ]
 
 
@@ -424,7 +475,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 #: Warnings about the user's input, printed as one line each.
-_INPUT_WARNINGS = (SpeedWarning, WorkingWidthWarning)
+_INPUT_WARNINGS = (SpeedWarning, MeshWarning, WorkingWidthWarning)
 
 
 @contextlib.contextmanager

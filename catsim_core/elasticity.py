@@ -11,11 +11,13 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse.linalg as spla
 
+from catsim_core.fem.model import DOF_PER_NODE
 from catsim_core.model import Model
 
 
-def elasticity_along_span(model: Model, span: int | None = None, spacing_m: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """Elasticity at contact wire nodes of one span.
+def elasticity_along_span(model: Model, span: int | None = None, spacing_m: float = 1.0, *, line: int = 0,
+                          factor=None) -> tuple[np.ndarray, np.ndarray]:
+    """Elasticity at contact wire nodes of one span of one OCL.
 
     Parameters
     ----------
@@ -24,26 +26,37 @@ def elasticity_along_span(model: Model, span: int | None = None, spacing_m: floa
         0-based span index; default: the central span.
     spacing_m : float
         Distance between evaluated points (m); nodes nearest to the points are used.
+    line : int
+        Index of the OCL (``model.scenario.ocls``); default the first (main) one.
+    factor : object with ``solve``, optional
+        A factorisation of the taut static stiffness (:func:`taut_stiffness_factor`), to share among lines.
 
     Returns
     -------
     x_m : ndarray (k,)
-        Positions along the line (m).
+        Positions along the line's track (m).
     elasticity_m_N : ndarray (k,)
         Static uplift per unit upward force (m/N).
     """
-    line = model.scenario.main_line
+    params = model.scenario.ocls[line]
+    ocl = model.network.lines[line]
     if span is None:
-        span = line.n_spans // 2
-    x0 = span * line.span_length_m
-    targets = x0 + np.arange(0.0, line.span_length_m + 1e-9, spacing_m)
-    stations = np.unique(np.clip(np.searchsorted(model.contact_x_m, targets - 1e-9), 0, len(model.contact_x_m) - 1))
-    lu = spla.splu((model.k_struct + model.clamp_stiffness()).tocsc())
-    dofs = model.contact_dofs[stations, 2]
+        span = params.n_spans // 2
+    x0 = params.start_m + span * params.span_length_m
+    targets = x0 + np.arange(0.0, params.span_length_m + 1e-9, spacing_m)
+    x_st = ocl.station_x_m
+    stations = np.unique(np.clip(np.searchsorted(x_st, targets - 1e-9), 0, len(x_st) - 1))
+    lu = taut_stiffness_factor(model) if factor is None else factor
+    dofs = model.reduced[DOF_PER_NODE * ocl.contact_nodes[stations] + 2]
     free = dofs >= 0
     rhs = np.zeros((model.n, int(free.sum())))
     rhs[dofs[free], np.arange(int(free.sum()))] = 1.0
     sol = lu.solve(rhs)
     e = np.zeros(len(stations))
     e[free] = sol[dofs[free], np.arange(int(free.sum()))]
-    return model.contact_x_m[stations], e
+    return x_st[stations], e
+
+
+def taut_stiffness_factor(model: Model):
+    """Sparse LU of the static tangent stiffness with every dropper clamp taut (what the elasticity solves)."""
+    return spla.splu((model.k_struct + model.clamp_stiffness()).tocsc())

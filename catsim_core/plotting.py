@@ -154,15 +154,17 @@ def plot_contact_force(
 
 
 def _plot_lines(
-    path: str | os.PathLike[str], x_m: ArrayLike, series: Mapping[str, ArrayLike], ylabel: str, title: str
+    path: str | os.PathLike[str], x_m: ArrayLike, series: Mapping[str, ArrayLike], ylabel: str, title: str,
+    x_by_curve: Mapping[str, ArrayLike] | None = None,
 ) -> Path:
     x = _as_1d("x_m", x_m)
     if not series:
         raise ValueError("nothing to plot: the mapping of traces is empty")
-    traces = {label: _as_1d(f"trace {label!r}", values, x.size) for label, values in series.items()}
+    xs = {label: _as_1d(f"x_m of {label!r}", (x_by_curve or {}).get(label, x)) for label in series}
+    traces = {label: _as_1d(f"trace {label!r}", values, xs[label].size) for label, values in series.items()}
     figure, axes = _new_figure()
     for label, values in traces.items():
-        axes.plot(x, values, linewidth=1.0, label=label)
+        axes.plot(xs[label], values, linewidth=1.0, label=label)
     axes.set_xlabel("position along line (m)")
     axes.set_ylabel(ylabel)
     axes.set_title(title)
@@ -214,6 +216,7 @@ def plot_profile(
     profiles: Mapping[str, ArrayLike],
     ylabel: str,
     title: str,
+    x_by_curve: Mapping[str, ArrayLike] | None = None,
 ) -> Path:
     """Plot static profiles (contact-wire height along the line, elasticity along a span) as a PNG.
 
@@ -229,6 +232,9 @@ def plot_profile(
         Label of the vertical axis, with unit, e.g. ``"elasticity (mm/N)"``.
     title : str
         Figure title.
+    x_by_curve : mapping of str to array_like, optional
+        Positions of the profiles that have their own (several OCLs, each on its stations); the others use
+        ``x_m``.
 
     Returns
     -------
@@ -240,9 +246,9 @@ def plot_profile(
     ImportError
         If matplotlib is not installed.
     ValueError
-        If ``profiles`` is empty or a profile does not have the shape of ``x_m``.
+        If ``profiles`` is empty or a profile does not have the shape of its positions.
     """
-    return _plot_lines(path, x_m, profiles, ylabel, title)
+    return _plot_lines(path, x_m, profiles, ylabel, title, x_by_curve)
 
 
 _MM_PER_M = 1000.0

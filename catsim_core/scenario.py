@@ -44,6 +44,7 @@ __all__ = [
     "DropperParams",
     "EnvironmentParams",
     "LineParams",
+    "MeshWarning",
     "OperationParams",
     "OutputParams",
     "PantographParams",
@@ -59,6 +60,10 @@ __all__ = [
 
 #: Fraction of the contact wire's wave speed above which a train speed is warned about.
 SPEED_RATIO_WARNING = 0.7
+
+
+class MeshWarning(UserWarning):
+    """The mesh's element-passing frequency lies inside the band the statistics evaluate."""
 
 
 class SpeedWarning(UserWarning):
@@ -505,6 +510,19 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
             f"contact wire's wave speed ({scenario.wave_speed_m_s * 3.6:.0f} km/h); contact quality "
             f"degrades sharply above {100 * SPEED_RATIO_WARNING:.0f} %",
             SpeedWarning,
+            stacklevel=2,
+        )
+    # The panhead meets every element boundary of the contact wire: that excitation, at v / L_e, is a mesh
+    # artefact, harmless far above the filter band of the statistics but taken for dynamics inside it.
+    v, length = scenario.operation.speed_m_s, scenario.solver.element_length_m
+    cutoff = scenario.output.filter_cutoff_Hz
+    if v > 0 and v / length <= cutoff:
+        warnings.warn(
+            f"solver.element_length_m = {length:g} m at {scenario.operation.speed_km_h:g} km/h: the element-passing "
+            f"frequency v / L = {v / length:.1f} Hz lies inside the statistics' 0-{cutoff:g} Hz band "
+            f"(output.filter_cutoff_Hz), so the mesh's own excitation enters the filtered contact force; use "
+            f"elements shorter than v / f_c = {v / cutoff:.2f} m (0.25 m is usual)",
+            MeshWarning,
             stacklevel=2,
         )
     return scenario

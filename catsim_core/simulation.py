@@ -14,7 +14,7 @@ from typing import Protocol
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from catsim_core.elasticity import elasticity_along_span
+from catsim_core.elasticity import elasticity_along_span, taut_stiffness_factor
 from catsim_core.model import Model, build_model
 from catsim_core.params import parameter_error
 from catsim_core.results import Channel, TimeHistory
@@ -289,20 +289,36 @@ def passage_statistics(model: Model, history: TimeHistory) -> tuple[PassageStati
 
 
 def static_profile(model: Model) -> dict:
-    """Static contact wire heights, dropper lengths and the elasticity along the central span."""
-    st = model.ocl.structure
-    cn = model.ocl.contact_nodes
-    z = st.positions_m[cn, 2] + model.static.u.reshape(-1, 6)[cn, 2]
-    x_e, e = elasticity_along_span(model)
+    """Static contact wire heights, dropper lengths and the elasticity along the central span.
+
+    The top-level entries are the main (first) OCL's, as before several OCLs existed; ``"lines"`` holds, for
+    every OCL in scenario order, its name, stations, static and design heights and central-span elasticity.
+    """
+    st = model.network.structure
+    factor = taut_stiffness_factor(model)
+    lines = []
+    for k, (params, ocl) in enumerate(zip(model.scenario.ocls, model.network.lines)):
+        cn = ocl.contact_nodes
+        x_e, e = elasticity_along_span(model, line=k, factor=factor)
+        lines.append({
+            "name": params.name,
+            "station_x_m": ocl.station_x_m,
+            "contact_wire_height_m": st.positions_m[cn, 2] + model.static.u.reshape(-1, 6)[cn, 2],
+            "design_contact_wire_height_m": ocl.design_contact_height_m,
+            "elasticity_x_m": x_e,
+            "elasticity_mm_N": 1e3 * e,
+        })
+    main = lines[0]
     return {
-        "elasticity_x_m": x_e,
-        "elasticity_mm_N": 1e3 * e,
+        "elasticity_x_m": main["elasticity_x_m"],
+        "elasticity_mm_N": main["elasticity_mm_N"],
         "station_x_m": model.contact_x_m,
-        "contact_wire_height_m": z,
+        "contact_wire_height_m": main["contact_wire_height_m"],
         "design_contact_wire_height_m": model.ocl.design_contact_height_m,
         "dropper_x_m": model.contact_x_m[model.ocl.dropper_station],
         "dropper_length_m": model.ocl.dropper_length_m,
         "dropper_static_force_N": model.clamp_static_N,
+        "lines": lines,
     }
 
 

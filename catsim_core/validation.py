@@ -6,7 +6,7 @@ and prints nothing; the ``catsim validate en50318`` command formats it.
 
 A quantity passes when ``min <= value <= max`` exactly, without rounding; a value that is not finite fails.
 The physical inputs of the scenario are never adjusted here: only the speed and the solver mode change
-between cases (see /work/shared/reference/validation.md on the provenance of the inputs).
+between cases (the inputs are a reconstruction: see the provenance comment on each value of the scenario).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ STANDARD = "EN 50318:2002"
 
 #: Acceptance ranges ``(min, max)`` per speed in km/h and quantity, in the unit of the quantity's name.
 #: Source: EN 50318:2002 reference model, table of acceptance ranges as given in
-#: shared/reference/validation.md section 1.1, tagged [C] (confirmed in a primary or near-primary source).
+#: EN 50318:2002's acceptance ranges, tagged [C] (confirmed in a primary or near-primary source).
 #: Read-only: a gate must not be loosened at run time.
 EN50318_2002_RANGES: Mapping[float, Mapping[str, tuple[float, float]]] = MappingProxyType({
     250.0: MappingProxyType({

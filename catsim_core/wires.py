@@ -1,6 +1,6 @@
 """Wire catalogue: section and material data of contact wires, messenger wires and droppers.
 
-Every value carries a provenance tag, as in ``shared/reference/validation.md``:
+Every value carries a provenance tag:
 [C] primary source, [S] secondary (a public code or summary), [U] unconfirmed or estimated,
 [D] derived here (the formula is given).
 
@@ -69,7 +69,7 @@ CATALOGUE: MappingProxyType[str, WireType] = MappingProxyType(
                 thermal_expansion_1_K=17e-6,
                 provenance=(
                     "EN 50318:2002 reference contact wire. mass 1.35 kg/m, EI 195 N m^2 [S] "
-                    "(validation.md 1.2); EA 1.4e7 N [D] = 1.2e11 Pa x 120 mm^2 (CuAg 120); "
+                    "(EN 50318:2002 reconstruction, one public code repository); EA 1.4e7 N [D] = 1.2e11 Pa x 120 mm^2 (CuAg 120); "
                     "diameter 13.2 mm [U] (AC-120 nominal); GJ 150 N m^2 [D] = G J with "
                     "G = E/2.6 and J = 2 EI/E; alpha 17e-6/K [U] (copper)"
                 ),
@@ -84,7 +84,7 @@ CATALOGUE: MappingProxyType[str, WireType] = MappingProxyType(
                 thermal_expansion_1_K=17e-6,
                 provenance=(
                     "EN 50318:2002 reference messenger. mass 1.07 kg/m, EI 131.7 N m^2 [S] "
-                    "(validation.md 1.2); EA 1.2e7 N [U] (Bz 120 mm^2 stranded, E about 1e11 Pa); "
+                    "(EN 50318:2002 reconstruction, one public code repository); EA 1.2e7 N [U] (Bz 120 mm^2 stranded, E about 1e11 Pa); "
                     "diameter 14 mm [U]; GJ 100 N m^2 [U]; alpha 17e-6/K [U] (bronze)"
                 ),
             ),
@@ -97,8 +97,8 @@ CATALOGUE: MappingProxyType[str, WireType] = MappingProxyType(
                 diameter_m=0.0045,
                 thermal_expansion_1_K=17e-6,
                 provenance=(
-                    "Dropper of the EN 50318 reference. mass 0.117 kg/m [S] (Bruni 2015 benchmark, "
-                    "validation.md 2). EA 1.0e7 N [U] chosen axially stiff on purpose: the standard "
+                    "Dropper of the EN 50318 reference. mass 0.117 kg/m [S] (the benchmark of Bruni et al., "
+                    "Vehicle System Dynamics 53(3), 2015). EA 1.0e7 N [U] chosen axially stiff on purpose: the standard "
                     "gives the dropper stiffness as a whole (1e5 N/m in tension), which catsim puts in "
                     "the slack clamp spring, so the dropper wire itself must add little compliance "
                     "(1e7 N over 1 m is 100x the clamp). EI, GJ 0.01 N m^2 [U] (flexible stranded "
@@ -116,7 +116,7 @@ CATALOGUE: MappingProxyType[str, WireType] = MappingProxyType(
                 provenance=(
                     "Grooved hard-copper trolley wire 110 mm^2 (RTRI, paper Table 1). mass about "
                     "0.99 kg/m, EA about 1.3e7 N, EI about 130 N m^2, alpha 17e-6/K [D] "
-                    "(validation.md 5); diameter 12.3 mm [U]; GJ 100 N m^2 [D] = E/2.6 x 2I"
+                    "(estimates for Japanese wire types); diameter 12.3 mm [U]; GJ 100 N m^2 [D] = E/2.6 x 2I"
                 ),
             ),
             WireType(
@@ -129,8 +129,8 @@ CATALOGUE: MappingProxyType[str, WireType] = MappingProxyType(
                 thermal_expansion_1_K=11.5e-6,
                 provenance=(
                     "Stranded steel messenger 90 mm^2 (RTRI, paper Table 1). mass about 0.73 kg/m, "
-                    "EA about 1.4e7 N, alpha 11.5e-6/K [D] (validation.md 5); EI 20 N m^2, GJ 15 N m^2 "
-                    "[U] ('small (stranded)' in validation.md 5); diameter 12 mm [U]"
+                    "EA about 1.4e7 N, alpha 11.5e-6/K [D] (estimates for Japanese wire types); EI 20 N m^2, GJ 15 N m^2 "
+                    "[U] ('small (stranded)' in the estimates for Japanese wire types); diameter 12 mm [U]"
                 ),
             ),
             WireType(
@@ -144,7 +144,7 @@ CATALOGUE: MappingProxyType[str, WireType] = MappingProxyType(
                 provenance=(
                     "Precipitation-hardened Cu-alloy contact wire 110 mm^2 (paper Table 2). mass about "
                     "0.99 kg/m, EA about 1.3e7 N, EI about 130 N m^2, alpha 17e-6/K [D] "
-                    "(validation.md 5); diameter 12.3 mm [U]; GJ [D] as GT110"
+                    "(estimates for Japanese wire types); diameter 12.3 mm [U]; GJ [D] as GT110"
                 ),
             ),
             WireType(
@@ -157,7 +157,7 @@ CATALOGUE: MappingProxyType[str, WireType] = MappingProxyType(
                 thermal_expansion_1_K=17e-6,
                 provenance=(
                     "Stranded Cu-alloy messenger 150 mm^2 (paper Table 2). mass about 1.35 kg/m, EA "
-                    "about 1.6e7 N, alpha 17e-6/K [D] (validation.md 5); diameter 16.0 mm (19/3.2 mm "
+                    "about 1.6e7 N, alpha 17e-6/K [D] (estimates for Japanese wire types); diameter 16.0 mm (19/3.2 mm "
                     "strand) [S]; EI 30, GJ 20 N m^2 [U] ('small')"
                 ),
             ),

@@ -70,6 +70,7 @@ class CoSimResult:
     setup_time_s: float
     step_s: float
     files: dict[str, Path] = field(default_factory=dict)
+    filter_cutoff_Hz: float = 20.0
 
 
 def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed_m_s: float | None = None,
@@ -175,7 +176,8 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed
     if aero:
         channels["aero.lift"] = rec[:, -1]
     result = CoSimResult(times, channels, _statistics(facts, channels, step_s), wall_time_s=wall,
-                         cpu_time_s=cpu, setup_time_s=setup, step_s=step_s)
+                         cpu_time_s=cpu, setup_time_s=setup, step_s=step_s,
+                         filter_cutoff_Hz=facts["filter_cutoff_Hz"])
     if out_dir is not None:
         result.files.update(write_results(result, Path(out_dir), plots=plots))
     return result
@@ -211,7 +213,14 @@ def write_results(result: CoSimResult, out_dir: Path, *, plots: bool = False) ->
 
         fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
         x = result.channels["catsim.pan1.position"]
-        axes[0].plot(x, result.channels["catsim.pan1.contact_force"], lw=0.6)
+        from catsim_core.statistics import lowpass_zero_phase
+
+        force = result.channels["catsim.pan1.contact_force"]
+        axes[0].plot(x, force, lw=0.5, color="0.6", label="unfiltered, every communication step")
+        if len(force) > 30:  # filtfilt needs a few samples
+            axes[0].plot(x, lowpass_zero_phase(force, result.step_s, result.filter_cutoff_Hz), lw=0.9,
+                         label=f"low-pass {result.filter_cutoff_Hz:g} Hz (as the statistics)")
+        axes[0].legend(loc="upper right", fontsize="small")
         axes[0].set_ylabel("contact force (N)")
         if "car.pan_base.dz" in result.channels:
             axes[1].plot(x, 1e3 * result.channels["car.pan_base.dz"], lw=0.8, label="base dz")

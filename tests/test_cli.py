@@ -126,6 +126,46 @@ def test_run_writes_plots(short_run: dict[str, Any]) -> None:
         assert (short_run["out"] / name).read_bytes().startswith(_PNG_SIGNATURE)
 
 
+def test_run_without_plots_removes_an_earlier_runs_plots(tmp_path: Path) -> None:
+    """A --no-plots run into a folder with plots of an earlier run: they would sit beside data they do not show."""
+    pytest.importorskip("matplotlib")
+    code, _, _ = _main(["run", SCENARIO, "--out", str(tmp_path), *_sets(SHORT)])
+    assert code == 0 and (tmp_path / "contact_force.png").is_file()
+    (tmp_path / "mine.png").write_bytes(_PNG_SIGNATURE)
+    code, _, _ = _main(["run", SCENARIO, "--out", str(tmp_path), *_sets(SHORT), "--no-plots"])
+    assert code == 0
+    assert not any((tmp_path / name).exists() for name in cli.PLOT_FILES)
+    assert (tmp_path / "mine.png").is_file()  # not one of catsim's
+
+
+def test_coarse_mesh_warns_of_the_element_passing_frequency() -> None:
+    """5 m elements at 300 km/h: v / L = 83.3 / 5 = 16.7 Hz, inside the 20 Hz band of the statistics."""
+    from catsim_core.scenario import MeshWarning, load_scenario
+
+    with pytest.warns(MeshWarning, match=f"v / L = {300 / 3.6 / 5:.1f} Hz lies inside the statistics' 0-20 Hz"):
+        load_scenario(SCENARIO, overrides=["solver.element_length_m=5"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MeshWarning)
+        load_scenario(SCENARIO, overrides=["solver.element_length_m=4"])  # 20.8 Hz: outside
+
+
+def test_several_ocls_have_their_profiles_and_elasticity_written(tmp_path: Path) -> None:
+    """The overlap section's two OCLs: static_profile.csv and elasticity.csv hold both (line_index 0 and 1), and
+    summary.json names them; the two lines are alike, so their central-span elasticities are alike too."""
+    overlap = str(bundled_scenario("overlap_section"))
+    code, _, stderr = _main(["run", overlap, "--out", str(tmp_path), "--no-plots", "--set", "operation.end_m=80",
+                             "--set", "output.statistics_start_m=65", "--set", "output.statistics_end_m=75"])
+    assert code == 0, stderr
+    header = (tmp_path / "static_profile.csv").read_text().splitlines()[0].split(",")
+    profile = np.loadtxt(tmp_path / "static_profile.csv", delimiter=",", skiprows=1)
+    assert header[-1] == "line_index" and set(profile[:, -1]) == {0.0, 1.0}
+    elasticity = np.loadtxt(tmp_path / "elasticity.csv", delimiter=",", skiprows=1)
+    e0, e1 = (elasticity[elasticity[:, -1] == k, 1] for k in (0, 1))
+    assert len(e0) == len(e1) and np.max(e0) == pytest.approx(np.max(e1), rel=0.05)
+    lines = json.loads((tmp_path / "summary.json").read_text())["static"]["lines"]
+    assert [ln["name"] for ln in lines] == ["out", "in"] and [ln["line_index"] for ln in lines] == [0, 1]
+
+
 def test_run_leaves_other_files_alone(short_run: dict[str, Any]) -> None:
     assert (short_run["out"] / "notes.txt").read_text() == "mine\n"
 
@@ -148,22 +188,32 @@ def test_run_no_plots_and_speed_warning(tmp_path: Path) -> None:
     assert not list(tmp_path.glob("*.png"))
 
 
-def test_run_working_width_warning_is_one_line_and_listed_in_the_summary(tmp_path: Path) -> None:
+def test_run_working_width_warning_is_one_line_then_the_dewirement_stops_the_run(tmp_path: Path) -> None:
     """A 60 m/s cross wind blows the EN 50318 contact wire about q L^2 / (8 T) = 0.6 m off at mid-span:
-    beyond the 0.6 m half width of the 1.2 m collector strip."""
+    beyond the 0.6 m half width of the 1.2 m collector strip. The static state says so in one warning line; the
+    passage then loses the wire there and stops with one error line (a dewirement), writing nothing."""
     code, _, stderr = _main(["run", SCENARIO, "--out", str(tmp_path), *_sets(SHORT), "--no-plots",
                              "--set", "environment.cross_wind_speed_m_s=60"])
+    assert code == 2
+    warning, error = stderr.strip().splitlines()
+    assert warning.startswith("catsim: warning: EN 50318 two-mass: in the static state the contact wire of line "
+                              "'EN_50318_2002_reference_catenary' is +0.6")
+    assert "outside the panhead's working half width 0.600 m" in warning
+    assert error.startswith("catsim: error: pantograph 1 at ") and "dewirement" in error
+    assert not (tmp_path / "summary.json").exists()
+
+
+def test_run_lists_its_warnings_and_the_static_state_in_the_summary(tmp_path: Path) -> None:
+    """A warning of a run that completes (5 m elements: the element-passing frequency 16.7 Hz inside the 20 Hz
+    band) is one line on stderr and an entry of summary.json; the static state lists both wires."""
+    code, _, stderr = _main(["run", SCENARIO, "--out", str(tmp_path), *_sets(SHORT), "--no-plots",
+                             "--set", "solver.element_length_m=5"])
     assert code == 0
     (line,) = stderr.strip().splitlines()
-    assert line.startswith("catsim: warning: EN 50318 two-mass: in the static state the contact wire of line "
-                           "'EN_50318_2002_reference_catenary' is +0.6")
-    assert "outside the panhead's working half width 0.600 m" in line
+    assert line.startswith("catsim: warning: solver.element_length_m = 5 m at 300 km/h")
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["warnings"] == [{"category": "WorkingWidthWarning", "message": line[len("catsim: warning: "):]}]
-    (check,) = summary["static"]["working_width"]
-    (excursion,) = check["excursions"]
-    assert excursion["allowed_half_width_m"] == 0.6 and excursion["lateral_offset_m"] > 0.6
-    assert excursion["start_m"] <= excursion["position_m"] <= excursion["end_m"]
+    assert summary["warnings"] == [{"category": "MeshWarning", "message": line[len("catsim: warning: "):]}]
+    assert summary["static"]["working_width"][0]["excursions"] == []
     wires = {(w["line"], w["wire"]) for w in summary["static"]["wires"]}
     assert wires == {("EN_50318_2002_reference_catenary", "contact_wire"),
                      ("EN_50318_2002_reference_catenary", "messenger")}

@@ -677,7 +677,7 @@ def test_input_outside_its_declared_range_is_refused(fmu, scenario):
 def child_discard_keeps_last_outputs(fmu, scenario):
     """A 5 ms step that runs off the line in its middle: outputs before and after the discarded step."""
     s = _slave(fmu, "keep")
-    s.initialize(parameters={"scenario": str(scenario), "train_speed": 200.0})
+    s.initialize(parameters={"scenario": str(scenario), "train_speed": 100.0})
     refs = s.refs(OUTPUTS)
     t, h = 0.0, 5e-3
     while True:
@@ -700,7 +700,8 @@ def test_discarded_step_leaves_the_outputs_of_the_last_successful_time(fmu, scen
     status, _t, before, after, msg = in_fresh_process(child_discard_keeps_last_outputs, fmu, scenario)
     assert status == 2
     assert after == before
-    assert re.search(r"step to t = [\d.]+ s discarded: pantograph 1 at 2\d\d\.\d\d m has no contact wire", msg), msg
+    assert re.search(r"step to t = [\d.]+ s discarded: pantograph 1 at 2\d\d\.\d\d m, t = [\d.]+ s has no contact "
+                     r"wire over its panhead: it has left the modelled lines", msg), msg
 
 
 def child_standing_train(fmu, scenario):

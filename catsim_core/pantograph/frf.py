@@ -17,7 +17,7 @@ the mass of the static deflection shape (for a pantograph with a soft drive, its
 normalised to a unit head displacement.
 
 :func:`compare_with_en50318` writes a CSV (and a plot if matplotlib is installed) of the bundled 3D
-models against the EN 50318:2002 two-mass model (validation.md 1.3, [S]).
+models against the EN 50318:2002 two-mass model (as reconstructed from one public code repository, [S]).
 """
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ def two_mass_receptance(m1_kg: float, m2_kg: float, k1_N_m: float, k2_N_m: float
 
 
 def en50318_two_mass(static_uplift_N: float = 120.0) -> PantographModel:
-    """The EN 50318:2002 two-mass pantograph (validation.md 1.3, [S]) as a lumped :class:`PantographModel`."""
+    """The EN 50318:2002 two-mass pantograph (as reconstructed from one public code repository, [S]) as a lumped :class:`PantographModel`."""
     from catsim_core.pantograph.lumped import build_pantograph
     from catsim_core.scenario import PantographParams
 
