@@ -780,3 +780,17 @@ def test_dewirement_is_discarded_with_its_cause(fmu, tmp_path):
     assert status == 2
     assert re.search(r"discarded: pantograph 1 at \d+\.\d\d m, t = [\d.]+ s: the contact wire of OCL .+ is "
                      r"[-+]0\.4\d\d m from the panhead's centre.*dewirement", msg), msg
+
+
+def test_build_reports_scenario_warnings_as_one_line_each(tmp_path):
+    """A scenario that warns (350 km/h: 80 % of the contact wire's wave speed) builds, with the warning as one
+    'build_fmu: warning:' line, not Python's warning with its source line."""
+    path = tmp_path / "fast.toml"
+    path.write_text(re.sub(r"(?m)^speed_km_h\s*=.*$", "speed_km_h = 350.0", short_scenario_text()))
+    run = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--only", "catenary", "--dest",
+                          str(tmp_path / "dist"), "--scenario", str(path)], cwd=ROOT, capture_output=True, text=True,
+                         check=False)
+    assert run.returncode == 0, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert lines and all(line.startswith("build_fmu: warning: ") for line in lines), run.stderr
+    assert any("wave speed" in line for line in lines)
