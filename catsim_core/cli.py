@@ -239,7 +239,8 @@ def _write_run(out: Path, scenario_file: Path, overrides: list[str], scenario: S
                result: SimulationResult, *, plots: bool,
                warnings_shown: Sequence[Mapping[str, str]] = ()) -> list[Path]:
     """Write the result files; summary.json comes after the data it describes."""
-    written = list(write_timeseries_csv(out / "timeseries.csv", result.history))
+    written = list(write_timeseries_csv(out / "timeseries.csv", result.history,
+                                        every=scenario.output.sample_every))
     written += _write_profiles(out, scenario, result)
     written.append(write_json(out / "summary.json", _run_summary(scenario_file, overrides, scenario, result,
                                                                  warnings_shown)))

@@ -36,8 +36,11 @@ _FIGSIZE_IN = (10.0, 4.5)
 
 
 def plots_available() -> bool:
-    """Return True if matplotlib can be imported, without importing it."""
-    return importlib.util.find_spec("matplotlib") is not None
+    """Return True if matplotlib can be imported, without importing it (False where it is blocked too)."""
+    try:
+        return importlib.util.find_spec("matplotlib") is not None
+    except (ImportError, ValueError):  # ValueError: sys.modules["matplotlib"] is None, the idiom that blocks it
+        return False
 
 
 def _new_canvas(figsize_in: tuple[float, float] = _FIGSIZE_IN) -> Any:

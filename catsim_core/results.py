@@ -226,7 +226,7 @@ def write_json(path: str | os.PathLike[str], obj: Any) -> Path:
 
 
 def write_timeseries_csv(
-    path: str | os.PathLike[str], history: TimeHistory, *, float_format: str = "%.9g"
+    path: str | os.PathLike[str], history: TimeHistory, *, float_format: str = "%.9g", every: int = 1
 ) -> tuple[Path, Path]:
     """Write a time history as a plain CSV plus a JSON sidecar describing the columns.
 
@@ -246,6 +246,9 @@ def write_timeseries_csv(
     float_format : str, optional
         printf-style format of every value; the default ``"%.9g"`` keeps 9 significant digits, enough to
         round-trip float32 and to resolve micrometres on kilometre positions.
+    every : int, optional
+        Write every ``every``-th step (``output.sample_every``): steps 0, every, 2 every, ... The statistics
+        are computed from every step before; only the file is thinned.
 
     Returns
     -------
@@ -265,10 +268,12 @@ def write_timeseries_csv(
         float_format % 1.0
     except (TypeError, ValueError) as error:
         raise ValueError(f"float_format must format one float, e.g. '%.9g', got {float_format!r}") from error
+    if not (isinstance(every, int) and every >= 1):
+        raise ValueError(f"every = {every!r}: must be a whole number of steps, at least 1")
     csv_path = Path(path)
     sidecar_path = csv_path.with_name(f"{csv_path.stem}.columns.json")
     names = (_TIME_CHANNEL, *history.names)
-    table = np.column_stack([history.t_s, *(history[name] for name in history.names)])
+    table = np.column_stack([history.t_s, *(history[name] for name in history.names)])[::every]
     with _atomic_open(csv_path) as handle:
         # comments="" keeps numpy from prefixing the header with "# ", which pandas and Excel would read
         # as part of the first column name.

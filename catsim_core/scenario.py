@@ -348,7 +348,8 @@ class OutputParams:
     statistics_start_m: float = param(unit="m", min=0.0, doc="start of the evaluation window (leading pantograph position)")
     statistics_end_m: float = param(unit="m", min=0.0, doc="end of the evaluation window")
     filter_cutoff_Hz: float = param(20.0, unit="Hz", min=1.0, max=200.0, doc="zero-phase low-pass cut-off")
-    sample_every: int = param(1, unit="steps", min=1, max=1000, doc="record every n-th step")
+    sample_every: int = param(1, unit="steps", min=1, max=1000,
+                              doc="write every n-th step to timeseries.csv (the statistics use every step)")
 
     def check(self) -> None:
         if self.statistics_end_m <= self.statistics_start_m:

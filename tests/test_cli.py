@@ -126,6 +126,20 @@ def test_run_writes_plots(short_run: dict[str, Any]) -> None:
         assert (short_run["out"] / name).read_bytes().startswith(_PNG_SIGNATURE)
 
 
+def test_sample_every_thins_the_timeseries_file_not_the_statistics(short_run: dict[str, Any], tmp_path: Path) -> None:
+    """output.sample_every = 4: timeseries.csv holds steps 0, 4, 8, ... (rows = floor(steps / 4) + 1), the
+    statistics are those of the run that wrote every step."""
+    code, _, _ = _main(["run", SCENARIO, "--out", str(tmp_path), *_sets(SHORT), "--no-plots",
+                        "--set", "output.sample_every=4"])
+    assert code == 0
+    full = np.loadtxt(short_run["out"] / "timeseries.csv", delimiter=",", skiprows=1)
+    thin = np.loadtxt(tmp_path / "timeseries.csv", delimiter=",", skiprows=1)
+    assert len(thin) == (len(full) - 1) // 4 + 1
+    np.testing.assert_array_equal(thin, full[::4])
+    stats = [json.loads((p / "summary.json").read_text())["statistics"] for p in (short_run["out"], tmp_path)]
+    assert stats[0] == stats[1]
+
+
 def test_run_without_plots_removes_an_earlier_runs_plots(tmp_path: Path) -> None:
     """A --no-plots run into a folder with plots of an earlier run: they would sit beside data they do not show."""
     pytest.importorskip("matplotlib")

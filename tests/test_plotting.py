@@ -23,8 +23,27 @@ def _assert_png(path: Path) -> None:
     assert len(data) > 1000
 
 
-def test_plots_available() -> None:
+_WITHOUT_MATPLOTLIB = """
+import sys
+sys.modules["matplotlib"] = None  # an import of it now fails as if it were not installed
+from catsim_core import plotting
+print(plotting.plots_available())
+try:
+    plotting.plot_profile("x.png", [0.0, 1.0], {"a": [1.0, 2.0]}, ylabel="y", title="t")
+except ImportError as err:
+    print("ImportError", err)
+"""
+
+
+def test_plots_available_follows_matplotlib(tmp_path: Path) -> None:
+    """True here, with matplotlib installed; False in a Python where it cannot be found, where a plot asks for
+    it to be installed instead of failing deep inside."""
     assert plotting.plots_available()
+    run = subprocess.run([sys.executable, "-c", _WITHOUT_MATPLOTLIB], capture_output=True, text=True, check=True,
+                         cwd=tmp_path)
+    first, second = run.stdout.strip().splitlines()
+    assert first == "False"
+    assert second.startswith("ImportError") and "matplotlib" in second
 
 
 def test_plot_contact_force(tmp_path: Path) -> None:
