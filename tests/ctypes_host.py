@@ -14,7 +14,7 @@ import pathlib
 import sys
 import tempfile
 import zipfile
-from ctypes import CFUNCTYPE, POINTER, Structure, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
+from ctypes import CFUNCTYPE, POINTER, Structure, c_char_p, c_double, c_int, c_size_t, c_void_p
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
