@@ -24,8 +24,8 @@ __all__ = ["EN50318_2002_RANGES", "STANDARD", "ValidationProgress", "validate_en
 STANDARD = "EN 50318:2002"
 
 #: Acceptance ranges ``(min, max)`` per speed in km/h and quantity, in the unit of the quantity's name.
-#: Source: EN 50318:2002 reference model, table of acceptance ranges as given in
-#: EN 50318:2002's acceptance ranges, tagged [C] (confirmed in a primary or near-primary source).
+#: Source: the acceptance ranges of the EN 50318:2002 reference model, tagged [C] (confirmed in a primary
+#: or near-primary source).
 #: Read-only: a gate must not be loosened at run time.
 EN50318_2002_RANGES: Mapping[float, Mapping[str, tuple[float, float]]] = MappingProxyType({
     250.0: MappingProxyType({
