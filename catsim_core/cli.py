@@ -36,14 +36,13 @@ from typing import IO, Any, Self, TextIO
 import numpy as np
 
 from catsim_core import __version__, bench, plotting, validation
-from catsim_core.params import to_dict
 from catsim_core.results import ensure_output_dir, write_json, write_timeseries_csv
 from catsim_core.scenario import MeshWarning, Scenario, SpeedWarning, load_scenario
 from catsim_core.simulation import SimulationResult, simulate
-from catsim_core.solver.kernels import resolve_kernels
 from catsim_core.solver.linearized import StepError
 from catsim_core.static_state import WorkingWidthWarning
 from catsim_core.statistics import lowpass_zero_phase
+from catsim_core.summary import design_deviation_m, run_summary
 
 __all__ = ["main"]
 
@@ -172,56 +171,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run_summary(scenario_file: Path, overrides: list[str], scenario: Scenario,
-                 result: SimulationResult, warnings_shown: Sequence[Mapping[str, str]] = ()) -> dict[str, Any]:
-    dt_s = scenario.solver.time_step_s
-    simulated_s = result.steps * dt_s
-    profile = result.static_profile
-    height = np.asarray(profile["contact_wire_height_m"])
-    return {
-        "catsim_version": __version__,
-        "scenario_file": str(scenario_file.resolve()),
-        "overrides": overrides,
-        "inputs": to_dict(scenario),
-        "warnings": list(warnings_shown),
-        "statistics": [s.as_dict() for s in result.statistics],
-        "contacts": result.contacts,
-        "run": {
-            "mode": scenario.solver.mode,
-            "kernels": resolve_kernels(scenario.solver.kernels),
-            "n_dof": result.n_dof,
-            "dt_s": dt_s,
-            "steps": result.steps,
-            "simulated_time_s": simulated_s,
-            "setup_time_s": result.setup_time_s,
-            "wall_time_s": result.wall_time_s,
-            "real_time_factor": result.wall_time_s / simulated_s,
-            "counters": result.counters,
-        },
-        "static": {
-            "dropper_x_m": np.asarray(profile["dropper_x_m"]).tolist(),
-            "dropper_length_m": np.asarray(profile["dropper_length_m"]).tolist(),
-            "dropper_static_force_N": np.asarray(profile["dropper_static_force_N"]).tolist(),
-            "contact_wire_height_min_m": float(height.min()),
-            "contact_wire_height_max_m": float(height.max()),
-            "contact_wire_height_deviation_from_design_max_m": _design_deviation_m(profile),
-            "elasticity_x_m": np.asarray(profile["elasticity_x_m"]).tolist(),
-            "elasticity_mm_N": np.asarray(profile["elasticity_mm_N"]).tolist(),
-            # every OCL (index k is line_index k of static_profile.csv and elasticity.csv)
-            "lines": [{"line_index": k, "name": ln["name"],
-                       "contact_wire_height_min_m": float(np.min(ln["contact_wire_height_m"])),
-                       "contact_wire_height_max_m": float(np.max(ln["contact_wire_height_m"])),
-                       "contact_wire_height_deviation_from_design_max_m": _design_deviation_m(ln),
-                       "elasticity_x_m": np.asarray(ln["elasticity_x_m"]).tolist(),
-                       "elasticity_mm_N": np.asarray(ln["elasticity_mm_N"]).tolist()}
-                      for k, ln in enumerate(profile["lines"])],
-            **(result.static_state.summary() if result.static_state is not None else {}),
-        },
-        "wave_speed_km_h": scenario.wave_speed_m_s * 3.6,
-        "speed_ratio": scenario.speed_ratio,
-    }
-
-
 def _write_columns_csv(path: Path, columns: Mapping[str, np.ndarray]) -> Path:
     """A plain CSV of equal-length columns (header row of names), replacing ``path`` atomically."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
@@ -242,7 +191,7 @@ def _write_run(out: Path, scenario_file: Path, overrides: list[str], scenario: S
     written = list(write_timeseries_csv(out / "timeseries.csv", result.history,
                                         every=scenario.output.sample_every))
     written += _write_profiles(out, scenario, result)
-    written.append(write_json(out / "summary.json", _run_summary(scenario_file, overrides, scenario, result,
+    written.append(write_json(out / "summary.json", run_summary(scenario_file, overrides, scenario, result,
                                                                  warnings_shown)))
     if plots and plotting.plots_available():
         written += _write_plots(out, scenario, result)
@@ -299,13 +248,13 @@ def _write_plots(out: Path, scenario: Scenario, result: SimulationResult) -> lis
     filtered = lowpass_zero_phase(force, scenario.solver.time_step_s, window.filter_cutoff_Hz)
     mask = (x >= window.statistics_start_m) & (x <= window.statistics_end_m)
     ocls = profile["lines"]
-    deviation = max(_design_deviation_m(ln) for ln in ocls)
+    deviation = max(design_deviation_m(ln) for ln in ocls)
     curves, x_by = {}, {}
     for ln in ocls:
         prefix = f"{ln['name']}: " if len(ocls) > 1 else ""
         curves[prefix + "static (gravity, tensions, temperature, wind)"] = ln["contact_wire_height_m"]
         x_by[prefix + "static (gravity, tensions, temperature, wind)"] = ln["station_x_m"]
-        if _design_deviation_m(ln) > 1e-3:
+        if design_deviation_m(ln) > 1e-3:
             curves[prefix + "design"] = ln["design_contact_wire_height_m"]
             x_by[prefix + "design"] = ln["station_x_m"]
     extra = []
@@ -349,12 +298,6 @@ def _write_plots(out: Path, scenario: Scenario, result: SimulationResult) -> lis
             for ln in ocls}, title=f"{scenario.main_line.name}: elasticity along the central span"
             if len(ocls) == 1 else "elasticity along each OCL's central span"),
     ]
-
-
-def _design_deviation_m(profile: Mapping[str, np.ndarray]) -> float:
-    """Largest ``|static - design|`` contact wire height over the stations (m)."""
-    return float(np.max(np.abs(np.asarray(profile["contact_wire_height_m"])
-                               - np.asarray(profile["design_contact_wire_height_m"]))))
 
 
 def _print_run(scenario: Scenario, result: SimulationResult) -> None:
