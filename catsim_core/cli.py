@@ -362,17 +362,75 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _positive_int(text: str) -> int:
-    """argparse type of ``--repeat``: a whole number of at least 1, or a usage error naming the value."""
+    """argparse type of ``--repeat`` and ``--workers``: a whole number of at least 1, or a usage error naming the
+    value."""
     try:
         value = int(text)
     except ValueError:
         value = 0
     if value < 1 or str(value) != text.strip():
-        raise argparse.ArgumentTypeError(f"{text!r} is not allowed: a whole number of passages, at least 1")
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed: a whole number, at least 1")
     return value
 
 
 # -- entry point ------------------------------------------------------------------------------------------
+
+
+# -- catsim sweep -----------------------------------------------------------------------------------------
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from catsim_core import study as studies
+
+    if args.scheduler and args.workers:
+        raise ValueError("--workers sets up a local cluster; with --scheduler the running cluster's workers are used")
+    if not args.serial:
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError:
+            raise ValueError("catsim sweep needs dask.distributed: pip install 'catsim[sweep]' (or use --serial)") \
+                from None
+    st = studies.load_study(args.study)
+    out = ensure_output_dir(args.out)
+    print(f"{len(st.cases)} cases of {st.source.name} ({', '.join(st.keys) or 'no key'} varied), "
+          f"{'serially' if args.serial else args.scheduler or f'{args.workers or os.cpu_count()} local workers'}",
+          flush=True)
+    with _StudyBar() as bar:
+        report = studies.run_study(st, out, workers=args.workers, scheduler=args.scheduler, retries=args.retries,
+                                   keep_timeseries=args.keep_timeseries, serial=args.serial, progress=bar)
+    written = ["sweep.json", "results.csv"] + (["results.parquet"] if (out / "results.parquet").exists() else [])
+    if not args.no_plots and plotting.plots_available():
+        written += [p.name for p in plotting.plot_study(out, st, report)]
+    print(f"{report['n_done']} done, {report['n_failed']} failed, {report['n_cached']} cached in "
+          f"{report['wall_time_s']:.1f} s; wrote {', '.join(written)} and cases/ to {out}")
+    for rec in report["cases"]:
+        if rec["status"] == "failed":
+            print(f"  failed {rec['case_id']} {rec['values']}: {rec['error']}")
+    for speed, shares in report.get("en50318_2002_share_in_range", {}).items():
+        inside = ", ".join(f"{q} {100 * v:.0f} %" for q, v in shares.items() if q not in ("n_cases", "all"))
+        print(f"  EN 50318:2002 ranges at {speed}, share of the {shares['n_cases']} cases inside: all "
+              f"{100 * shares['all']:.0f} % ({inside})")
+    return 0
+
+
+class _StudyBar(_ProgressBar):
+    """The study's bar: cases done, failed and cached of all, elapsed time and an estimate of the rest."""
+
+    def __init__(self) -> None:
+        super().__init__("cases")
+
+    def __call__(self, done: int, failed: int, cached: int, total: int, elapsed_s: float) -> None:  # type: ignore[override]
+        if not self.enabled:
+            return
+        finished = done + failed + cached
+        rate = elapsed_s / max(done + failed, 1)  # cached cases take no time
+        left = total - finished
+        eta = f", about {rate * left:.0f} s left" if done + failed and left else ""
+        filled = round(self._WIDTH * finished / max(total, 1))
+        self.stream.write(f"\rcases [{'#' * filled}{'.' * (self._WIDTH - filled)}] {done} done, {failed} failed, "
+                          f"{cached} cached, {left} left  {elapsed_s:.0f} s{eta}   ")
+        self.stream.flush()
+        self.drawn = True
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -413,7 +471,38 @@ def _parser() -> argparse.ArgumentParser:
                      help="time N passages and report the fastest (other load only slows a run down); "
                           "default: %(default)s")
     ben.set_defaults(func=_cmd_bench)
+
+    swp = commands.add_parser("sweep", help="run a parameter study on dask.distributed",
+                              description="Run every case of a study file (grid, explicit cases, Latin-hypercube "
+                                          "samples of scenario values) on a dask cluster; write "
+                                          "cases/<case_id>/summary.json as each case ends, then sweep.json, "
+                                          "results.csv and plots. Finished cases are kept: run it again to "
+                                          "resume.")
+    swp.add_argument("study", metavar="SWEEP.toml", help="study file (see catsim_core/study.py)")
+    swp.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
+    swp.add_argument("--workers", type=_positive_int, metavar="N",
+                     help="worker processes of the local cluster, one thread each (default: the machine's cores)")
+    swp.add_argument("--scheduler", metavar="ADDRESS", help="submit to this running dask scheduler "
+                     "(tcp://HOST:PORT) instead of starting a local cluster")
+    swp.add_argument("--retries", type=_non_negative_int, default=1, metavar="K",
+                     help="tries again of a failed case before it is recorded as failed (default: %(default)s)")
+    swp.add_argument("--keep-timeseries", action="store_true",
+                     help="also bring each case's time series back (cases/<case_id>/timeseries.csv)")
+    swp.add_argument("--serial", action="store_true", help="run the cases one after the other in this process, "
+                     "without dask (a reference for the speed-up)")
+    swp.add_argument("--no-plots", action="store_true", help="do not draw the PNG plots")
+    swp.set_defaults(func=_cmd_sweep)
     return parser
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} must be 0 or more")
+    return value
 
 
 #: Warnings about the user's input, printed as one line each.

@@ -328,7 +328,7 @@ def _dump_table(table: Mapping[str, Any], path: tuple[str, ...], lines: list[str
     plain = [(k, v) for k, v in table.items() if not isinstance(v, Mapping) and not is_table_list(v)]
     if header:
         lines += ["", f"[{_dotted(path)}]"]
-    lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in plain]
+    lines += [f"{_toml_key(k)} = {toml_value(v)}" for k, v in plain]
     for k, v in table.items():
         if isinstance(v, Mapping):
             _dump_table(v, (*path, k), lines, header=True)
@@ -346,7 +346,8 @@ def _toml_key(key: str) -> str:
     return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
 
 
-def _toml_value(v: Any) -> str:
+def toml_value(v: Any) -> str:
+    """A value in TOML syntax (``--set`` and study files take it back)."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
@@ -357,9 +358,9 @@ def _toml_value(v: Any) -> str:
         return json.dumps(v)
     if isinstance(v, list | tuple):
         if any(isinstance(x, Mapping) for x in v):
-            return "[" + ", ".join("{" + ", ".join(f"{_toml_key(k)} = {_toml_value(y)}" for k, y in x.items())
+            return "[" + ", ".join("{" + ", ".join(f"{_toml_key(k)} = {toml_value(y)}" for k, y in x.items())
                                    + "}" for x in v) + "]"
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     raise TypeError(f"no TOML form for {type(v).__name__} {v!r}")
 
 

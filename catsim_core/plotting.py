@@ -15,6 +15,7 @@ The functions draw what they are given; the physics (filtering, statistics) is c
 from __future__ import annotations
 
 import importlib.util
+import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -542,4 +543,104 @@ def plot_wire_histories(
         force.legend(loc="best", fontsize="small")
     if title:
         figure.suptitle(title)
+    return _save(figure, path)
+
+
+# ------------------------------------------------------------------------------------------------ studies
+STUDY_QUANTITIES = (("mean_N", "mean F_m (N)"), ("std_N", "standard deviation (N)"),
+                    ("stat_max_N", "F_m + 3 sigma (N)"), ("stat_min_N", "F_m - 3 sigma (N)"),
+                    ("max_N", "actual maximum (N)"), ("min_N", "actual minimum (N)"),
+                    ("max_uplift_at_support_mm", "uplift at a support (mm)"),
+                    ("contact_loss_percent", "contact loss (%)"))
+"""The statistics a study plots, with their axis labels."""
+
+
+def plot_study(out_dir: str | os.PathLike[str], study: Any, report: Mapping[str, Any]) -> list[Path]:
+    """The pictures of a parameter study (:mod:`catsim_core.study`), written into ``out_dir``.
+
+    - ``sweep.png`` when a numeric key varies (the first of the grid, else of the explicit cases): each statistic
+      of the leading pantograph against it, one curve per value of the next varied key (or per scenario). Where
+      the key is the speed and the case is the shipped EN 50318:2002 reconstruction, the standard's acceptance
+      ranges at 250 and 300 km/h are drawn as bars.
+    - ``tornado.png`` for a study with ``[sample]``: the Spearman rank correlation of each quantity with each
+      sampled input, largest first (:func:`catsim_core.study.sensitivities`), and the share of samples inside
+      the EN 50318:2002 ranges where they apply.
+
+    Returns the files written (none if nothing applies).
+    """
+    out = Path(out_dir)
+    recs = [r for r in report["cases"] if r["status"] in ("done", "cached") and r["statistics"]]
+    written: list[Path] = []
+    if not recs:
+        return written
+    numeric = [k for k in study.keys if k not in study.sampled_keys
+               and all(isinstance(r["values"].get(k), int | float) and not isinstance(r["values"].get(k), bool)
+                       for r in recs)]
+    if numeric:
+        written.append(_plot_sweep(out / "sweep.png", study, recs, numeric[0],
+                                   next((k for k in study.keys if k != numeric[0] and k not in study.sampled_keys),
+                                        None)))
+    if study.sampled_keys:
+        written.append(_plot_tornado(out / "tornado.png", study, report))
+    return written
+
+
+def _en50318_applies(recs: Sequence[Mapping[str, Any]]) -> bool:
+    return all(Path(r["scenario"]).name.startswith("en50318_2002") for r in recs)
+
+
+def _plot_sweep(path: Path, study: Any, recs: Sequence[Mapping[str, Any]], key: str, group: str | None) -> Path:
+    from catsim_core.validation import EN50318_2002_RANGES
+
+    figure = _new_canvas((14.0, 7.5))
+    axes = figure.subplots(2, 4, sharex=True).ravel()
+    label = (lambda r: f"{group} = {r['values'].get(group)}") if group else \
+        (lambda r: Path(r["scenario"]).stem)
+    groups: dict[str, list[Mapping[str, Any]]] = {}
+    for r in recs:
+        groups.setdefault(label(r), []).append(r)
+    bands = key == "operation.speed_km_h" and _en50318_applies(recs)
+    for ax, (q, title) in zip(axes, STUDY_QUANTITIES):
+        for name, members in groups.items():
+            members = sorted(members, key=lambda r: r["values"][key])
+            x = [r["values"][key] for r in members]
+            y = [r["statistics"][0].get(q, math.nan) for r in members]
+            ax.plot(x, y, marker="o", markersize=3, linewidth=1.0, label=name if len(groups) > 1 else None)
+        if bands:
+            for speed, ranges in EN50318_2002_RANGES.items():
+                if q in ranges:
+                    lo, hi = ranges[q]
+                    ax.plot([speed, speed], [lo, hi], color="0.3", linewidth=4, alpha=0.35,
+                            label="EN 50318:2002 range" if (q == "mean_N" and speed == 250.0) else None)
+        ax.set_title(title, fontsize="medium")
+        ax.grid(True, linewidth=0.3)
+    for ax in axes[4:]:
+        ax.set_xlabel(key)
+    if len(groups) > 1 or bands:
+        axes[0].legend(fontsize="x-small", loc="best")
+    figure.suptitle(f"{study.source.name}: leading pantograph, {len(recs)} cases")
+    return _save(figure, path)
+
+
+def _plot_tornado(path: Path, study: Any, report: Mapping[str, Any]) -> Path:
+    from catsim_core.study import sensitivities
+
+    quantities = [q for q, _ in STUDY_QUANTITIES]
+    rho = sensitivities(study, report, quantities)
+    figure = _new_canvas((14.0, 8.0))
+    axes = figure.subplots(2, 4).ravel()
+    for ax, (q, title) in zip(axes, STUDY_QUANTITIES):
+        items = sorted(rho[q].items(), key=lambda kv: -abs(kv[1]) if math.isfinite(kv[1]) else 0.0)
+        names = [k for k, _ in items][::-1]
+        values = [0.0 if not math.isfinite(v) else v for _, v in items][::-1]
+        ax.barh(range(len(names)), values, color=["C3" if v > 0 else "C0" for v in values])
+        ax.set_yticks(range(len(names)), [n.split(".")[-1] for n in names], fontsize="x-small")
+        ax.set_xlim(-1.0, 1.0)
+        ax.axvline(0.0, color="0.3", linewidth=0.6)
+        ax.set_title(title, fontsize="medium")
+        ax.grid(True, axis="x", linewidth=0.3)
+    for ax in axes[4:]:
+        ax.set_xlabel("Spearman rank correlation")
+    figure.suptitle(f"{study.source.name}: which input drives which quantity (leading pantograph, "
+                    f"{report['n_done'] + report['n_cached']} samples)")
     return _save(figure, path)

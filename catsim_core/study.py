@@ -1,0 +1,574 @@
+"""Parameter studies: many runs of a scenario with values varied, on dask.distributed.
+
+A study file (TOML) names a scenario and what varies::
+
+    scenario = "en50318_2002"            # a shipped name, or a file relative to the study file
+    description = "..."                  # optional
+
+    [grid]                               # every combination of the listed values
+    "operation.speed_km_h" = [250.0, 300.0]
+
+    [[cases]]                            # explicit assignments; a case may name its own scenario
+    "environment.temperature_change_K" = 30.0
+
+    [sample]                             # n Latin-hypercube samples of the distributions
+    n = 16
+    seed = 1
+    "line.presag_m" = {uniform = [0.0, 0.055]}
+    "pantographs[0].static_uplift_N" = {normal = [120.0, 5.0]}
+    "line.dropper.positions_m" = {choice = [[5.0, 10.5, 17.0], [4.9, 11.2, 17.5]]}
+
+The keys are the dotted scenario keys of ``catsim run --set``. The three parts combine: the cases of a
+study are every grid point with every sample and every explicit case (an absent part counts as one empty
+assignment), and a key may vary in one part only. Every key and value is checked as ``--set`` checks it
+(applied alone to the scenario) before any run starts, with the same one-line error; a combination that the
+scenario's own checks refuse as a whole (an evaluation window past the end of the run, say) becomes a
+failed case with its message, and the others run.
+
+Each case is one task on a dask.distributed cluster (a ``LocalCluster`` of worker processes with one thread
+each, or a running scheduler): it builds, runs and summarises its scenario and returns the summary (and,
+if asked, the time series). The client writes ``DIR/cases/<case_id>/summary.json`` as each case ends.
+``case_id`` is a hash of the case's resolved scenario (the scenario file with its base merged in and the
+case's values applied), so the same case always gets the same folder: a study run again skips the cases
+whose summary is there (``cached``), so a killed study resumes where it stopped. A case that fails (its
+exception, or its worker dying) is retried by dask ``retries`` times and then recorded as failed with its
+error line; it never stops the others. At the end ``DIR/sweep.json``, ``DIR/results.csv`` (one row per
+case and pantograph) and, where pyarrow is installed, ``DIR/results.parquet`` are written.
+
+dask is imported only when a study runs: the core imports without it (``pip install 'catsim[sweep]'``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import hashlib
+import itertools
+import json
+import math
+import os
+import time
+import uuid
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from catsim_core.params import ParameterError, apply_overrides, load_toml, toml_value
+from catsim_core.scenario import bundled_scenario, load_scenario, scenario_table
+
+__all__ = ["Case", "Study", "StudyProgress", "bundled_study", "case_summary", "load_study", "run_study"]
+
+STUDY_KEYS = ("scenario", "description", "grid", "cases", "sample")
+DISTRIBUTIONS = ("uniform", "normal", "choice")
+
+#: ``progress(done, failed, cached, total, elapsed_s)`` after every finished case.
+StudyProgress = Callable[[int, int, int, int, float], None]
+
+
+@dataclass(frozen=True)
+class Case:
+    """One run of a study.
+
+    Attributes
+    ----------
+    case_id : str
+        Hash of the resolved scenario (16 hex digits): the folder ``cases/<case_id>``.
+    values : dict
+        The varied values, by dotted key (what the case is, in the study's terms).
+    scenario : str
+        The scenario file the case starts from.
+    overrides : tuple of str
+        ``values`` as ``dotted.key=value`` overrides of ``load_scenario``.
+    invalid : str
+        Why the scenario refuses the combination ("" for a valid case).
+    """
+
+    case_id: str
+    values: dict[str, Any]
+    scenario: str
+    overrides: tuple[str, ...]
+    invalid: str = ""
+
+
+@dataclass(frozen=True)
+class Study:
+    """A loaded study file: its cases and what varies.
+
+    Attributes
+    ----------
+    source : Path
+        The study file.
+    scenario : Path
+        The scenario the cases start from (a case may name another).
+    description : str
+    keys : tuple of str
+        Every varied key, grid keys first, then explicit-case keys, then sampled keys.
+    grid_keys, sampled_keys : tuple of str
+        The keys of ``[grid]`` and of ``[sample]``.
+    cases : tuple of Case
+    """
+
+    source: Path
+    scenario: Path
+    description: str
+    keys: tuple[str, ...]
+    grid_keys: tuple[str, ...]
+    sampled_keys: tuple[str, ...]
+    cases: tuple[Case, ...]
+
+
+def _resolve_scenario(name: str, study_file: Path, where: str) -> Path:
+    if not isinstance(name, str) or not name:
+        raise ParameterError(f"{where}: scenario = {name!r} must be a shipped scenario's name (e.g. "
+                             f"\"en50318_2002\") or a TOML file relative to {study_file.name} [in {study_file}]",
+                             key="scenario", value=name, source=str(study_file))
+    if name.endswith(".toml"):
+        path = (study_file.parent / name).resolve()
+        if not path.is_file():
+            raise ParameterError(f"{where}: scenario file not found: {path} [in {study_file}]", key="scenario",
+                                 value=name, source=str(study_file))
+        return path
+    try:
+        return bundled_scenario(name)
+    except ParameterError as err:
+        raise ParameterError(f"{where}: scenario = {name!r}: {err} [in {study_file}]", key="scenario",
+                             value=name, source=str(study_file)) from None
+
+
+def _override(key: str, value: Any) -> str:
+    return f"{key}={toml_value(value)}"
+
+
+def _check_value(scenario: Path, key: str, value: Any, where: str, study_file: Path) -> None:
+    """``key = value`` applied alone to ``scenario``, as ``--set`` would be; its error names the study part."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            load_scenario(scenario, overrides=[_override(key, value)])
+    except ParameterError as err:
+        raise ParameterError(f"{where}: {key} = {toml_value(value)}: {err} [in {study_file}]", key=key,
+                             value=value, source=str(study_file)) from None
+
+
+def _latin_hypercube(sample: Mapping[str, Any], study_file: Path) -> tuple[list[str], list[dict[str, Any]]]:
+    """The ``[sample]`` table's keys and its ``n`` Latin-hypercube draws (``seed``: reproducible)."""
+    from scipy.stats import norm, qmc
+
+    where = "[sample]"
+    n, seed = sample.get("n"), sample.get("seed", 0)
+    if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= 100_000:
+        raise ParameterError(f"{where}: n = {n!r} must be a whole number of samples, 1 to 100000 [in {study_file}]",
+                             key="sample.n", value=n, source=str(study_file))
+    if not isinstance(seed, int) or isinstance(seed, bool):
+        raise ParameterError(f"{where}: seed = {seed!r} must be a whole number [in {study_file}]", key="sample.seed",
+                             value=seed, source=str(study_file))
+    keys = [k for k in sample if k not in ("n", "seed")]
+    if not keys:
+        raise ParameterError(f"{where}: no key to sample: add e.g. \"line.presag_m\" = {{uniform = [0.0, 0.055]}} "
+                             f"[in {study_file}]", key="sample", source=str(study_file))
+    laws = []
+    for key in keys:
+        law = sample[key]
+        if not isinstance(law, Mapping) or len(law) != 1 or next(iter(law)) not in DISTRIBUTIONS:
+            raise ParameterError(f"{where}: {key} = {law!r} must be one of {{uniform = [low, high]}}, {{normal = "
+                                 f"[mean, standard deviation]}}, {{choice = [value, ...]}} [in {study_file}]",
+                                 key=key, value=law, source=str(study_file))
+        (kind, args), = law.items()
+        ok = (isinstance(args, list) and (len(args) >= 1 if kind == "choice" else len(args) == 2)
+              and (kind == "choice" or all(isinstance(a, int | float) and not isinstance(a, bool) for a in args)))
+        if ok and kind == "uniform":
+            ok = args[0] <= args[1]
+        if ok and kind == "normal":
+            ok = args[1] > 0
+        if not ok:
+            need = {"uniform": "[low, high] with low <= high", "normal": "[mean, standard deviation > 0]",
+                    "choice": "a list of one or more values"}[kind]
+            raise ParameterError(f"{where}: {key} = {{{kind} = {args!r}}}: {kind} takes {need} [in {study_file}]",
+                                 key=key, value=args, source=str(study_file))
+        laws.append((kind, args))
+    u = qmc.LatinHypercube(d=len(keys), seed=seed).random(n)
+    rows = []
+    for draw in u:
+        row = {}
+        for key, (kind, args), x in zip(keys, laws, draw):
+            if kind == "uniform":
+                row[key] = float(args[0] + (args[1] - args[0]) * x)
+            elif kind == "normal":
+                row[key] = float(norm.ppf(x, loc=args[0], scale=args[1]))
+            else:
+                row[key] = args[min(int(x * len(args)), len(args) - 1)]
+        rows.append(row)
+    return keys, rows
+
+
+def case_id(scenario: str | Path, overrides: Sequence[str]) -> str:
+    """The hash naming a case's folder: its scenario file resolved (base merged in), its overrides applied."""
+    table = apply_overrides(scenario_table(scenario), list(overrides))
+    text = json.dumps(table, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+def bundled_study(name: str) -> Path:
+    """Path of a study shipped with catsim (``en50318_input_uncertainty``, ``speed_sweep``)."""
+    from importlib import resources
+
+    folder = resources.files("catsim_core") / "sweeps"
+    candidate = Path(str(folder / f"{name}.toml"))
+    if not candidate.is_file():
+        known = sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+        raise ParameterError(f"no study file {name!r} and no shipped study of that name; shipped: {', '.join(known)}")
+    return candidate
+
+
+def load_study(path: str | Path) -> Study:
+    """Load and check a study file (see module docstring).
+
+    Raises
+    ------
+    ParameterError
+        An unreadable file, an unknown top-level key, a bad distribution, or a key or value that ``--set``
+        would refuse; the message names the part of the study, the key, the value and what is allowed.
+    """
+    source = Path(path)
+    if not source.suffix and not source.exists():
+        source = bundled_study(str(path))
+    table = load_toml(source)
+    unknown = sorted(set(table) - set(STUDY_KEYS))
+    if unknown:
+        raise ParameterError(f"unknown key {unknown[0]!r} in the study file; allowed: {', '.join(STUDY_KEYS)} "
+                             f"[in {source}]", key=unknown[0], source=str(source))
+    scenario = _resolve_scenario(table.get("scenario", ""), source, "scenario")
+    grid = table.get("grid", {})
+    explicit = table.get("cases", [])
+    sample = table.get("sample")
+    if not isinstance(grid, Mapping) or not all(isinstance(v, list) and v for v in grid.values()):
+        raise ParameterError(f"[grid]: every key takes a non-empty list of values, e.g. \"operation.speed_km_h\" = "
+                             f"[250.0, 300.0] [in {source}]", key="grid", source=str(source))
+    if not isinstance(explicit, list) or not all(isinstance(c, Mapping) for c in explicit):
+        raise ParameterError(f"cases must be an array of tables ([[cases]]) [in {source}]", key="cases",
+                             source=str(source))
+    grid_keys = list(grid)
+    for key in grid_keys:
+        for value in grid[key]:
+            _check_value(scenario, key, value, "[grid]", source)
+    case_keys: list[str] = []
+    case_scenarios = []
+    for k, case in enumerate(explicit):
+        own = _resolve_scenario(case["scenario"], source, f"[[cases]] {k + 1}") if "scenario" in case else scenario
+        case_scenarios.append(own)
+        for key, value in case.items():
+            if key == "scenario":
+                continue
+            _check_value(own, key, value, f"[[cases]] {k + 1}", source)
+            if key not in case_keys:
+                case_keys.append(key)
+    sampled: list[str] = []
+    samples: list[dict[str, Any]] = [{}]
+    if sample is not None:
+        if not isinstance(sample, Mapping):
+            raise ParameterError(f"sample must be a table ([sample]) [in {source}]", key="sample", source=str(source))
+        sampled, samples = _latin_hypercube(sample, source)
+        for row in samples:
+            for key, value in row.items():
+                _check_value(scenario, key, value, "[sample]", source)
+    for a, b, name in ((grid_keys, case_keys, "[grid] and [[cases]]"), (grid_keys, sampled, "[grid] and [sample]"),
+                       (case_keys, sampled, "[[cases]] and [sample]")):
+        both = sorted(set(a) & set(b))
+        if both:
+            raise ParameterError(f"{both[0]} varies in both {name}: a key may vary in one part only [in {source}]",
+                                 key=both[0], source=str(source))
+    points = [dict(zip(grid_keys, combo)) for combo in itertools.product(*(grid[k] for k in grid_keys))]
+    explicit_rows = [({k: v for k, v in c.items() if k != "scenario"}, s)
+                     for c, s in zip(explicit, case_scenarios)] or [({}, scenario)]
+    cases, seen = [], set()
+    for point, (row, own), drawn in itertools.product(points, explicit_rows, samples):
+        values = {**point, **row, **drawn}
+        overrides = tuple(_override(k, v) for k, v in values.items())
+        cid = case_id(own, overrides)
+        if cid in seen:  # the same resolved scenario twice: one case
+            continue
+        seen.add(cid)
+        invalid = ""
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                load_scenario(own, overrides=overrides)
+        except ParameterError as err:
+            invalid = str(err)
+        cases.append(Case(cid, values, str(own), overrides, invalid))
+    return Study(source, scenario, str(table.get("description", "")), tuple(grid_keys + case_keys + sampled),
+                 tuple(grid_keys), tuple(sampled), tuple(cases))
+
+
+# ------------------------------------------------------------------------------------------------ one case
+def case_summary(case: Case, keep_timeseries: bool = False) -> dict[str, Any]:
+    """Build, run and summarise one case (a dask task): ``{"case_id", "summary"[, "timeseries"]}``.
+
+    Runs in a worker process; raises what the run raises (a ParameterError, a StepError), for dask to retry
+    and report.
+    """
+    from catsim_core.simulation import simulate
+    from catsim_core.summary import run_summary
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        scenario = load_scenario(case.scenario, overrides=case.overrides)
+        result = simulate(scenario)
+    shown = [{"category": w.category.__name__, "message": " ".join(str(w.message).split())} for w in caught]
+    out: dict[str, Any] = {"case_id": case.case_id,
+                           "summary": run_summary(Path(case.scenario), list(case.overrides), scenario, result, shown)}
+    if keep_timeseries:
+        out["timeseries"] = {"t_s": result.history.t_s, **{n: result.history[n] for n in result.history.names}}
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ a study
+def run_study(study: Study, out_dir: str | Path, *, workers: int | None = None, scheduler: str | None = None,
+              retries: int = 1, keep_timeseries: bool = False, serial: bool = False,
+              progress: StudyProgress | None = None) -> dict[str, Any]:
+    """Run every case not already in ``out_dir`` and write the study's results (see module docstring).
+
+    Parameters
+    ----------
+    study : Study
+    out_dir : path
+        Results folder: ``cases/<case_id>/summary.json``, ``sweep.json``, ``results.csv``.
+    workers : int, optional
+        Worker processes of the LocalCluster (one thread each); default: the machine's cores.
+    scheduler : str, optional
+        Address of a running dask scheduler (``tcp://host:port``); then no cluster is started.
+    retries : int
+        How often a failed case is tried again before it is recorded as failed.
+    keep_timeseries : bool
+        Also bring each case's time series back and write ``cases/<case_id>/timeseries.csv``.
+    serial : bool
+        Run the cases one after the other in this process, without dask (a reference for benchmarks).
+    progress : callable, optional
+        ``progress(done, failed, cached, total, elapsed_s)`` after each case.
+
+    Returns
+    -------
+    dict
+        The content of ``sweep.json``.
+    """
+    if not isinstance(retries, int) or retries < 0:
+        raise ValueError(f"retries = {retries!r}: must be a whole number >= 0")
+    out = Path(out_dir)
+    (out / "cases").mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    records: dict[str, dict[str, Any]] = {}
+    todo = []
+    for case in study.cases:
+        cached = _read_summary(out / "cases" / case.case_id / "summary.json")
+        if cached is not None:
+            records[case.case_id] = _record(case, "cached", "", cached)
+        elif case.invalid:
+            records[case.case_id] = _record(case, "failed", case.invalid, None)
+        else:
+            todo.append(case)
+    counts = {"done": 0, "failed": sum(r["status"] == "failed" for r in records.values()),
+              "cached": sum(r["status"] == "cached" for r in records.values())}
+
+    def finished(case: Case, result: dict[str, Any] | None, error: str) -> None:
+        if result is not None:
+            folder = out / "cases" / case.case_id
+            folder.mkdir(parents=True, exist_ok=True)
+            if "timeseries" in result:
+                _write_timeseries(folder / "timeseries.csv", result["timeseries"])
+            _write_json(folder / "summary.json", result["summary"])
+            records[case.case_id] = _record(case, "done", "", result["summary"])
+        else:
+            records[case.case_id] = _record(case, "failed", error, None)
+        counts["done" if result is not None else "failed"] += 1
+        if progress is not None:
+            progress(counts["done"], counts["failed"], counts["cached"], len(study.cases), time.perf_counter() - t0)
+
+    if progress is not None:
+        progress(0, counts["failed"], counts["cached"], len(study.cases), 0.0)
+    if todo and serial:
+        for case in todo:
+            try:
+                finished(case, case_summary(case, keep_timeseries), "")
+            except Exception as err:  # noqa: BLE001 - a failed case is recorded, the study goes on
+                finished(case, None, _error_line(err))
+    elif todo:
+        _run_on_dask(todo, finished, workers=workers, scheduler=scheduler, retries=retries,
+                     keep_timeseries=keep_timeseries)
+    report = {
+        "sweep": str(study.source), "scenario": str(study.scenario), "description": study.description,
+        "keys": list(study.keys), "n_cases": len(study.cases),
+        "n_done": sum(r["status"] == "done" for r in records.values()),
+        "n_failed": sum(r["status"] == "failed" for r in records.values()),
+        "n_cached": sum(r["status"] == "cached" for r in records.values()),
+        "wall_time_s": time.perf_counter() - t0,
+        "cases": [records[c.case_id] for c in study.cases],
+    }
+    shares = en50318_shares(report)
+    if shares is not None:
+        report["en50318_2002_share_in_range"] = shares
+    _write_json(out / "sweep.json", report)
+    _write_results_table(out, study, report)
+    return report
+
+
+def _run_on_dask(todo: list[Case], finished, *, workers: int | None, scheduler: str | None, retries: int,
+                 keep_timeseries: bool) -> None:
+    import dask
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    # a task whose worker dies is rescheduled; after ``retries`` deaths it fails with KilledWorker
+    with dask.config.set({"distributed.scheduler.allowed-failures": retries}), contextlib.ExitStack() as stack:
+        if scheduler:
+            client = stack.enter_context(Client(scheduler, timeout="30s"))
+        else:
+            n = workers or os.cpu_count() or 1
+            cluster = stack.enter_context(LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                                       dashboard_address=None))
+            client = stack.enter_context(Client(cluster))
+        futures = {client.submit(case_summary, case, keep_timeseries, key=f"catsim-case-{case.case_id}",
+                                 retries=retries, pure=False): case for case in todo}
+        for future in as_completed(futures):
+            case = futures[future]
+            try:
+                result = future.result()
+            except Exception as err:  # noqa: BLE001 - the case failed after its retries (or its worker died)
+                finished(case, None, _error_line(err))
+            else:
+                finished(case, result, "")
+            future.release()
+
+
+def _error_line(err: BaseException) -> str:
+    """One line for a failed case: the message of a user error or a failed step, else the type and message."""
+    from catsim_core.solver.linearized import StepError
+
+    text = " ".join(str(err).split())
+    return text if isinstance(err, ValueError | StepError) else f"{type(err).__name__}: {text}"
+
+
+def _record(case: Case, status: str, error: str, summary: Mapping[str, Any] | None) -> dict[str, Any]:
+    speed = None if summary is None else summary.get("inputs", {}).get("operation", {}).get("speed_km_h")
+    return {"case_id": case.case_id, "values": case.values, "scenario": case.scenario, "status": status,
+            "error": error, "speed_km_h": speed,
+            "statistics": [] if summary is None else summary.get("statistics", []),
+            "run": {} if summary is None else summary.get("run", {})}
+
+
+def en50318_shares(report: Mapping[str, Any]) -> dict[str, Any] | None:
+    """Share of the cases inside each EN 50318:2002 acceptance range, per evaluation speed (250, 300 km/h).
+
+    Over the finished cases of the shipped EN 50318:2002 reconstruction at those speeds (the ranges apply to
+    that case only); None where there is none. ``all`` is the share with every quantity in range.
+    """
+    from catsim_core.validation import EN50318_2002_RANGES
+
+    out: dict[str, Any] = {}
+    for speed, ranges in EN50318_2002_RANGES.items():
+        recs = [r for r in report["cases"] if r["status"] in ("done", "cached") and r["statistics"]
+                and r.get("speed_km_h") == speed and Path(r["scenario"]).name.startswith("en50318_2002")]
+        if not recs:
+            continue
+        inside = {q: [lo <= float(r["statistics"][0].get(q, math.nan)) <= hi for r in recs]
+                  for q, (lo, hi) in ranges.items()}
+        out[f"{speed:g} km/h"] = {"n_cases": len(recs), **{q: sum(v) / len(recs) for q, v in inside.items()},
+                                  "all": sum(all(v[k] for v in inside.values()) for k in range(len(recs))) / len(recs)}
+    return out or None
+
+
+def _read_summary(path: Path) -> dict[str, Any] | None:
+    """A finished case's summary, or None (missing, or cut short by a kill: not valid JSON)."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) and "statistics" in data else None
+
+
+def _write_json(path: Path, data: Any) -> None:
+    """JSON written to a temporary file and moved into place: a killed study leaves no half file."""
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=_json_default) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    return str(x)
+
+
+def _write_timeseries(path: Path, series: Mapping[str, np.ndarray]) -> None:
+    names = list(series)
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
+    np.savetxt(tmp, np.column_stack([np.asarray(series[n], float) for n in names]), fmt="%.9g", delimiter=",",
+               header=",".join(names), comments="")
+    os.replace(tmp, path)
+
+
+def result_rows(study: Study, report: Mapping[str, Any]) -> tuple[list[str], list[dict[str, Any]]]:
+    """``results.csv``'s columns and rows: one row per case and pantograph (a failed case: one row, no figures)."""
+    stat_keys: list[str] = []
+    for rec in report["cases"]:
+        for s in rec["statistics"]:
+            stat_keys += [k for k in s if k != "pantograph" and k not in stat_keys]
+    columns = ["case_id", "status", *study.keys, "pantograph", *stat_keys, "error"]
+    rows = []
+    for rec in report["cases"]:
+        values = {k: _cell(rec["values"].get(k, "")) for k in study.keys}
+        for s in rec["statistics"] or [{}]:
+            rows.append({"case_id": rec["case_id"], "status": rec["status"], **values,
+                         "pantograph": s.get("pantograph", ""), **{k: s.get(k, "") for k in stat_keys},
+                         "error": rec["error"]})
+    return columns, rows
+
+
+def _cell(value: Any) -> Any:
+    return json.dumps(value) if isinstance(value, list | dict) else value
+
+
+def _write_results_table(out: Path, study: Study, report: Mapping[str, Any]) -> None:
+    columns, rows = result_rows(study, report)
+    tmp = out / f".results.csv.{uuid.uuid4().hex[:8]}.tmp"
+    with tmp.open("w", newline="", encoding="utf-8") as f:
+        writer = csv.DictWriter(f, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(tmp, out / "results.csv")
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return
+    table = pa.Table.from_pylist([{k: (None if v == "" else v) for k, v in r.items()} for r in rows])
+    pq.write_table(table, out / "results.parquet")
+
+
+def sensitivities(study: Study, report: Mapping[str, Any], quantities: Sequence[str]) -> dict[str, dict[str, float]]:
+    """Spearman rank correlation of every sampled input with every quantity of the leading pantograph.
+
+    Over the cases that are done or cached; a choice between lists is ranked by its order in the study file
+    (the index of the chosen entry). NaN where an input or a quantity does not vary.
+    """
+    from scipy.stats import spearmanr
+
+    recs = [r for r in report["cases"] if r["status"] in ("done", "cached") and r["statistics"]]
+    out: dict[str, dict[str, float]] = {}
+    for q in quantities:
+        y = np.array([float(r["statistics"][0].get(q, math.nan)) for r in recs])
+        out[q] = {}
+        for key in study.sampled_keys:
+            raw = [r["values"][key] for r in recs]
+            levels = sorted({json.dumps(v) for v in raw}) if raw and isinstance(raw[0], list) else None
+            x = np.array([levels.index(json.dumps(v)) if levels else float(v) for v in raw], float)
+            ok = np.isfinite(y)
+            if ok.sum() < 3 or np.ptp(x[ok]) == 0 or np.ptp(y[ok]) == 0:
+                out[q][key] = math.nan
+                continue
+            out[q][key] = float(spearmanr(x[ok], y[ok]).statistic)
+    return out

@@ -1,0 +1,213 @@
+"""Parameter studies (catsim sweep) on dask.distributed: the same numbers as catsim run, kept, resumed, robust.
+
+The cases run a short line (2 spans of the EN 50318 catenary, 0.5 m elements, 2 ms steps; about a second
+each) on a LocalCluster of 2 workers, and on a scheduler and workers started here as separate processes on
+127.0.0.1.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from fmu_support import short_scenario_text
+
+from catsim_core import cli
+from catsim_core.params import ParameterError
+from catsim_core.study import load_study, run_study
+
+pytest.importorskip("dask.distributed")
+
+GRID = """scenario = "short.toml"
+[grid]
+"operation.speed_km_h" = [200.0, 250.0]
+"pantographs[0].static_uplift_N" = [100.0, 120.0]
+"""
+
+
+def _short(folder: Path, end_m: float = 90.0, n_spans: int = 2) -> Path:
+    text = short_scenario_text(40.0, 80.0, time_step_s=2e-3)
+    text = re.sub(r"(?m)^n_spans\s*=.*$", f"n_spans = {n_spans}", text)
+    text = re.sub(r"(?m)^end_m\s*=.*$", f"end_m = {end_m}", text)
+    path = folder / "short.toml"
+    path.write_text(text)
+    return path
+
+
+def _main(argv: list[str]) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = cli.main(argv)
+    return code, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def grid_study(tmp_path_factory) -> dict:
+    """The 2 x 2 grid through ``catsim sweep`` on a LocalCluster of 2 workers, then once more (all cached)."""
+    folder = tmp_path_factory.mktemp("grid")
+    _short(folder)
+    (folder / "study.toml").write_text(GRID)
+    first = _main(["sweep", str(folder / "study.toml"), "--out", str(folder / "out"), "--workers", "2"])
+    report = json.loads((folder / "out" / "sweep.json").read_text())
+    second = _main(["sweep", str(folder / "study.toml"), "--out", str(folder / "out"), "--workers", "2"])
+    again = json.loads((folder / "out" / "sweep.json").read_text())
+    return {"folder": folder, "first": first, "report": report, "second": second, "again": again}
+
+
+def test_grid_cases_equal_catsim_run_of_the_same_cases(grid_study, tmp_path):
+    """Every grid case's statistics equal those of catsim run with the same --set values (to 1e-9)."""
+    code, stdout, _ = grid_study["first"]
+    assert code == 0 and "4 done, 0 failed, 0 cached" in stdout
+    report = grid_study["report"]
+    assert (report["n_cases"], report["n_done"], report["n_failed"], report["n_cached"]) == (4, 4, 0, 0)
+    for k, case in enumerate(report["cases"]):
+        sets = [arg for key, value in case["values"].items() for arg in ("--set", f"{key}={value!r}")]
+        out = tmp_path / f"run{k}"
+        assert _main(["run", str(grid_study["folder"] / "short.toml"), "--out", str(out), "--no-plots", *sets])[0] == 0
+        direct = json.loads((out / "summary.json").read_text())["statistics"]
+        for ours, theirs in zip(case["statistics"], direct, strict=True):
+            for name, value in theirs.items():
+                if isinstance(value, float):
+                    assert ours[name] == pytest.approx(value, rel=1e-9, abs=1e-9), (case["values"], name)
+        summary = grid_study["folder"] / "out" / "cases" / case["case_id"] / "summary.json"
+        assert json.loads(summary.read_text())["statistics"] == case["statistics"]
+
+
+def test_a_study_run_again_is_all_cached(grid_study):
+    code, stdout, _ = grid_study["second"]
+    assert code == 0
+    again = grid_study["again"]
+    assert (again["n_done"], again["n_cached"]) == (0, 4)
+    assert [c["status"] for c in again["cases"]] == ["cached"] * 4
+    assert [c["statistics"] for c in again["cases"]] == [c["statistics"] for c in grid_study["report"]["cases"]]
+
+
+def test_results_table_has_a_row_per_case_and_pantograph(grid_study):
+    lines = (grid_study["folder"] / "out" / "results.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    assert header[:4] == ["case_id", "status", "operation.speed_km_h", "pantographs[0].static_uplift_N"]
+    assert "mean_N" in header and "contact_loss_percent" in header
+    assert len(lines) == 1 + 4
+    assert (grid_study["folder"] / "out" / "sweep.png").is_file()
+
+
+def test_case_id_is_the_same_for_the_same_case(grid_study):
+    ids = [c.case_id for c in load_study(grid_study["folder"] / "study.toml").cases]
+    assert ids == [c["case_id"] for c in grid_study["report"]["cases"]] and len(set(ids)) == 4
+
+
+def test_an_invalid_combination_fails_alone(tmp_path):
+    """Each value is allowed alone, one combination is not (an evaluation window past the end of the run): that
+    case is failed with the loader's message, the three others are done."""
+    _short(tmp_path)
+    (tmp_path / "study.toml").write_text('''scenario = "short.toml"
+[grid]
+"operation.end_m" = [90.0, 85.0]
+"output.statistics_end_m" = [80.0, 88.0]
+''')
+    report = run_study(load_study(tmp_path / "study.toml"), tmp_path / "out", workers=2)
+    statuses = {(c["values"]["operation.end_m"], c["values"]["output.statistics_end_m"]): c for c in report["cases"]}
+    bad = statuses[(85.0, 88.0)]
+    assert bad["status"] == "failed" and "statistics_end_m" in bad["error"] and "85" in bad["error"]
+    assert [c["status"] for k, c in statuses.items() if k != (85.0, 88.0)] == ["done"] * 3
+
+
+def test_a_value_that_set_refuses_stops_the_study_before_any_run(tmp_path):
+    _short(tmp_path)
+    (tmp_path / "study.toml").write_text('scenario = "short.toml"\n[grid]\n"operation.speed_km_h" = [250.0, -5.0]\n')
+    with pytest.raises(ParameterError, match=r"\[grid\]: operation.speed_km_h = -5.0: .*speed_km_h = -5.0 km/h"):
+        load_study(tmp_path / "study.toml")
+    code, _, stderr = _main(["sweep", str(tmp_path / "study.toml"), "--out", str(tmp_path / "out")])
+    assert code == 2 and stderr.count("\n") == 1 and stderr.startswith("catsim: error: [grid]")
+    assert not (tmp_path / "out" / "sweep.json").exists()
+
+
+def test_sample_is_a_latin_hypercube_with_its_seed(tmp_path):
+    """n samples; each uniform input's n draws fall one in each of n equal strata (Latin hypercube); a choice
+    picks among its entries; the same seed gives the same cases."""
+    _short(tmp_path)
+    (tmp_path / "study.toml").write_text('''scenario = "short.toml"
+[sample]
+n = 8
+seed = 3
+"line.presag_m" = {uniform = [0.0, 0.04]}
+"line.steady_arm.mass_kg" = {choice = [0.0, 0.5]}
+''')
+    a, b = load_study(tmp_path / "study.toml"), load_study(tmp_path / "study.toml")
+    assert [c.values for c in a.cases] == [c.values for c in b.cases] and len(a.cases) == 8
+    strata = sorted(int(c.values["line.presag_m"] / 0.04 * 8) for c in a.cases)
+    assert strata == list(range(8))
+    assert {c.values["line.steady_arm.mass_kg"] for c in a.cases} <= {0.0, 0.5}
+
+
+# ------------------------------------------------------------------------------------------------ a real cluster
+@contextlib.contextmanager
+def _cluster(folder: Path, n_workers: int = 2):
+    """``dask scheduler`` and ``dask worker`` started as processes on 127.0.0.1; yields the scheduler address."""
+    exe = Path(sys.executable).parent / "dask"
+    file = folder / "scheduler.json"
+    env = {**os.environ, "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "2"}
+    scheduler = subprocess.Popen([str(exe), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                                  "--scheduler-file", str(file)], env=env, stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.DEVNULL)
+    workers = None
+    try:
+        deadline = time.monotonic() + 60
+        while not file.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        address = json.loads(file.read_text())["address"]
+        workers = subprocess.Popen([str(exe), "worker", address, "--nworkers", str(n_workers), "--nthreads", "1",
+                                    "--host", "127.0.0.1", "--no-dashboard"], env=env, stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.DEVNULL)
+        from dask.distributed import Client
+
+        with Client(address, timeout="30s") as client:
+            client.wait_for_workers(n_workers, timeout=60)
+        yield address
+    finally:
+        for p in (workers, scheduler):
+            if p is not None:
+                p.terminate()
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    p.wait(timeout=20)
+                if p.poll() is None:
+                    p.kill()
+
+
+def test_a_separate_cluster_runs_the_study_and_a_killed_worker_loses_nothing(tmp_path):
+    """A scheduler and two workers started as processes; one worker process is killed (SIGKILL) while it runs
+    a case: its nanny starts a new one, the scheduler gives the case again, and every case ends done."""
+    from dask.distributed import Client
+
+    _short(tmp_path, end_m=200.0, n_spans=4)  # a few seconds a case: long enough to be killed in the middle
+    (tmp_path / "study.toml").write_text('scenario = "short.toml"\n[grid]\n'
+                                         '"pantographs[0].static_uplift_N" = [100.0, 110.0, 120.0, 130.0]\n')
+    study = load_study(tmp_path / "study.toml")
+    with _cluster(tmp_path) as address, Client(address) as watcher:
+        result: dict = {}
+        runner = threading.Thread(target=lambda: result.update(
+            run_study(study, tmp_path / "out", scheduler=address, retries=1)))
+        runner.start()
+        killed = None
+        deadline = time.monotonic() + 120
+        while killed is None and time.monotonic() < deadline and runner.is_alive():
+            busy = [w for w, keys in watcher.processing().items() if keys]
+            if busy:
+                time.sleep(0.5)  # well into the case
+                pid = watcher.run(os.getpid, workers=[busy[0]])[busy[0]]
+                os.kill(pid, signal.SIGKILL)
+                killed = busy[0]
+            time.sleep(0.05)
+        runner.join(timeout=300)
+    assert killed is not None, "no case was seen running"
+    assert result["n_done"] == 4 and result["n_failed"] == 0, [c["error"] for c in result["cases"]]
