@@ -85,7 +85,7 @@ def test_grid_cases_equal_catsim_run_of_the_same_cases(grid_study, tmp_path):
 
 def test_a_study_run_again_is_all_cached(grid_study):
     code, stdout, _ = grid_study["second"]
-    assert code == 0
+    assert code == 0 and "0 done, 0 failed, 4 cached" in stdout
     again = grid_study["again"]
     assert (again["n_done"], again["n_cached"]) == (0, 4)
     assert [c["status"] for c in again["cases"]] == ["cached"] * 4
