@@ -158,3 +158,21 @@ def test_direct_run_with_the_replayed_inputs_computes_what_the_fmu_computed(dist
                                 ("pan1.contact_height", "pan1.contact_height_m"), ("pan1.gap", "pan1.gap_m")):
         np.testing.assert_allclose(ch[f"catsim.{fmu_name}"], hist[core_name][: n + 1], rtol=1e-9, atol=1e-12,
                                    err_msg=fmu_name)
+
+
+def test_cosimulation_sweep_over_speed_on_dask_workers(dist, scenario, tmp_path):
+    """Two speeds, each a three-FMU co-simulation on its own worker of a LocalCluster: each runs at its speed
+    (the pantograph's distance is v t), and the files list both."""
+    pytest.importorskip("dask.distributed")
+    sys.path.insert(0, str(ROOT))
+    from co_sim_examples.run_cosim_sweep import sweep, write
+
+    stop = 0.1
+    results = sweep([200.0, 250.0], fmu_dir=dist, scenario=scenario, stop_time_s=stop, workers=2)
+    assert [r["speed_km_h"] for r in results] == [200.0, 250.0]
+    for r in results:
+        assert "error" not in r, r
+        assert r["steps"] == 100
+        assert r["end_position_m"] == pytest.approx(30.0 + r["speed_km_h"] / 3.6 * stop, abs=1e-3)  # + base dx
+    files = write(results, tmp_path)
+    assert len((tmp_path / "cosim_sweep.csv").read_text().splitlines()) == 3 and files[0].is_file()

@@ -1,0 +1,113 @@
+"""A sweep of co-simulations over speed: each case the three-FMU run of run_cosim.py, on a Dask worker.
+
+``python co_sim_examples/run_cosim_sweep.py --speeds 200,250,300 [--stop-time S] [--workers N]
+[--scheduler ADDRESS] [--out DIR]`` runs :func:`co_sim_examples.run_cosim.run` (car body, tunnel and catenary
+FMUs coupled by the fmpy master) once per speed, each as one task on a dask.distributed cluster (a
+``LocalCluster`` of worker processes with one thread each, or a running scheduler), and writes
+``cosim_sweep.json`` and ``cosim_sweep.csv`` (the contact-force statistics per speed) into DIR.
+
+Each worker is a fresh process, so the FMUs it loads run their own packed catsim_core; the cases of one
+worker share the FMUs' modules (one build, so the same code) and each makes its own instances. Build the FMUs
+first: ``python build_fmu.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from co_sim_examples.coupling import DIST, ROOT
+
+
+def cosim_case(speed_km_h: float, fmu_dir: str, scenario: str | None, stop_time_s: float | None) -> dict:
+    """One co-simulation at ``speed_km_h`` (a Dask task): its statistics, wall time and the position it reached."""
+    from co_sim_examples.run_cosim import run
+
+    r = run(scenario, fmu_dir=fmu_dir, speed_m_s=speed_km_h / 3.6, stop_time_s=stop_time_s)
+    return {"speed_km_h": speed_km_h, "steps": len(r.time_s) - 1, "wall_time_s": r.wall_time_s,
+            "end_position_m": float(r.channels["catsim.pan1.position"][-1]),
+            "statistics": None if r.statistics is None else r.statistics.as_dict()}
+
+
+def sweep(speeds_km_h, *, fmu_dir: str | Path = DIST, scenario: str | Path | None = None,
+          stop_time_s: float | None = None, workers: int | None = None, scheduler: str | None = None) -> list[dict]:
+    """Co-simulate every speed on a Dask cluster; the cases in the order of ``speeds_km_h``.
+
+    A case that fails is recorded with its error line (``{"speed_km_h", "error"}``); the others go on.
+    """
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler:
+        client, cluster = Client(scheduler, timeout="30s"), None
+    else:
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    try:
+        futures = [client.submit(cosim_case, float(v), str(fmu_dir), None if scenario is None else str(scenario),
+                                 stop_time_s, pure=False) for v in speeds_km_h]
+        results = []
+        for v, future in zip(speeds_km_h, futures):
+            try:
+                results.append(future.result())
+            except Exception as err:  # noqa: BLE001 - one failed case does not stop the sweep
+                results.append({"speed_km_h": float(v), "error": f"{type(err).__name__}: {err}"})
+        return results
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def write(results: list[dict], out_dir: Path) -> list[Path]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "cosim_sweep.json").write_text(json.dumps(results, indent=2) + "\n")
+    stat_keys = sorted({k for r in results if r.get("statistics") for k in r["statistics"]})
+    with (out_dir / "cosim_sweep.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["speed_km_h", "steps", "wall_time_s", *stat_keys, "error"])
+        for r in results:
+            s = r.get("statistics") or {}
+            w.writerow([r["speed_km_h"], r.get("steps", ""), r.get("wall_time_s", ""),
+                        *(s.get(k, "") for k in stat_keys), r.get("error", "")])
+    return [out_dir / "cosim_sweep.json", out_dir / "cosim_sweep.csv"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--speeds", default="200,250,300", help="comma-separated speeds in km/h")
+    parser.add_argument("--scenario", help="scenario TOML (default: the FMU's bundled EN 50318 line)")
+    parser.add_argument("--fmu-dir", default=str(DIST), help="folder with the three FMUs (default: dist/)")
+    parser.add_argument("--stop-time", type=float, help="simulated time per case (s); default: the whole passage")
+    parser.add_argument("--workers", type=int, help="local worker processes (default: the machine's cores)")
+    parser.add_argument("--scheduler", help="a running dask scheduler (tcp://HOST:PORT)")
+    parser.add_argument("--out", default=str(ROOT / "results" / "cosim_sweep"), help="output folder")
+    args = parser.parse_args(argv)
+    try:
+        speeds = [float(v) for v in args.speeds.split(",") if v.strip()]
+    except ValueError:
+        parser.error(f"--speeds {args.speeds!r}: comma-separated numbers in km/h, e.g. 200,250,300")
+    t0 = time.perf_counter()
+    results = sweep(speeds, fmu_dir=args.fmu_dir, scenario=args.scenario, stop_time_s=args.stop_time,
+                    workers=args.workers, scheduler=args.scheduler)
+    for r in results:
+        s = r.get("statistics")
+        print(f"{r['speed_km_h']:6.1f} km/h: " + (r["error"] if "error" in r else
+              "no statistics (the run ends before the window)" if s is None else
+              f"F_m {s['mean_N']:.1f} N, sigma {s['std_N']:.1f} N, contact loss {s['contact_loss_percent']:.2f} %"))
+    for path in write(results, Path(args.out)):
+        print(f"wrote {path}")
+    print(f"{len(results)} co-simulations in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
