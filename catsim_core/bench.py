@@ -23,7 +23,7 @@ from catsim_core.simulation import simulate
 from catsim_core.solver.kernels import resolve_kernels
 from catsim_core.solver.linearized import LinearizedStepper
 
-__all__ = ["line_passes_s_per_step", "run_benchmark"]
+__all__ = ["line_passes_s_per_step", "run_benchmark", "sweep_speedup"]
 
 _REFERENCE_SPEED_KM_H = 300.0
 
@@ -141,3 +141,42 @@ def _peak_memory_MB() -> float:
 
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return peak / (1024 * 1024) if sys.platform == "darwin" else peak / 1024
+
+
+SWEEP_SPEEDS_KM_H = (200.0, 220.0, 240.0, 260.0, 280.0, 300.0, 320.0, 340.0)
+"""The cases of the study benchmark: the EN 50318:2002 line at these speeds, whole passages."""
+
+
+def sweep_speedup(workers: int = 2, n_cases: int = 8) -> dict[str, Any]:
+    """Wall time of a study of ``n_cases`` EN 50318 passages on ``workers`` Dask workers against the same serially.
+
+    The serial run goes case after case in this process (``catsim sweep --serial``); the parallel one starts a
+    LocalCluster of one-thread worker processes, whose start-up is part of its wall time. Each into a fresh
+    folder, so no case is cached. Needs dask.distributed.
+
+    Returns
+    -------
+    dict
+        ``n_cases``, ``workers``, ``serial_wall_s``, ``parallel_wall_s`` and ``speedup`` (their ratio).
+    """
+    import tempfile
+
+    from catsim_core.study import load_study, run_study
+
+    if not 1 <= n_cases <= len(SWEEP_SPEEDS_KM_H):
+        raise ParameterError(f"--sweep-cases {n_cases}: from 1 to {len(SWEEP_SPEEDS_KM_H)}")
+    with tempfile.TemporaryDirectory(prefix="catsim_sweep_bench_") as tmp:
+        folder = Path(tmp)
+        speeds = ", ".join(repr(v) for v in SWEEP_SPEEDS_KM_H[:n_cases])
+        (folder / "bench.toml").write_text(f'scenario = "en50318_2002"\n[grid]\n"operation.speed_km_h" = [{speeds}]\n')
+        study = load_study(folder / "bench.toml")
+        t0 = time.perf_counter()
+        serial = run_study(study, folder / "serial", serial=True)
+        t1 = time.perf_counter()
+        parallel = run_study(study, folder / "parallel", workers=workers)
+        t2 = time.perf_counter()
+    for report in (serial, parallel):
+        if report["n_done"] != n_cases:
+            raise RuntimeError(f"the study benchmark's cases failed: {[c['error'] for c in report['cases']]}")
+    return {"n_cases": n_cases, "workers": workers, "serial_wall_s": t1 - t0, "parallel_wall_s": t2 - t1,
+            "speedup": (t1 - t0) / (t2 - t1)}

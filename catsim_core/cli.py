@@ -352,6 +352,13 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     _check_json_target(args.json)
+    if args.sweep_cases:
+        result = bench.sweep_speedup(workers=args.workers, n_cases=args.sweep_cases)
+        print(_table([(key, _format_value(value)) for key, value in result.items()], right=(False, True)))
+        if args.json is not None:
+            write_json(args.json, result)
+            print(f"wrote {args.json}")
+        return 0
     result = bench.run_benchmark(mode=args.mode, scenario_path=args.scenario, overrides=args.set or [],
                                  repeat=args.repeat)
     print(_table([(key, _format_value(value)) for key, value in result.items()], right=(False, True)))
@@ -470,6 +477,11 @@ def _parser() -> argparse.ArgumentParser:
     ben.add_argument("--repeat", type=_positive_int, default=1, metavar="N",
                      help="time N passages and report the fastest (other load only slows a run down); "
                           "default: %(default)s")
+    ben.add_argument("--sweep-cases", type=_positive_int, metavar="N",
+                     help="instead: time a study of N EN 50318 passages (200 to 340 km/h) on --workers Dask "
+                          "workers against the same N serially, and print the speed-up")
+    ben.add_argument("--workers", type=_positive_int, default=2, metavar="N",
+                     help="with --sweep-cases: Dask worker processes (default: %(default)s)")
     ben.set_defaults(func=_cmd_bench)
 
     swp = commands.add_parser("sweep", help="run a parameter study on dask.distributed",

@@ -408,6 +408,20 @@ def test_bench_repeat_must_be_a_positive_whole_number(bad: str) -> None:
     assert "--repeat" in stderr and repr(bad) in stderr and "at least 1" in stderr
 
 
+def test_bench_sweep_prints_the_speedup(monkeypatch: pytest.MonkeyPatch) -> None:
+    seen = {}
+
+    def fake(workers: int = 2, n_cases: int = 8) -> dict[str, Any]:
+        seen.update(workers=workers, n_cases=n_cases)
+        return {"n_cases": n_cases, "workers": workers, "serial_wall_s": 60.0, "parallel_wall_s": 32.0,
+                "speedup": 60.0 / 32.0}
+
+    monkeypatch.setattr("catsim_core.bench.sweep_speedup", fake)
+    code, stdout, _ = _main(["bench", "--sweep-cases", "8", "--workers", "2"])
+    assert code == 0 and seen == {"workers": 2, "n_cases": 8}
+    assert re.search(r"speedup\s+1\.875", stdout), stdout
+
+
 def test_bench_reports_the_fastest_of_repeated_passages(monkeypatch: pytest.MonkeyPatch) -> None:
     from types import SimpleNamespace
 
