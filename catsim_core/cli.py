@@ -320,13 +320,27 @@ def _print_run(scenario: Scenario, result: SimulationResult) -> None:
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     _check_json_target(args.json)
+    if args.standard == "measured" and args.reference is None:
+        raise ValueError("catsim validate measured needs --reference FILE.toml (the measured statistics per section)")
     with _ProgressBar("") as bar:
-        report = validation.validate_en50318(mode=args.mode, progress=bar.update)
+        if args.standard == "measured":
+            report = validation.validate_measured(args.reference, mode=args.mode, progress=bar.update)
+        else:
+            report = validation.validate_en50318(mode=args.mode, progress=bar.update, reference=args.reference)
     if args.json is not None:
         write_json(args.json, report)
+    if report["reference"] == validation.SHIPPED_REFERENCE:
+        counts = report["cases"][0]["inputs_provenance"] if report["cases"] else {}
+        print(f"reference: the shipped reconstruction of the EN 50318:2002 case and its acceptance ranges "
+              f"(inputs by provenance: {', '.join(f'{n} [{k}]' for k, n in counts.items() if k != 'untagged')}, "
+              f"{counts.get('untagged', 0)} untagged; not the standard's tables, which are not public here)")
+    else:
+        print(f"reference: {report['reference']}")
     n_failed = n_total = 0
     for case in report["cases"]:
-        print(f"{report['standard']}, {case['speed_km_h']:g} km/h ({case['mode']}, {case['n_dof']} DOF, "
+        section = f" {case['section']} ({case['window_m'][0]:g} .. {case['window_m'][1]:g} m)," if "section" in case \
+            else ""
+        print(f"{report['standard']},{section} {case['speed_km_h']:g} km/h ({case['mode']}, {case['n_dof']} DOF, "
               f"elements {case['element_length_m']:g} m, dt {case['dt_s']:g} s, "
               f"static uplift {case['static_uplift_N']:g} N):")
         rows = [("quantity", "value", "range", "unit", "result")]
@@ -457,11 +471,17 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-plots", action="store_true", help="do not draw the PNG plots")
     run.set_defaults(func=_cmd_run)
 
-    val = commands.add_parser("validate", help="check the model against a validation standard",
-                              description="Run the EN 50318:2002 reference case at 250 and 300 km/h and "
-                                          "compare with the acceptance ranges (takes minutes). "
-                                          "Exit code 0 if every quantity is in range, 1 otherwise.")
-    val.add_argument("standard", choices=["en50318"], help="the standard")
+    val = commands.add_parser("validate", help="check the model against a validation standard or measurements",
+                              description="en50318: run the EN 50318 reference case at each speed and compare "
+                                          "with the acceptance ranges (default: the shipped reconstruction of "
+                                          "the 2002 case at 250 and 300 km/h; --reference: the scenario and "
+                                          "ranges of a file). measured: compare a run with the measured "
+                                          "statistics per section of --reference. Takes minutes. Exit code 0 "
+                                          "if every quantity is in range, 1 otherwise.")
+    val.add_argument("standard", choices=["en50318", "measured"], help="what to check against")
+    val.add_argument("--reference", metavar="FILE.toml",
+                     help="reference file: [scenario] (a base plus values) and [[ranges]] per speed (en50318) "
+                          "or [[sections]] of measured statistics (measured); see catsim_core/validation.py")
     val.add_argument("--json", metavar="FILE", help="also write the report as JSON")
     val.add_argument("--mode", choices=_MODES, default="linearized", help="solver mode (default: %(default)s)")
     val.set_defaults(func=_cmd_validate)

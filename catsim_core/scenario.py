@@ -19,7 +19,7 @@ import itertools
 import math
 import re
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -500,9 +500,18 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
     SpeedWarning
         When the speed exceeds 70 % of the contact wire's wave speed.
     """
-    table = _scenario_table(Path(path), ())
+    return load_scenario_table(load_toml(Path(path)), Path(path), overrides)
+
+
+def load_scenario_table(table: Mapping[str, Any], source: Path, overrides: Sequence[str] = ()) -> Scenario:
+    """:func:`load_scenario` of tables already read, e.g. a scenario given inside another file.
+
+    ``source`` names where the tables come from: a ``base`` is resolved next to it, and errors name it.
+    """
+    table = _with_base(dict(table), source, ())
     if overrides:
         table = apply_overrides(table, list(overrides))
+    path = source
     scenario = load_dataclass(Scenario, table, source=str(path))
     ratio = scenario.speed_ratio
     if ratio > SPEED_RATIO_WARNING:
@@ -542,7 +551,11 @@ def _scenario_table(path: Path, chain: tuple[Path, ...]) -> dict[str, Any]:
 
     ``chain`` holds the files that named this one as their base, to refuse a cycle.
     """
-    table = load_toml(path)
+    return _with_base(load_toml(path), path, chain)
+
+
+def _with_base(table: dict[str, Any], path: Path, chain: tuple[Path, ...]) -> dict[str, Any]:
+    """``table`` (read from ``path``) laid over the tables of its ``base``, if it names one."""
     if "base" not in table:
         return table
     base = table.pop("base")

@@ -264,27 +264,30 @@ class _Recorder:
         return TimeHistory(self.t, ch)
 
 
-def passage_statistics(model: Model, history: TimeHistory) -> tuple[PassageStatistics, ...]:
+def passage_statistics(model: Model, history: TimeHistory,
+                       window: tuple[float, float] | None = None) -> tuple[PassageStatistics, ...]:
     """EN 50317 statistics of each pantograph over ``output.statistics_start_m .. statistics_end_m``.
 
     The window is the stretch of line each pantograph travels over; the uplift is the largest over the
     supports inside the window while the pantograph is inside it. A trailing pantograph that does not reach
-    the window during the run gets no statistics (it is left out of the tuple).
+    the window during the run gets no statistics (it is left out of the tuple). ``window`` = (start, end) in
+    m replaces the scenario's (a measured section of a line test, say).
     """
     out = model.scenario.output
+    start, end = (out.statistics_start_m, out.statistics_end_m) if window is None else window
     support_x = model.contact_x_m[model.ocl.support_station]
-    in_window = (support_x >= out.statistics_start_m - 1e-9) & (support_x <= out.statistics_end_m + 1e-9)
+    in_window = (support_x >= start - 1e-9) & (support_x <= end + 1e-9)
     uplift = np.stack([history[f"support{k}.uplift_m"] for k in range(len(support_x))], axis=1)[:, in_window]
     stats = []
     for i, p in enumerate(model.scenario.pantographs):
         x = history[f"pan{i + 1}.position_m"]
-        mask = (x >= out.statistics_start_m) & (x <= out.statistics_end_m)
+        mask = (x >= start) & (x <= end)
         if not mask.any():
             continue
         cf = contact_force_statistics(history[f"pan{i + 1}.contact_force_N"], model.dt, mask,
                                       cutoff_Hz=out.filter_cutoff_Hz)
         up = max_uplift_mm(uplift, mask) if uplift.shape[1] else float("nan")
-        stats.append(PassageStatistics(p.name, cf, up, out.statistics_start_m, out.statistics_end_m))
+        stats.append(PassageStatistics(p.name, cf, up, start, end))
     return tuple(stats)
 
 

@@ -317,14 +317,16 @@ def _fake_report(failing: str | None = None) -> dict[str, Any]:
             quantities[name] = {"value": value, "min": low, "max": high, "pass": ok}
         cases.append({"speed_km_h": speed, "static_uplift_N": 120.0, "mode": "linearized", "n_dof": 29336,
                       "element_length_m": 0.25, "dt_s": 0.001,
-                      "pass": all(q["pass"] for q in quantities.values()), "quantities": quantities})
-    return {"standard": "EN 50318:2002", "pass": all(c["pass"] for c in cases), "cases": cases}
+                      "pass": all(q["pass"] for q in quantities.values()),
+                      "inputs_provenance": {"C": 1, "S": 18, "U": 18, "D": 0, "untagged": 7}, "quantities": quantities})
+    return {"standard": "EN 50318:2002", "reference": "shipped reconstruction", "pass": all(c["pass"] for c in cases),
+            "cases": cases}
 
 
 def test_validate_pass(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     calls = []
 
-    def fake(mode: str = "linearized", progress: Any = None) -> dict[str, Any]:
+    def fake(mode: str = "linearized", progress: Any = None, reference: Any = None) -> dict[str, Any]:
         calls.append(mode)
         progress("250 km/h", 10, 100)
         warnings.warn("speed is 73 % of the wave speed", SpeedWarning, stacklevel=1)
@@ -337,6 +339,8 @@ def test_validate_pass(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     assert calls == ["nonlinear"]
     assert "catsim: warning: speed is 73 % of the wave speed" in stderr
     assert "EN 50318:2002, 250 km/h" in stdout and "EN 50318:2002, 300 km/h" in stdout
+    assert stdout.startswith("reference: the shipped reconstruction of the EN 50318:2002 case") \
+        and "1 [C], 18 [S], 18 [U], 0 [D], 7 untagged; not the standard's tables" in stdout.splitlines()[0]
     assert "110 .. 120" in stdout and "-5 .. 20" in stdout
     assert "FAIL" not in stdout
     assert stdout.strip().splitlines()[-2] == "EN 50318:2002: PASS (2 cases, all 16 quantities in range)"
@@ -345,7 +349,7 @@ def test_validate_pass(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
 
 def test_validate_fail(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr("catsim_core.validation.validate_en50318",
-                        lambda mode="linearized", progress=None: _fake_report(failing="std_N"))
+                        lambda mode="linearized", progress=None, reference=None: _fake_report(failing="std_N"))
     code, stdout, _ = _main(["validate", "en50318"])
     assert code == 1
     fails = [line for line in stdout.splitlines() if line.endswith("FAIL")]

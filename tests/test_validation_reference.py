@@ -1,0 +1,111 @@
+"""Validation against the user's own reference: a reference file's scenario and ranges, and measured sections.
+
+The cases are a short EN 50318 line (3 spans, 0.5 m elements, 2 ms steps): each run takes about a second.
+The ranges are this state's own values (to the last digit), so a reference built from them passes, and one
+with a single range moved fails on exactly that quantity.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from catsim_core.params import ParameterError, toml_value
+from catsim_core.validation import QUANTITIES, validate_en50318, validate_measured
+
+SCENARIO = """[scenario]
+base = "en50318_2002"
+line.n_spans = 3
+operation.start_m = 30.0
+operation.end_m = 120.0
+output.statistics_start_m = 50.0
+output.statistics_end_m = 100.0
+solver.element_length_m = 0.5
+solver.time_step_s = 0.002
+"""
+
+
+def _ranges_file(path: Path, ranges: dict[float, dict[str, tuple[float, float]]]) -> Path:
+    text = 'standard = "my reference"\n' + SCENARIO
+    for speed, quantities in ranges.items():
+        text += f"\n[[ranges]]\nspeed_km_h = {speed!r}\n"
+        text += "".join(f"{q} = [{toml_value(lo)}, {toml_value(hi)}]\n" for q, (lo, hi) in quantities.items())
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def own_values(tmp_path_factory) -> dict[float, dict[str, float]]:
+    """This state's values of every quantity at 250 and 300 km/h (a reference that accepts anything)."""
+    wide = {q: (-1e9, 1e9) for q in QUANTITIES}
+    path = _ranges_file(tmp_path_factory.mktemp("wide") / "wide.toml", {250.0: wide, 300.0: wide})
+    report = validate_en50318(reference=path)
+    assert report["pass"] and report["reference"] == str(path)
+    return {c["speed_km_h"]: {q: v["value"] for q, v in c["quantities"].items()} for c in report["cases"]}
+
+
+def test_a_reference_of_this_states_own_values_passes(own_values, tmp_path):
+    path = _ranges_file(tmp_path / "own.toml", {s: {q: (v, v) for q, v in vals.items()} for s, vals in own_values.items()})
+    report = validate_en50318(reference=path)
+    assert report["pass"] and report["standard"] == "my reference"
+    assert [c["speed_km_h"] for c in report["cases"]] == [250.0, 300.0]
+    prov = report["cases"][0]["inputs_provenance"]
+    assert set(prov) == {"C", "S", "U", "D", "untagged"} and prov["S"] > 0 and prov["U"] > 0
+
+
+def test_a_moved_range_fails_on_exactly_that_quantity(own_values, tmp_path):
+    ranges = {s: {q: (v, v) for q, v in vals.items()} for s, vals in own_values.items()}
+    std = own_values[300.0]["std_N"]
+    ranges[300.0]["std_N"] = (std + 1.0, std + 2.0)
+    report = validate_en50318(reference=_ranges_file(tmp_path / "moved.toml", ranges))
+    assert not report["pass"]
+    failed = [(c["speed_km_h"], q) for c in report["cases"] for q, v in c["quantities"].items() if not v["pass"]]
+    assert failed == [(300.0, "std_N")]
+
+
+def test_measured_sections_with_tolerances(own_values, tmp_path):
+    """Two sections of one run at 250 km/h: the first's figures measured as this state's values of its window
+    (within tolerances), the second's mean given 10 N too high with a 1 N tolerance: only that one fails."""
+    first = validate_measured(_sections(tmp_path / "probe.toml", [(50.0, 100.0, {}), (60.0, 90.0, {})]))
+    mean_a = first["cases"][0]["quantities"]["mean_N"]["value"]
+    mean_b = first["cases"][1]["quantities"]["mean_N"]["value"]
+    std_a = first["cases"][0]["quantities"]["std_N"]["value"]
+    assert mean_a == pytest.approx(own_values[250.0]["mean_N"], rel=1e-12)  # the same window as the scenario's
+    path = _sections(tmp_path / "measured.toml", [
+        (50.0, 100.0, {"mean_N": f"{{value = {mean_a!r}, tolerance = 0.5}}",
+                       "std_N": f"{{value = {std_a!r}, tolerance_percent = 1.0}}"}),
+        (60.0, 90.0, {"mean_N": f"{{value = {mean_b + 10.0!r}, tolerance = 1.0}}",
+                      "max_uplift_at_support_mm": "[0.0, 1000.0]"})])
+    report = validate_measured(path)
+    assert [c["pass"] for c in report["cases"]] == [True, False]
+    bad = report["cases"][1]["quantities"]["mean_N"]
+    assert bad["measured"] == pytest.approx(mean_b + 10.0) and (bad["min"], bad["max"]) == pytest.approx(
+        (mean_b + 9.0, mean_b + 11.0))
+    assert report["cases"][1]["quantities"]["max_uplift_at_support_mm"]["pass"]
+    assert json.dumps(report)  # JSON-ready
+
+
+def _sections(path: Path, sections) -> Path:
+    text = 'standard = "line test"\n' + SCENARIO
+    for k, (a, b, figures) in enumerate(sections):
+        text += (f'\n[[sections]]\nname = "section {k + 1}"\nspeed_km_h = 250.0\nstatistics_start_m = {a!r}\n'
+                 f"statistics_end_m = {b!r}\n")
+        text += "".join(f"{q} = {v}\n" for q, v in figures.items()) or "".join(
+            f"{q} = [-1e9, 1e9]\n" for q in QUANTITIES)
+    path.write_text(text)
+    return path
+
+
+def test_bad_reference_files_name_what_is_wrong(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(SCENARIO + "\n[[ranges]]\nspeed_km_h = 250.0\nmeen_N = [1.0, 2.0]\n")
+    with pytest.raises(ParameterError, match=r"\[\[ranges\]\] 1: unknown quantity 'meen_N'; allowed: .*mean_N"):
+        validate_en50318(reference=bad)
+    bad.write_text(SCENARIO + "\n[[ranges]]\nspeed_km_h = 250.0\nmean_N = [120.0, 110.0]\n")
+    with pytest.raises(ParameterError, match=r"mean_N = \[120.0, 110.0\] must be a range \[min, max\] with min <= max"):
+        validate_en50318(reference=bad)
+    bad.write_text('standard = "x"\n[[ranges]]\nspeed_km_h = 250.0\n')
+    with pytest.raises(ParameterError, match=r"needs a \[scenario\] table"):
+        validate_en50318(reference=bad)
