@@ -220,10 +220,10 @@ def _rewrite_xml(xml: bytes, specs, guid: str, scenario: Path) -> bytes:
     de = ET.Element("DefaultExperiment", default_experiment(scenario))
     root.insert(tags.index("ModelVariables"), de)
 
-    variables = root.find("ModelVariables")
+    variables = _child(root, "ModelVariables")
     index: dict[str, int] = {}
     for i, sv in enumerate(variables.findall("ScalarVariable"), start=1):
-        name = sv.get("name")
+        name = sv.get("name", "")
         index[name] = i
         spec = by_name[name]
         real = sv.find("Real")
@@ -235,10 +235,11 @@ def _rewrite_xml(xml: bytes, specs, guid: str, scenario: Path) -> bytes:
                     real.set(attr, repr(float(value)))
             if spec.relative:
                 real.set("relativeQuantity", "true")
-            if real.get("start") is not None:
-                real.set("start", repr(float(real.get("start"))))
+            start = real.get("start")
+            if start is not None:
+                real.set("start", repr(float(start)))
 
-    structure = root.find("ModelStructure")
+    structure = _child(root, "ModelStructure")
     for child in list(structure):
         structure.remove(child)
     outputs = [s for s in specs if s.causality == "output"]
@@ -252,6 +253,14 @@ def _rewrite_xml(xml: bytes, specs, guid: str, scenario: Path) -> bytes:
         ET.SubElement(init_node, "Unknown", index=str(index[s.name]))
     text = parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
     return b"\n".join(line for line in text.splitlines() if line.strip()) + b"\n"
+
+
+def _child(root: ET.Element, tag: str) -> ET.Element:
+    """The ``tag`` child of the modelDescription pythonfmu wrote (it always writes it)."""
+    node = root.find(tag)
+    if node is None:
+        raise SystemExit(f"build_fmu: pythonfmu wrote no {tag} into modelDescription.xml")
+    return node
 
 
 FMUS = (

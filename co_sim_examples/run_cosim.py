@@ -33,6 +33,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from fmpy.fmi2 import fmi2Boolean, fmi2Real, fmi2True, fmi2ValueReference, fmi2Warning
@@ -42,6 +43,9 @@ if __package__ in (None, ""):
 
 from co_sim_examples.coupling import BASE, BUNDLED, CATSIM_OUT, DIST, ROOT, scenario_facts
 from co_sim_examples.fmpy_slave import FMICallException, Slave
+
+if TYPE_CHECKING:  # catsim_core is imported only after the FMUs are loaded (they bring their own copy)
+    from catsim_core.statistics import ContactForceStatistics
 
 
 @dataclass(frozen=True)
@@ -64,7 +68,7 @@ class CoSimResult:
 
     time_s: np.ndarray
     channels: dict[str, np.ndarray]
-    statistics: object
+    statistics: ContactForceStatistics | None
     wall_time_s: float
     cpu_time_s: float
     setup_time_s: float
@@ -141,7 +145,8 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed
         # per step: each FMU's doStep and the transfers that follow it
         sequence = [(cat, []), *([(car, [get_car])] if car else []), *([(aero, [get_aero])] if aero else [])]
         sequence[-1][1].extend(c for c in (set_cat, get_cat, get_contact, set_aero) if c is not None)
-        steps = [(s.fmu.dll.fmi2DoStep, s.fmu.component, [c.call for c in transfers]) for s, transfers in sequence]
+        steps = [(s.fmu.dll.fmi2DoStep, s.fmu.component, [c.call for c in transfers if c is not None])
+                 for s, transfers in sequence]
         row_values = np.ctypeslib.as_array(row)  # a view of the row
         rec = np.full((n_steps + 1, n_rec), np.nan)
         contact = np.zeros(n_steps + 1, bool)

@@ -158,6 +158,7 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, ssp: 
     finally:
         if tmp is not None:
             tmp.cleanup()
+    assert time_ns is not None  # CHANNELS is not empty
     return LibcosimResult(time_ns, time_ns * 1e-9, channels, wall, setup, None if tmp else ssp)
 
 

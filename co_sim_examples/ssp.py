@@ -75,13 +75,13 @@ def _model_variables(fmu: Path) -> tuple[dict[str, dict], dict[str, dict[str, in
     units = {}
     for u in root.iterfind("UnitDefinitions/Unit"):
         base = u.find("BaseUnit")
-        units[u.get("name")] = {} if base is None else {k: int(v) for k, v in base.attrib.items()
+        units[u.get("name", "")] = {} if base is None else {k: int(v) for k, v in base.attrib.items()
                                                          if k not in ("factor", "offset")}
     variables = {}
     for sv in root.iterfind("ModelVariables/ScalarVariable"):
         typ = next(iter(sv))
-        variables[sv.get("name")] = {"type": typ.tag, "causality": sv.get("causality", "local"),
-                                     "unit": typ.get("unit")}
+        variables[sv.get("name", "")] = {"type": typ.tag, "causality": sv.get("causality", "local"),
+                                         "unit": typ.get("unit")}
     return variables, units
 
 
