@@ -10,9 +10,9 @@ Usage::
 This is the only module that talks to a terminal. User errors (a bad scenario or ``--set``, a missing
 file, an unwritable folder, a pantograph leaving the wire) are reported as one line
 ``catsim: error: <message>`` on stderr with exit code 2, never as a traceback; a
-:class:`~catsim_core.scenario.SpeedWarning`, :class:`~catsim_core.scenario.MeshWarning` or
-:class:`~catsim_core.static_state.WorkingWidthWarning` is printed as ``catsim: warning: <message>``, and ``catsim run`` lists every warning of the run in
-``summary.json``.
+:class:`~catsim_core.params.InputWarning` (a speed near the wave speed, a coarse mesh, a wire outside the
+working width) is printed as ``catsim: warning: <message>``, and ``catsim run`` lists every warning of the
+run in ``summary.json``.
 
 ``catsim run`` writes its result files only once the passage has been simulated, so a run that fails
 (bad input, Ctrl-C) leaves an existing output folder as it was; files in the folder that a run does not
@@ -31,18 +31,22 @@ import uuid
 import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import IO, Any, Self, TextIO
+from typing import IO, TYPE_CHECKING, Any, Self, TextIO
 
 import numpy as np
 
-from catsim_core import __version__, bench, plotting, validation
+from catsim_core import __version__, plotting
+from catsim_core.params import InputWarning
 from catsim_core.results import ensure_output_dir, write_json, write_timeseries_csv
-from catsim_core.scenario import MeshWarning, Scenario, SpeedWarning, load_scenario
-from catsim_core.simulation import SimulationResult, simulate
-from catsim_core.solver.linearized import StepError
-from catsim_core.static_state import WorkingWidthWarning
-from catsim_core.statistics import lowpass_zero_phase
-from catsim_core.summary import design_deviation_m, run_summary
+from catsim_core.scenario import load_scenario
+from catsim_core.solver.errors import StepError
+
+if TYPE_CHECKING:
+    from catsim_core.scenario import Scenario
+    from catsim_core.simulation import SimulationResult
+
+# The solver, the statistics (scipy.signal) and the model (scipy.sparse) are imported by the commands that
+# use them: the loader's verdict on a bad scenario, and --help, come first, in well under a second.
 
 __all__ = ["main"]
 
@@ -162,8 +166,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     with _recorded_warnings() as caught:
         scenario = load_scenario(args.scenario, overrides=overrides)
         out = ensure_output_dir(args.out)
+        from catsim_core import simulation  # after the loader's verdict: it brings scipy and the model
+
         with _ProgressBar("simulating") as bar:
-            result = simulate(scenario, progress=bar)
+            result = simulation.simulate(scenario, progress=bar)
     written = _write_run(out, Path(args.scenario), overrides, scenario, result, plots=not args.no_plots,
                          warnings_shown=caught)
     _print_run(scenario, result)
@@ -191,6 +197,8 @@ def _write_run(out: Path, scenario_file: Path, overrides: list[str], scenario: S
     written = list(write_timeseries_csv(out / "timeseries.csv", result.history,
                                         every=scenario.output.sample_every))
     written += _write_profiles(out, scenario, result)
+    from catsim_core.summary import run_summary
+
     written.append(write_json(out / "summary.json", run_summary(scenario_file, overrides, scenario, result,
                                                                  warnings_shown)))
     if plots and plotting.plots_available():
@@ -238,6 +246,9 @@ def _write_profiles(out: Path, scenario: Scenario, result: SimulationResult) -> 
 
 
 def _write_plots(out: Path, scenario: Scenario, result: SimulationResult) -> list[Path]:
+    from catsim_core.statistics import lowpass_zero_phase
+    from catsim_core.summary import design_deviation_m
+
     history = result.history
     profile = result.static_profile
     window = scenario.output
@@ -319,6 +330,8 @@ def _print_run(scenario: Scenario, result: SimulationResult) -> None:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
+    from catsim_core import validation
+
     _check_json_target(args.json)
     if args.standard == "measured" and args.reference is None:
         raise ValueError("catsim validate measured needs --reference FILE.toml (the measured statistics per section)")
@@ -365,6 +378,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    from catsim_core import bench
+
     _check_json_target(args.json)
     if args.sweep_cases:
         result = bench.sweep_speedup(workers=args.workers, n_cases=args.sweep_cases)
@@ -538,7 +553,7 @@ def _non_negative_int(text: str) -> int:
 
 
 #: Warnings about the user's input, printed as one line each.
-_INPUT_WARNINGS = (SpeedWarning, MeshWarning, WorkingWidthWarning)
+_INPUT_WARNINGS = (InputWarning,)
 
 
 @contextlib.contextmanager

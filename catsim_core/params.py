@@ -28,12 +28,30 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_hints
 
-__all__ = ["MISSING", "ParameterError", "apply_overrides", "describe", "load_dataclass", "load_toml",
-           "merge_tables", "param", "parameter_error", "to_dict"]
+__all__ = [
+    "MISSING",
+    "InputWarning",
+    "ParameterError",
+    "apply_overrides",
+    "describe",
+    "dump_toml",
+    "load_dataclass",
+    "load_toml",
+    "merge_tables",
+    "param",
+    "parameter_error",
+    "to_dict",
+    "toml_value",
+]
 
 T = TypeVar("T")
 MISSING: Any = dataclasses.MISSING
 _SEGMENT = re.compile(r"^([A-Za-z0-9_-]+)((?:\[\d+\])*)$")
+
+
+class InputWarning(UserWarning):
+    """Base of the warnings about a user's input (speed, mesh, working width): one line each on the command
+    line, a log line of status fmi2Warning in the FMU."""
 
 
 class ParameterError(ValueError):

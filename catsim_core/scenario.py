@@ -28,6 +28,7 @@ from typing import Any, Literal
 from catsim_core import wires
 from catsim_core.alignment import TrackParams
 from catsim_core.params import (
+    InputWarning,
     ParameterError,
     apply_overrides,
     load_dataclass,
@@ -36,7 +37,7 @@ from catsim_core.params import (
     param,
     parameter_error,
 )
-from catsim_core.solver.kernels import compiled_available
+from catsim_core.solver.availability import compiled_available
 
 __all__ = [
     "SPEED_RATIO_WARNING",
@@ -62,11 +63,11 @@ __all__ = [
 SPEED_RATIO_WARNING = 0.7
 
 
-class MeshWarning(UserWarning):
+class MeshWarning(InputWarning):
     """The mesh's element-passing frequency lies inside the band the statistics evaluate."""
 
 
-class SpeedWarning(UserWarning):
+class SpeedWarning(InputWarning):
     """The train speed is a large fraction of the contact wire's wave speed."""
 
 

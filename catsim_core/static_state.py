@@ -44,6 +44,7 @@ import numpy as np
 from catsim_core.fem.model import DOF_PER_NODE, beam_axial_forces
 from catsim_core.model import Model
 from catsim_core.ocl.network import track_alignments
+from catsim_core.params import InputWarning
 from catsim_core.scenario import SPEED_RATIO_WARNING, SpeedWarning
 
 __all__ = [
@@ -59,7 +60,7 @@ __all__ = [
 _WIRES = ("contact_wire", "messenger")
 
 
-class WorkingWidthWarning(UserWarning):
+class WorkingWidthWarning(InputWarning):
     """In the static state the contact wire leaves the panhead's working width somewhere along the run."""
 
 

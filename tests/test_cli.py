@@ -268,7 +268,7 @@ def test_run_contact_search_error_is_one_line(tmp_path: Path, monkeypatch: pytes
     def lost(*args: Any, **kwargs: Any) -> Any:
         raise ContactSearchError("pantograph 1 left the contact wire at 12.00 m")
 
-    monkeypatch.setattr(cli, "simulate", lost)
+    monkeypatch.setattr("catsim_core.simulation.simulate", lost)
     code, _, stderr = _main(["run", SCENARIO, "--out", str(tmp_path), *_sets(SHORT)])
     assert code == 2
     assert "left the contact wire" in _assert_one_error_line(stderr)

@@ -25,3 +25,25 @@ def test_importing_every_core_module_loads_no_fmi_plotting_or_cluster_package() 
     count, *loaded = run.stdout.split()
     assert int(count) >= 30  # every module was imported, not an empty walk
     assert loaded == []
+
+
+FAST_VERDICT = """
+import sys
+from catsim_core import cli
+code = cli.main(["run", sys.argv[1], "--out", sys.argv[2], "--set", "operation.sped_km_h=3"])
+heavy = sorted(m for m in ("scipy.sparse", "scipy.signal", "numba", "catsim_core.model", "catsim_core.simulation")
+               if m in sys.modules)
+print(code, " ".join(heavy))
+"""
+
+
+def test_an_input_error_comes_before_the_solver_is_imported(tmp_path) -> None:
+    """A bad --set key is refused (exit 2) with none of the solver, the model, scipy.sparse, scipy.signal or
+    numba imported: the loader's verdict comes first (their imports took about 4 s before)."""
+    from catsim_core.scenario import bundled_scenario
+
+    run = subprocess.run([sys.executable, "-c", FAST_VERDICT, str(bundled_scenario("en50318_2002")),
+                          str(tmp_path / "out")], capture_output=True, text=True, check=True)
+    code, *heavy = run.stdout.split()
+    assert code == "2" and heavy == [], run.stdout
+    assert "unknown key" in run.stderr or "sped_km_h" in run.stderr

@@ -32,7 +32,6 @@ on a machine pays the compilation, a few seconds.
 
 from __future__ import annotations
 
-import importlib.util
 from typing import Literal
 
 import numpy as np
@@ -40,15 +39,11 @@ from scipy.linalg import lapack
 
 from catsim_core.contact import NearestPairs, nearest_contact_pairs
 from catsim_core.solver import active_set
+from catsim_core.solver.availability import compiled_available
 
 __all__ = ["LineKernels", "compiled_available", "resolve_kernels"]
 
 KernelChoice = Literal["auto", "compiled", "numpy"]
-
-
-def compiled_available() -> bool:
-    """Whether numba can be imported (the compiled kernels are usable)."""
-    return importlib.util.find_spec("numba") is not None
 
 
 def resolve_kernels(choice: KernelChoice) -> Literal["compiled", "numpy"]:

@@ -46,6 +46,7 @@ from catsim_core.model import Model
 from catsim_core.pantograph import STRIP
 from catsim_core.solver.active_set import NOT_FINITE, SETTLED
 from catsim_core.solver.banded import BandedCholesky
+from catsim_core.solver.errors import ContactSearchError, DewirementError, StepError
 from catsim_core.solver.kernels import LineKernels, resolve_kernels
 
 
@@ -169,22 +170,6 @@ class StepperState:
             self.head_height_m.copy(), self.head_reference_m.copy(), self.ks_u.copy(), self.ks_v.copy(),
             self.ks_a.copy(), dict(self.counters), list(self.poses),
         )
-
-
-class StepError(RuntimeError):
-    """A time step that cannot be solved; the state is left as it was before the step."""
-
-
-class ContactSearchError(StepError):
-    """A pantograph left the modelled contact wires."""
-
-
-class DewirementError(ContactSearchError):
-    """A contact wire no longer crosses a panhead: it has slipped beyond the end of the collector (dewirement).
-
-    Without a crossing there is no contact pair, so the panhead would rise freely past the wire and meet it
-    again from above; such a run is no passage, and its statistics would be meaningless.
-    """
 
 
 _WIRE_SEARCH_RADIUS_M = 5.0

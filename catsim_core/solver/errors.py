@@ -1,0 +1,25 @@
+"""The ways a time step can fail: what ``catsim run`` reports as one error line and the FMU as fmi2Discard.
+
+Kept apart from the steppers so that the command line and the FMU can name them without importing the
+solver (which pulls in scipy and the model).
+"""
+
+from __future__ import annotations
+
+__all__ = ["ContactSearchError", "DewirementError", "StepError"]
+
+
+class StepError(RuntimeError):
+    """A time step that cannot be solved; the state is left as it was before the step."""
+
+
+class ContactSearchError(StepError):
+    """A pantograph left the modelled contact wires."""
+
+
+class DewirementError(ContactSearchError):
+    """A contact wire no longer crosses a panhead: it has slipped beyond the end of the collector (dewirement).
+
+    Without a crossing there is no contact pair, so the panhead would rise freely past the wire and meet it
+    again from above; such a run is no passage, and its statistics would be meaningless.
+    """
