@@ -586,7 +586,8 @@ def plot_study(out_dir: str | os.PathLike[str], study: Any, report: Mapping[str,
 
 
 def _en50318_applies(recs: Sequence[Mapping[str, Any]]) -> bool:
-    return all(Path(r["scenario"]).name.startswith("en50318_2002") for r in recs)
+    """Some cases are the shipped EN 50318:2002 reconstruction (whose ranges the bars are)."""
+    return any(Path(r["scenario"]).name.startswith("en50318_2002") for r in recs)
 
 
 def _plot_sweep(path: Path, study: Any, recs: Sequence[Mapping[str, Any]], key: str, group: str | None) -> Path:
@@ -611,7 +612,7 @@ def _plot_sweep(path: Path, study: Any, recs: Sequence[Mapping[str, Any]], key: 
                 if q in ranges:
                     lo, hi = ranges[q]
                     ax.plot([speed, speed], [lo, hi], color="0.3", linewidth=4, alpha=0.35,
-                            label="EN 50318:2002 range" if (q == "mean_N" and speed == 250.0) else None)
+                            label="EN 50318:2002 range (its case)" if (q == "mean_N" and speed == 250.0) else None)
         ax.set_title(title, fontsize="medium")
         ax.grid(True, linewidth=0.3)
     for ax in axes[4:]:
@@ -634,7 +635,7 @@ def _plot_tornado(path: Path, study: Any, report: Mapping[str, Any]) -> Path:
         names = [k for k, _ in items][::-1]
         values = [0.0 if not math.isfinite(v) else v for _, v in items][::-1]
         ax.barh(range(len(names)), values, color=["C3" if v > 0 else "C0" for v in values])
-        ax.set_yticks(range(len(names)), [n.split(".")[-1] for n in names], fontsize="x-small")
+        ax.set_yticks(range(len(names)), [".".join(n.split(".")[-2:]) for n in names], fontsize="x-small")
         ax.set_xlim(-1.0, 1.0)
         ax.axvline(0.0, color="0.3", linewidth=0.6)
         ax.set_title(title, fontsize="medium")
