@@ -20,8 +20,8 @@ from catsim_core.model import build_model
 from catsim_core.params import ParameterError
 from catsim_core.scenario import Scenario, bundled_scenario, load_scenario
 from catsim_core.simulation import simulate
-from catsim_core.solver.kernels import resolve_kernels
 from catsim_core.solver.linearized import LinearizedStepper
+from catsim_core.summary import run_figures
 
 __all__ = ["line_passes_s_per_step", "run_benchmark", "sweep_speedup"]
 
@@ -77,25 +77,16 @@ def run_benchmark(
     scenario = load_scenario(path, overrides=changes + list(overrides or []))
     results = [simulate(scenario) for _ in range(repeat)]
     result = min(results, key=lambda r: r.wall_time_s)
-    dt_s = scenario.solver.time_step_s
-    simulated_s = result.steps * dt_s
+    simulated_s = result.steps * scenario.solver.time_step_s
     floor = line_passes_s_per_step(scenario)
     return {
         "scenario": str(path),
-        "mode": scenario.solver.mode,
-        "kernels": resolve_kernels(scenario.solver.kernels),
-        "n_dof": result.n_dof,
-        "dt_s": dt_s,
-        "steps": result.steps,
-        "simulated_time_s": simulated_s,
-        "wall_time_s": result.wall_time_s,
-        "setup_time_s": result.setup_time_s,
-        "real_time_factor": result.wall_time_s / simulated_s,
+        **run_figures(scenario, result),
         "peak_memory_MB": _peak_memory_MB(),
         "repeat": repeat,
         "real_time_factor_runs": [r.wall_time_s / simulated_s for r in results],
         "line_passes_s_per_step": floor,
-        "line_passes_real_time_factor": None if floor is None else floor / dt_s,
+        "line_passes_real_time_factor": None if floor is None else floor / scenario.solver.time_step_s,
     }
 
 

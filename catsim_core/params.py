@@ -311,6 +311,21 @@ def load_dataclass(cls: type[T], table: Mapping[str, Any], *, path: str = "", so
     return obj
 
 
+def shipped_toml(folder: str, name: str, what: str) -> Path:
+    """Path of ``catsim_core/<folder>/<name>.toml`` shipped with catsim; a ParameterError lists the known names.
+
+    ``what`` names the kind in the message (``"bundled scenario"``, ``"shipped study"``).
+    """
+    from importlib import resources
+
+    base = resources.files("catsim_core") / folder
+    candidate = Path(str(base / f"{name}.toml"))
+    if not candidate.is_file():
+        known = sorted(p.name[:-5] for p in base.iterdir() if p.name.endswith(".toml"))
+        raise ParameterError(f"no {what} {name!r}; known: {', '.join(known)}")
+    return candidate
+
+
 def load_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Read the TOML file `path` into dicts; a missing, unreadable or malformed file is a
     :class:`ParameterError` naming the file (and for syntax errors the line and column)."""

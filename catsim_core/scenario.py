@@ -21,7 +21,6 @@ import re
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
@@ -36,6 +35,7 @@ from catsim_core.params import (
     merge_tables,
     param,
     parameter_error,
+    shipped_toml,
 )
 from catsim_core.solver.availability import compiled_available
 
@@ -585,9 +585,4 @@ def _with_base(table: dict[str, Any], path: Path, chain: tuple[Path, ...]) -> di
 
 def bundled_scenario(name: str) -> Path:
     """Path of a scenario shipped with catsim (``en50318_2002``, ``koyama2021_table1``, ...)."""
-    base = resources.files("catsim_core") / "scenarios"
-    candidate = Path(str(base / f"{name}.toml"))
-    if not candidate.is_file():
-        known = sorted(p.name[:-5] for p in base.iterdir() if p.name.endswith(".toml"))
-        raise ParameterError(f"no bundled scenario {name!r}; known: {', '.join(known)}")
-    return candidate
+    return shipped_toml("scenarios", name, "bundled scenario")

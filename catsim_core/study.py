@@ -57,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from catsim_core.params import ParameterError, apply_overrides, load_toml, toml_value
+from catsim_core.params import ParameterError, apply_overrides, load_toml, shipped_toml, toml_value
 from catsim_core.scenario import bundled_scenario, load_scenario, scenario_table
 
 __all__ = ["Case", "Study", "StudyProgress", "bundled_study", "case_summary", "load_study", "run_study"]
@@ -214,14 +214,7 @@ def case_id(scenario: str | Path, overrides: Sequence[str]) -> str:
 
 def bundled_study(name: str) -> Path:
     """Path of a study shipped with catsim (``en50318_input_uncertainty``, ``speed_sweep``)."""
-    from importlib import resources
-
-    folder = resources.files("catsim_core") / "sweeps"
-    candidate = Path(str(folder / f"{name}.toml"))
-    if not candidate.is_file():
-        known = sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
-        raise ParameterError(f"no study file {name!r} and no shipped study of that name; shipped: {', '.join(known)}")
-    return candidate
+    return shipped_toml("sweeps", name, "study file and no shipped study")
 
 
 def load_study(path: str | Path) -> Study:

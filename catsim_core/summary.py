@@ -23,8 +23,6 @@ def run_summary(scenario_file: Path, overrides: list[str], scenario: Scenario,
 
     ``catsim run`` writes it beside the time series; a parameter study writes it for every case.
     """
-    dt_s = scenario.solver.time_step_s
-    simulated_s = result.steps * dt_s
     profile = result.static_profile
     height = np.asarray(profile["contact_wire_height_m"])
     return {
@@ -36,15 +34,7 @@ def run_summary(scenario_file: Path, overrides: list[str], scenario: Scenario,
         "statistics": [s.as_dict() for s in result.statistics],
         "contacts": result.contacts,
         "run": {
-            "mode": scenario.solver.mode,
-            "kernels": resolve_kernels(scenario.solver.kernels),
-            "n_dof": result.n_dof,
-            "dt_s": dt_s,
-            "steps": result.steps,
-            "simulated_time_s": simulated_s,
-            "setup_time_s": result.setup_time_s,
-            "wall_time_s": result.wall_time_s,
-            "real_time_factor": result.wall_time_s / simulated_s,
+            **run_figures(scenario, result),
             "counters": result.counters,
         },
         "static": {
@@ -69,6 +59,18 @@ def run_summary(scenario_file: Path, overrides: list[str], scenario: Scenario,
         "wave_speed_km_h": scenario.wave_speed_m_s * 3.6,
         "speed_ratio": scenario.speed_ratio,
     }
+
+
+def run_figures(scenario: Scenario, result: SimulationResult) -> dict[str, Any]:
+    """What a run was and cost: mode, kernels, DOFs, step, steps, simulated, set-up and wall time, real-time factor.
+
+    ``summary.json``'s ``run`` and ``catsim bench`` both report these.
+    """
+    simulated_s = result.steps * scenario.solver.time_step_s
+    return {"mode": scenario.solver.mode, "kernels": resolve_kernels(scenario.solver.kernels),
+            "n_dof": result.n_dof, "dt_s": scenario.solver.time_step_s, "steps": result.steps,
+            "simulated_time_s": simulated_s, "setup_time_s": result.setup_time_s,
+            "wall_time_s": result.wall_time_s, "real_time_factor": result.wall_time_s / simulated_s}
 
 
 def design_deviation_m(profile: Mapping[str, np.ndarray]) -> float:
