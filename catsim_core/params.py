@@ -326,21 +326,22 @@ def shipped_toml(folder: str, name: str, what: str) -> Path:
     return candidate
 
 
-def load_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
+def load_toml(path: str | os.PathLike[str], what: str = "scenario") -> dict[str, Any]:
     """Read the TOML file `path` into dicts; a missing, unreadable or malformed file is a
-    :class:`ParameterError` naming the file (and for syntax errors the line and column)."""
+    :class:`ParameterError` naming the file (and for syntax errors the line and column). ``what`` names
+    the kind of file in the message (``"scenario"``, ``"study"``, ``"reference"``)."""
     file = Path(path)
     if not file.exists():
-        raise ParameterError(f"scenario file not found: {file}", source=str(file))
+        raise ParameterError(f"{what} file not found: {file}", source=str(file))
     if file.is_dir():
-        raise ParameterError(f"scenario path is a directory, not a TOML file: {file}", source=str(file))
+        raise ParameterError(f"{what} path is a directory, not a TOML file: {file}", source=str(file))
     try:
         with file.open("rb") as stream:
             return tomllib.load(stream)
     except tomllib.TOMLDecodeError as err:  # tomllib's message ends "(at line L, column C)"
         raise ParameterError(f"invalid TOML in {file}: {err}", source=str(file)) from None
     except (OSError, UnicodeDecodeError) as err:
-        raise ParameterError(f"cannot read scenario file {file}: {err}", source=str(file)) from None
+        raise ParameterError(f"cannot read {what} file {file}: {err}", source=str(file)) from None
 
 
 def dump_toml(table: Mapping[str, Any]) -> str:

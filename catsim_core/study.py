@@ -229,7 +229,7 @@ def load_study(path: str | Path) -> Study:
     source = Path(path)
     if not source.suffix and not source.exists():
         source = bundled_study(str(path))
-    table = load_toml(source)
+    table = load_toml(source, "study")
     unknown = sorted(set(table) - set(STUDY_KEYS))
     if unknown:
         raise ParameterError(f"unknown key {unknown[0]!r} in the study file; allowed: {', '.join(STUDY_KEYS)} "

@@ -238,7 +238,7 @@ def _check(values: Mapping[str, Any], ranges: Mapping[str, tuple[float, float]])
 def _load_reference(path: str | Path, entries: str) -> dict[str, Any]:
     """The reference file's ``standard``, ``scenario`` table and its list ``entries`` (ranges or sections)."""
     source = Path(path)
-    table = load_toml(source)
+    table = load_toml(source, "reference")
     allowed = ("standard", "scenario", entries)
     unknown = sorted(set(table) - set(allowed))
     if unknown:

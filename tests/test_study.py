@@ -211,3 +211,8 @@ def test_a_separate_cluster_runs_the_study_and_a_killed_worker_loses_nothing(tmp
         runner.join(timeout=300)
     assert killed is not None, "no case was seen running"
     assert result["n_done"] == 4 and result["n_failed"] == 0, [c["error"] for c in result["cases"]]
+
+
+def test_a_missing_study_file_is_called_a_study_file(tmp_path):
+    code, _, stderr = _main(["sweep", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "out")])
+    assert code == 2 and stderr.strip() == f"catsim: error: study file not found: {tmp_path / 'nope.toml'}"
