@@ -130,6 +130,7 @@ def _stage_layout(tmp: Path, scenario: Path):
     The scenario is staged resolved: a ``base`` it starts from (a shipped name or a file beside it) is merged
     in, so the bundled copy needs no other file.
     """
+    _core_on_path()
     from catsim_core.params import dump_toml
     from catsim_core.scenario import scenario_table
 

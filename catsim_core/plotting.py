@@ -591,6 +591,7 @@ def _en50318_applies(recs: Sequence[Mapping[str, Any]]) -> bool:
 
 
 def _plot_sweep(path: Path, study: Any, recs: Sequence[Mapping[str, Any]], key: str, group: str | None) -> Path:
+    from catsim_core.study import statistic
     from catsim_core.validation import EN50318_2002_RANGES
 
     figure = _new_canvas((14.0, 7.5))
@@ -605,7 +606,7 @@ def _plot_sweep(path: Path, study: Any, recs: Sequence[Mapping[str, Any]], key: 
         for name, members in groups.items():
             members = sorted(members, key=lambda r: r["values"][key])
             x = [r["values"][key] for r in members]
-            y = [r["statistics"][0].get(q, math.nan) for r in members]
+            y = [statistic(r, q) for r in members]
             ax.plot(x, y, marker="o", markersize=3, linewidth=1.0, label=name if len(groups) > 1 else None)
         if bands:
             for speed, ranges in EN50318_2002_RANGES.items():

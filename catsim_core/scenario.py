@@ -56,6 +56,9 @@ __all__ = [
     "WireParams",
     "bundled_scenario",
     "load_scenario",
+    "load_scenario_table",
+    "scenario_path",
+    "scenario_table",
 ]
 
 
@@ -560,27 +563,34 @@ def _with_base(table: dict[str, Any], path: Path, chain: tuple[Path, ...]) -> di
     if "base" not in table:
         return table
     base = table.pop("base")
-    if not isinstance(base, str) or not base:
-        raise ParameterError(f"base = {base!r} has the wrong type: must be the name of a shipped scenario "
-                             f"(e.g. \"en50318_2002\") or a TOML file relative to {path.name} [in {path}]",
-                             key="base", value=base, source=str(path))
-    if base.endswith(".toml"):
-        base_path = path.parent / base
-        if not base_path.is_file():
-            raise ParameterError(f"base = {base!r}: scenario file not found: {base_path} [in {path}]",
-                                 key="base", value=base, source=str(path))
-    else:
-        try:
-            base_path = bundled_scenario(base)
-        except ParameterError as err:
-            raise ParameterError(f"base = {base!r}: {err} [in {path}]", key="base", value=base,
-                                 source=str(path)) from None
+    base_path = scenario_path(base, path)
     here = (*chain, path.resolve())
     if base_path.resolve() in here:
         raise ParameterError(f"base = {base!r}: scenario files name each other as base in a cycle ("
                              + " -> ".join(p.name for p in (*here, base_path)) + f") [in {path}]",
                              key="base", value=base, source=str(path))
     return merge_tables(_scenario_table(base_path, here), table)
+
+
+def scenario_path(name: Any, relative_to: Path, key: str = "base") -> Path:
+    """The file that a scenario reference ``key = name`` in file ``relative_to`` names: a shipped scenario's
+    name (``"en50318_2002"``) or a TOML file next to ``relative_to``; a ParameterError names the key, the value
+    and what is allowed."""
+    if not isinstance(name, str) or not name:
+        raise ParameterError(f"{key} = {name!r} has the wrong type: must be the name of a shipped scenario "
+                             f"(e.g. \"en50318_2002\") or a TOML file relative to {relative_to.name} [in {relative_to}]",
+                             key=key, value=name, source=str(relative_to))
+    if name.endswith(".toml"):
+        path = relative_to.parent / name
+        if not path.is_file():
+            raise ParameterError(f"{key} = {name!r}: scenario file not found: {path} [in {relative_to}]",
+                                 key=key, value=name, source=str(relative_to))
+        return path
+    try:
+        return bundled_scenario(name)
+    except ParameterError as err:
+        raise ParameterError(f"{key} = {name!r}: {err} [in {relative_to}]", key=key, value=name,
+                             source=str(relative_to)) from None
 
 
 def bundled_scenario(name: str) -> Path:

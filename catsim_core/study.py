@@ -58,7 +58,8 @@ from typing import Any
 import numpy as np
 
 from catsim_core.params import ParameterError, apply_overrides, load_toml, shipped_toml, toml_value
-from catsim_core.scenario import bundled_scenario, load_scenario, scenario_table
+from catsim_core.results import write_json, write_timeseries_csv
+from catsim_core.scenario import load_scenario, scenario_path, scenario_table
 
 __all__ = ["Case", "Study", "StudyProgress", "bundled_study", "case_summary", "load_study", "run_study"]
 
@@ -122,21 +123,13 @@ class Study:
 
 
 def _resolve_scenario(name: str, study_file: Path, where: str) -> Path:
-    if not isinstance(name, str) or not name:
-        raise ParameterError(f"{where}: scenario = {name!r} must be a shipped scenario's name (e.g. "
-                             f"\"en50318_2002\") or a TOML file relative to {study_file.name} [in {study_file}]",
-                             key="scenario", value=name, source=str(study_file))
-    if name.endswith(".toml"):
-        path = (study_file.parent / name).resolve()
-        if not path.is_file():
-            raise ParameterError(f"{where}: scenario file not found: {path} [in {study_file}]", key="scenario",
-                                 value=name, source=str(study_file))
-        return path
+    """The scenario a study (``where = "scenario"``) or one of its cases names (:func:`scenario_path`)."""
     try:
-        return bundled_scenario(name)
+        return scenario_path(name, study_file, key="scenario").resolve()
     except ParameterError as err:
-        raise ParameterError(f"{where}: scenario = {name!r}: {err} [in {study_file}]", key="scenario",
-                             value=name, source=str(study_file)) from None
+        if where == "scenario":
+            raise
+        raise ParameterError(f"{where}: {err}", key="scenario", value=name, source=str(study_file)) from None
 
 
 def _override(key: str, value: Any) -> str:
@@ -299,7 +292,8 @@ def load_study(path: str | Path) -> Study:
 
 # ------------------------------------------------------------------------------------------------ one case
 def case_summary(case: Case, keep_timeseries: bool = False) -> dict[str, Any]:
-    """Build, run and summarise one case (a dask task): ``{"case_id", "summary"[, "timeseries"]}``.
+    """Build, run and summarise one case (a dask task): ``{"case_id", "summary"[, "timeseries"]}``, the time
+    series a :class:`~catsim_core.results.TimeHistory`.
 
     Runs in a worker process; raises what the run raises (a ParameterError, a StepError), for dask to retry
     and report.
@@ -315,7 +309,7 @@ def case_summary(case: Case, keep_timeseries: bool = False) -> dict[str, Any]:
     out: dict[str, Any] = {"case_id": case.case_id,
                            "summary": run_summary(Path(case.scenario), list(case.overrides), scenario, result, shown)}
     if keep_timeseries:
-        out["timeseries"] = {"t_s": result.history.t_s, **{n: result.history[n] for n in result.history.names}}
+        out["timeseries"] = result.history
     return out
 
 
@@ -371,8 +365,8 @@ def run_study(study: Study, out_dir: str | Path, *, workers: int | None = None, 
             folder = out / "cases" / case.case_id
             folder.mkdir(parents=True, exist_ok=True)
             if "timeseries" in result:
-                _write_timeseries(folder / "timeseries.csv", result["timeseries"])
-            _write_json(folder / "summary.json", result["summary"])
+                write_timeseries_csv(folder / "timeseries.csv", result["timeseries"])
+            write_json(folder / "summary.json", result["summary"])
             records[case.case_id] = _record(case, "done", "", result["summary"])
         else:
             records[case.case_id] = _record(case, "failed", error, None)
@@ -403,7 +397,7 @@ def run_study(study: Study, out_dir: str | Path, *, workers: int | None = None, 
     shares = en50318_shares(report)
     if shares is not None:
         report["en50318_2002_share_in_range"] = shares
-    _write_json(out / "sweep.json", report)
+    write_json(out / "sweep.json", report)
     _write_results_table(out, study, report)
     return report
 
@@ -465,7 +459,7 @@ def en50318_shares(report: Mapping[str, Any]) -> dict[str, Any] | None:
                 and r.get("speed_km_h") == speed and Path(r["scenario"]).name.startswith("en50318_2002")]
         if not recs:
             continue
-        inside = {q: [lo <= float(r["statistics"][0].get(q, math.nan)) <= hi for r in recs]
+        inside = {q: [lo <= statistic(r, q) <= hi for r in recs]
                   for q, (lo, hi) in ranges.items()}
         out[f"{speed:g} km/h"] = {"n_cases": len(recs), **{q: sum(v) / len(recs) for q, v in inside.items()},
                                   "all": sum(all(v[k] for v in inside.values()) for k in range(len(recs))) / len(recs)}
@@ -481,27 +475,12 @@ def _read_summary(path: Path) -> dict[str, Any] | None:
     return data if isinstance(data, dict) and "statistics" in data else None
 
 
-def _write_json(path: Path, data: Any) -> None:
-    """JSON written to a temporary file and moved into place: a killed study leaves no half file."""
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=_json_default) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
-
-
-def _json_default(x: Any) -> Any:
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    return str(x)
-
-
-def _write_timeseries(path: Path, series: Mapping[str, np.ndarray]) -> None:
-    names = list(series)
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
-    np.savetxt(tmp, np.column_stack([np.asarray(series[n], float) for n in names]), fmt="%.9g", delimiter=",",
-               header=",".join(names), comments="")
-    os.replace(tmp, path)
+def statistic(record: Mapping[str, Any], name: str, pantograph: int = 0) -> float:
+    """Statistic ``name`` of a case record's pantograph as a float: NaN where missing, or written as JSON null
+    (``summary.json`` writes NaN so, as ``catsim run`` does)."""
+    stats = record.get("statistics") or []
+    value = stats[pantograph].get(name) if len(stats) > pantograph else None
+    return math.nan if value is None else float(value)
 
 
 def result_rows(study: Study, report: Mapping[str, Any]) -> tuple[list[str], list[dict[str, Any]]]:
@@ -553,7 +532,7 @@ def sensitivities(study: Study, report: Mapping[str, Any], quantities: Sequence[
     recs = [r for r in report["cases"] if r["status"] in ("done", "cached") and r["statistics"]]
     out: dict[str, dict[str, float]] = {}
     for q in quantities:
-        y = np.array([float(r["statistics"][0].get(q, math.nan)) for r in recs])
+        y = np.array([statistic(r, q) for r in recs])
         out[q] = {}
         for key in study.sampled_keys:
             raw = [r["values"][key] for r in recs]

@@ -41,7 +41,7 @@ from types import MappingProxyType
 from typing import Any, Literal
 
 from catsim_core.params import ParameterError, load_toml
-from catsim_core.scenario import bundled_scenario, load_scenario_table
+from catsim_core.scenario import bundled_scenario, load_scenario_table, scenario_path
 from catsim_core.simulation import passage_statistics, simulate
 
 __all__ = ["EN50318_2002_RANGES", "QUANTITIES", "SHIPPED_REFERENCE", "STANDARD", "ValidationProgress",
@@ -317,7 +317,7 @@ def input_provenance(table: Mapping[str, Any], source: Path) -> dict[str, int]:
         base = current.get("base")
         if not isinstance(base, str) or not base:
             break
-        path = here.parent / base if base.endswith(".toml") else bundled_scenario(base)
+        path = scenario_path(base, here)
         files.append(path)
         here, current = path, load_toml(path)
     tags: dict[str, str] = {}

@@ -138,8 +138,8 @@ class CarBody(CatsimSlave):
         self._block_start = 0  # ... this step on
         self._roof: list[float] | None = None  # the outputs at the current step, computed when first read
         self.register_specs(VARIABLES, {name: self._output_getter(k) for k, name in enumerate(OUTPUTS)})
-        if self.resources:
-            release_pythonfmu_at_exit(self.resources)
+        if self.resources:  # in a host, not at build time
+            release_pythonfmu_at_exit()
 
     # ---------------------------------------------------------------------------------------------- hooks
     def _initialise(self) -> float:

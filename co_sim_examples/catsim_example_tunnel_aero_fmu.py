@@ -59,8 +59,8 @@ class TunnelAero(CatsimSlave):
         self._step = 0
         self._constants: tuple[float, float] | None = None  # open-air lift and decay per step, from the parameters
         self.register_specs(VARIABLES, {"lift": self._output})
-        if self.resources:
-            release_pythonfmu_at_exit(self.resources)
+        if self.resources:  # in a host, not at build time
+            release_pythonfmu_at_exit()
 
     # ---------------------------------------------------------------------------------------------- hooks
     def _initialise(self) -> float:

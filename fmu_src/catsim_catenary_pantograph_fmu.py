@@ -320,8 +320,8 @@ class CatenaryPantograph(CatsimSlave):
         for i in range(len(self.layout.pantographs)):
             getters.update(self._output_getters(i))
         self.register_specs(specs, getters)
-        if self.resources:
-            release_pythonfmu_at_exit(self.resources)
+        if self.resources:  # in a host, not at build time
+            release_pythonfmu_at_exit()
 
     def _output_getters(self, i: int) -> dict:
         p = f"pan{i + 1}"

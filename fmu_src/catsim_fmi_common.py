@@ -43,9 +43,11 @@ import operator
 import os
 import struct
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real, String
@@ -80,7 +82,7 @@ def balance_pythonfmu_import(module_globals: dict, module_locals: dict) -> None:
         module_globals.setdefault("_pythonfmu_namespace_references", []).append(module_globals)
 
 
-def release_pythonfmu_at_exit(resources: str) -> None:
+def release_pythonfmu_at_exit() -> None:
     """Reset pythonfmu's interpreter state of this FMU's native library while the host's Python exits.
 
     pythonfmu 0.7.0's library (``binaries/<platform>/<model>.so`` of every pythonfmu FMU) keeps a static
@@ -329,7 +331,13 @@ class CatsimSlave(Fmi2Slave):
             getters[var.value_reference] = var.getter
         inputs = tuple(s for s in specs if s.causality == "input" and s.kind == "Real")
         self._checked_inputs = inputs
-        self._read_checked = operator.attrgetter(*(s.attr for s in inputs)) if inputs else (lambda _s: ())
+        # a tuple of their values, whatever their number (attrgetter of one name gives the value alone)
+        self._read_checked: Callable[[Any], tuple[Any, ...]]
+        if len(inputs) == 1:
+            only = inputs[0].attr
+            self._read_checked = lambda slave: (getattr(slave, only),)
+        else:
+            self._read_checked = operator.attrgetter(*(s.attr for s in inputs)) if inputs else (lambda _s: ())
         self._input_lo = tuple(-math.inf if s.min is None else s.min for s in inputs)
         self._input_hi = tuple(math.inf if s.max is None else s.max for s in inputs)
 
@@ -493,8 +501,6 @@ class CatsimSlave(Fmi2Slave):
         if why is not None:
             return why
         values = self._read_checked(self)
-        if not isinstance(values, tuple):
-            values = (values,)
         # one pass: NaN fails both comparisons, so this also refuses non-finite inputs
         if all(map(operator.le, self._input_lo, values)) and all(map(operator.le, values, self._input_hi)):
             return None

@@ -129,13 +129,6 @@ BODIES = {
             pass
         s.freeInstance()
     """,
-    "cold": """
-        s, vr = open_fmu(CAT, "cold")
-        start(s, vr)
-        steps(s, vr, 0, 1000)
-        s.terminate()
-        s.freeInstance()
-    """,
     "three": """
         s, vr = open_fmu(CAT, "cat")
         car, cvr = open_fmu(CAR, "car")
@@ -152,6 +145,9 @@ BODIES = {
             aero.setReal([avr["position"]], s.getReal([vr["pan1.position"]]))
     """,
 }
+
+
+BODIES["cold"] = BODIES["full"]  # the same life cycle; run_one gives it an empty, shared kernel cache
 
 
 def script(kind: str, fmu_dir: Path) -> str:

@@ -6,8 +6,6 @@ The simulated runs use a shortened EN 50318 case (3 spans, 90 m run, coarse mesh
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import math
 import re
@@ -17,6 +15,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from cli_support import run_cli as _main
 
 from catsim_core import __version__, cli
 from catsim_core.params import ParameterError
@@ -39,13 +38,6 @@ _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 def _sets(overrides: list[str]) -> list[str]:
     return [arg for o in overrides for arg in ("--set", o)]
-
-
-def _main(argv: list[str]) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = cli.main(argv)
-    return code, out.getvalue(), err.getvalue()
 
 
 @pytest.fixture(scope="module")

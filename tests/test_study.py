@@ -8,7 +8,6 @@ each) on a LocalCluster of 2 workers, and on a scheduler and workers started her
 from __future__ import annotations
 
 import contextlib
-import io
 import json
 import os
 import re
@@ -20,9 +19,9 @@ import time
 from pathlib import Path
 
 import pytest
+from cli_support import run_cli as _main
 from fmu_support import short_scenario_text
 
-from catsim_core import cli
 from catsim_core.params import ParameterError
 from catsim_core.study import load_study, run_study
 
@@ -42,13 +41,6 @@ def _short(folder: Path, end_m: float = 90.0, n_spans: int = 2) -> Path:
     path = folder / "short.toml"
     path.write_text(text)
     return path
-
-
-def _main(argv: list[str]) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = cli.main(argv)
-    return code, out.getvalue(), err.getvalue()
 
 
 @pytest.fixture(scope="module")
