@@ -44,11 +44,13 @@ __all__ = [
     "SPEED_RATIO_WARNING",
     "AuxiliarySupportParams",
     "AuxiliaryWireParams",
+    "ContactWireMassParams",
     "CrossingParams",
     "DropperParams",
     "EnvironmentParams",
     "HangerParams",
     "LineParams",
+    "MeasuredParams",
     "MeshWarning",
     "MidpointAnchorParams",
     "OperationParams",
@@ -157,6 +159,37 @@ class MidpointAnchorParams:
     support: int = param(unit="-", min=1, doc="index of the anchored support (0: the first), an interior one")
     running_stiffness_N_m: float = param(1.0e6, unit="N/m", min=0.0, min_exclusive=True,
                                          doc="stiffness of the anchor along the track, per wire")
+
+
+@dataclass(frozen=True, kw_only=True)
+class MeasuredParams:
+    """The line as a recording car measured it: a CSV file of contact wire heights and staggers along the track.
+
+    The file (:func:`catsim_core.ocl.measured.read_measured_geometry` describes its format) gives at positions
+    ``x_m`` along the track the contact wire height above rail and its stagger, and may give the messenger
+    height. Form-finding then puts the contact wire through these points (:mod:`catsim_core.ocl.measured`):
+    the heights at the supports and droppers, and with them the dropper lengths, are fitted to the samples,
+    the staggers at the supports to the measured staggers. The measurement is taken as the line at its
+    installation temperature without wind.
+    """
+
+    file: str = param(doc="CSV file of the measurement, relative to the scenario file that names it")
+    max_distance_m: float = param(2.0, unit="m", min=0.0, min_exclusive=True, max=10.0,
+                                  doc="a dropper or support with no sample within this distance along the track "
+                                      "is not determined by the data: it keeps its design length (height)")
+    height_tolerance_m: float = param(0.01, unit="m", min=0.0, min_exclusive=True, max=0.5,
+                                      doc="measured heights further than this from the fitted wire are warned about "
+                                          "(a height the droppers cannot give)")
+    stagger_limit_m: float = param(0.4, unit="m", min=0.0, min_exclusive=True, max=3.0,
+                                   doc="measured staggers beyond this are warned about")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ContactWireMassParams:
+    """A concentrated mass on the contact wire (a heavy clamp, a connector, a section insulator's weight)."""
+
+    x_m: float = param(unit="m", min=0.0, doc="position along the track (the line's track)")
+    mass_kg: float = param(unit="kg", min=0.0, min_exclusive=True, max=200.0, doc="mass")
 
 
 def _check_positions(positions_m: tuple[float, ...], what: str) -> None:
@@ -277,6 +310,10 @@ class LineParams:
     messenger_support: SupportParams = param(doc="messenger support at each support")
     midpoint_anchor: MidpointAnchorParams | None = param(None, doc="mid-point anchor (needed when both ends "
                                                                    "are compensated); none: no anchor")
+    measured: MeasuredParams | None = param(None, doc="the measured geometry the line is form-found to; none: "
+                                                      "the design heights and staggers")
+    contact_wire_masses: tuple[ContactWireMassParams, ...] = param((), doc="concentrated masses on the contact "
+                                                                           "wire (clamps); none: none")
     termination_start: Literal["fixed", "compensated"] = param("fixed", doc="termination at the first support")
     termination_end: Literal["fixed", "compensated"] = param("fixed", doc="termination at the last support")
     damping_ratio: float = param(0.0, unit="-", min=0.0, max=0.2, doc="structural (Rayleigh) damping ratio")
@@ -309,6 +346,31 @@ class LineParams:
             raise parameter_error("presag_m", self.presag_m, "m", f"< system_height_m / 2 = {self.system_height_m / 2}")
         self._check_stitch_wire(self.stitch_wire)
         self._check_auxiliary_wire(self.auxiliary_wire)
+        self._check_masses()
+        self._check_measured()
+
+    def _check_masses(self) -> None:
+        """Every concentrated mass on the line."""
+        end = self.start_m + self.length_m
+        for k, m in enumerate(self.contact_wire_masses):
+            if not self.start_m <= m.x_m <= end:
+                raise parameter_error(f"contact_wire_masses[{k}].x_m", m.x_m, "m",
+                                      f"on the line, {self.start_m:g} .. {end:g} m along the track")
+
+    def _check_measured(self) -> None:
+        """A measured line is a simple or stitched catenary, and its file is readable, complete and on the line."""
+        if self.measured is None:
+            return
+        if self.auxiliary_wire is not None:
+            raise parameter_error("measured", {"file": self.measured.file}, "", "no [line.measured] on a compound "
+                                  "catenary (with auxiliary_wire): its fit to measured heights is not modelled")
+        from catsim_core.ocl.measured import check_on_line, read_measured_geometry
+
+        try:
+            check_on_line(read_measured_geometry(self.measured.file), self)
+        except ParameterError as err:
+            raise ParameterError(f"measured.file = {self.measured.file!r}: {err}", key="measured.file",
+                                 value=self.measured.file) from None
 
     def _check_anchoring(self) -> None:
         """A line compensated at both ends has a mid-point anchor, at an interior support."""
@@ -742,8 +804,31 @@ def _scenario_table(path: Path, chain: tuple[Path, ...]) -> dict[str, Any]:
     return _with_base(load_toml(path), path, chain)
 
 
+def _resolve_data_files(table: dict[str, Any], path: Path) -> dict[str, Any]:
+    """``table`` (read from ``path``) with the data files it names (``[line.measured] file``, also of
+    ``[[lines]]``) made absolute, relative to ``path``'s folder: a scenario that starts from it as its
+    ``base`` finds them. A copy where anything changes; values of the wrong type are left to the loader."""
+    def resolved(line: Any) -> Any:
+        measured = line.get("measured") if isinstance(line, Mapping) else None
+        if not isinstance(measured, Mapping):
+            return line
+        file = measured.get("file")
+        if not isinstance(file, str) or not file or Path(file).is_absolute():
+            return line
+        return {**line, "measured": {**measured, "file": str((path.parent / file).resolve())}}
+
+    out = dict(table)
+    if "line" in out:
+        out["line"] = resolved(out["line"])
+    if isinstance(out.get("lines"), list):
+        out["lines"] = [resolved(ln) for ln in out["lines"]]
+    return out
+
+
 def _with_base(table: dict[str, Any], path: Path, chain: tuple[Path, ...]) -> dict[str, Any]:
-    """``table`` (read from ``path``) laid over the tables of its ``base``, if it names one."""
+    """``table`` (read from ``path``) laid over the tables of its ``base``, if it names one; the data files
+    it names made absolute (:func:`_resolve_data_files`)."""
+    table = _resolve_data_files(table, path)
     if "base" not in table:
         return table
     base = table.pop("base")

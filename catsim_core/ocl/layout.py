@@ -54,9 +54,11 @@ arrays or a frozen dataclass and modifies none of its inputs:
 from __future__ import annotations
 
 import itertools
+import warnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import scipy.sparse as sp
 
 from catsim_core import wires
 from catsim_core.alignment import Alignment, straight_track
@@ -69,7 +71,7 @@ from catsim_core.fem.model import (
     element_forces,
     lumped_mass_diagonal,
 )
-from catsim_core.ocl import formfinding
+from catsim_core.ocl import formfinding, measured
 from catsim_core.params import ParameterError, parameter_error
 from catsim_core.scenario import EnvironmentParams, LineParams
 
@@ -113,6 +115,8 @@ class OclModel:
         The auxiliary messenger's nodes and beams along the line (empty unless compound).
     stitch_nodes, stitch_beams : ndarray int
         Every stitch wire's own nodes (its clamps are messenger nodes) and beams (empty unless stitched).
+    measured : MeasuredLine or None
+        What form-finding made of the line's measured geometry (``[line.measured]``), None without one.
     """
 
     structure: Structure
@@ -136,6 +140,7 @@ class OclModel:
     auxiliary_beams: np.ndarray
     stitch_nodes: np.ndarray
     stitch_beams: np.ndarray
+    measured: measured.MeasuredLine | None = None
 
     @property
     def support_contact_nodes(self) -> np.ndarray:
@@ -465,7 +470,8 @@ def wire_elements(line: LineParams, st: Stations, nodes: NodeNumbers) -> Element
 
 def point_masses(line: LineParams, st: Stations, nodes: NodeNumbers) -> np.ndarray:
     """Lumped masses of the fittings: steady arms and supports, dropper (and hanger) clamps on both of their
-    wires, stitch wire clamps on the messenger.
+    wires, stitch wire clamps on the messenger, the concentrated masses on the contact wire (at its station
+    nearest to each; :func:`build_line` makes their positions stations).
 
     Parameters
     ----------
@@ -485,6 +491,8 @@ def point_masses(line: LineParams, st: Stations, nodes: NodeNumbers) -> np.ndarr
     point_mass[nodes.dropper_upper(st), :3] += line.dropper.messenger_clamp_mass_kg
     if line.stitch_wire is not None:
         point_mass[nodes.messenger[st.stitch_clamps.ravel()], :3] += line.stitch_wire.clamp_mass_kg
+    for m in line.contact_wire_masses:
+        point_mass[nodes.contact[int(np.argmin(np.abs(st.x_m - (m.x_m - line.start_m))))], :3] += m.mass_kg
     if line.auxiliary_wire is not None:
         aw = line.auxiliary_wire
         point_mass[nodes.auxiliary[st.support], :3] += aw.support.mass_kg
@@ -808,6 +816,134 @@ def stitched_plan(line: LineParams, st: Stations, nodes: NodeNumbers, elements: 
                                                              pos[fixed, axis])
     out[nodes.dropper_top, :2] = out[upper, :2]
     return out
+
+
+MEASURED_FORM_PASSES = 5
+"""Passes of :func:`measured_form`: besides the weights, a dropper the data do not determine takes its height
+from the messenger of the pass before (its design length below it)."""
+
+
+def measured_registration(line: LineParams, st: Stations, alignment: Alignment, geometry: measured.MeasuredGeometry,
+                          contact_reg_m: np.ndarray, messenger_reg_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The registration points with the staggers at the supports fitted to the measured staggers
+    (:func:`catsim_core.ocl.measured.stagger_design_matrix`); a support without a sample within half a span
+    keeps its design stagger. The messenger follows the contact wire's stagger unless ``messenger_stagger_m``
+    gives its own. Heights are left as they are.
+
+    Returns
+    -------
+    contact_reg_m, messenger_reg_m : ndarray (n_sup, 3)
+    """
+    def lateral(s: np.ndarray) -> np.ndarray:
+        return alignment.frame(s, cant=False)[:, :, 1]
+
+    def centre(s: np.ndarray) -> np.ndarray:
+        return np.atleast_2d(alignment.point(s))
+
+    x_sup = line.start_m + st.x_m[st.support]
+    matrix, versine = measured.stagger_design_matrix(geometry.x_m, x_sup, centre, lateral)
+    c, n = centre(x_sup), lateral(x_sup)
+    design = np.einsum("ij,ij->i", contact_reg_m - c, n)
+    free = measured.near(x_sup, geometry.x_m, line.span_length_m / 2)
+    stagger = measured.fit_heights(matrix, geometry.stagger_m - versine, design, free)
+    contact, messenger = contact_reg_m.copy(), messenger_reg_m.copy()
+    contact[:, :2] = c[:, :2] + n[:, :2] * stagger[:, None]
+    if line.messenger_stagger_m is None:
+        messenger[:, :2] = contact[:, :2]
+    return contact, messenger
+
+
+def measured_form(line: LineParams, st: Stations, nodes: NodeNumbers, elements: Elements, point_mass: np.ndarray,
+                  alignment: Alignment, design: DesignForm, gravity_m_s2: float
+                  ) -> tuple[DesignForm, measured.MeasuredLine]:
+    """Form-find a line through its measured geometry (:mod:`catsim_core.ocl.measured`).
+
+    The staggers at the supports come from :func:`measured_registration`; then :data:`MEASURED_FORM_PASSES`
+    passes of :func:`hang_wires`, each between attachment heights fitted (least squares) to the measured
+    heights under the pass's nodal weights. An attachment without a sample within ``max_distance_m`` keeps
+    its design height (a support) or its design length (a dropper: the wire it hangs from less that length).
+    The messenger hangs ``system_height_m`` above the fitted contact wire at the supports, or, where the file
+    gives ``messenger_height_m``, at support heights fitted to those.
+
+    Parameters
+    ----------
+    line, st, nodes, elements, point_mass, alignment
+        As for :func:`design_form`; the line has a ``measured`` table.
+    design : DesignForm
+        The line's design form (its dropper lengths are those an undetermined dropper keeps).
+    gravity_m_s2 : float
+
+    Returns
+    -------
+    DesignForm
+        The form through the measured points.
+    MeasuredLine
+    """
+    assert line.measured is not None
+    geometry = measured.read_measured_geometry(line.measured.file)
+    measured.check_on_line(geometry, line)
+    contact_reg, messenger_reg = measured_registration(line, st, alignment, geometry,
+                                                       *registration_points(line, alignment))
+    positions = chord_positions(st, nodes, contact_reg, messenger_reg)
+    attach, prior = contact_attachments(line, st, contact_reg)
+    x_st = line.start_m + st.x_m
+    rail = np.atleast_2d(alignment.point(geometry.x_m))[:, 2]
+    interp = measured.interpolation_matrix(x_st, geometry.x_m)
+    free = measured.near(x_st[attach], geometry.x_m, line.measured.max_distance_m)
+    drop = np.searchsorted(attach, st.dropper)
+    loose = ~free[drop]
+    at_support = np.searchsorted(attach, st.support)
+    c, t_c = nodes.contact, line.contact_wire.tension_N
+    for _ in range(MEASURED_FORM_PASSES):
+        weight = nodal_weights(positions, elements, point_mass, gravity_m_s2)
+        s_c = _plan_distance(positions[c])
+        sag = _hang_between(s_c, weight[c], (attach, np.zeros(len(attach))), t_c)
+        operator = interp @ measured.hat_matrix(s_c, attach)
+        target = geometry.contact_wire_height_m + rail - interp @ sag
+
+        def hang(loose_m: np.ndarray, positions: np.ndarray = positions, weight: np.ndarray = weight,
+                 operator: sp.csr_matrix = operator, target: np.ndarray = target) -> DesignForm:
+            """The pass's form with the undetermined droppers' contact wire heights ``loose_m`` (m)."""
+            given = prior.copy()
+            given[drop[loose]] = loose_m
+            heights = measured.fit_heights(operator, target, given, free)
+            supports = heights[at_support] + line.system_height_m
+            form = hang_wires(line, st, nodes, positions, weight, (attach, heights), supports)
+            if geometry.messenger_height_m is None:
+                return form
+            supports = _fitted_messenger_supports(line, st, nodes, positions, weight, form, geometry, interp,
+                                                  rail, supports, free[at_support])
+            return hang_wires(line, st, nodes, positions, weight, (attach, heights), supports)
+
+        def misfit(loose_m: np.ndarray) -> np.ndarray:
+            """The undetermined droppers' lengths less their design lengths (m), affine in their heights."""
+            return hang(loose_m).dropper_length_m[loose] - design.dropper_length_m[loose]
+
+        if loose.any():
+            zero, basis = measured.affine_basis(misfit, int(loose.sum()))
+            prior[drop[loose]] = np.linalg.solve(basis, -zero)
+        form = hang(prior[drop[loose]])
+        positions = form.positions_m if line.stitch_wire is None else stitched_plan(line, st, nodes, elements, form)
+    fit = measured.MeasuredLine(geometry, np.flatnonzero(loose), np.flatnonzero(~free[at_support]),
+                                design.dropper_length_m, interp @ form.contact_height_m - rail)
+    return form, fit
+
+
+def _fitted_messenger_supports(line: LineParams, st: Stations, nodes: NodeNumbers, positions_m: np.ndarray,
+                               weight_N: np.ndarray, form: DesignForm, geometry: measured.MeasuredGeometry,
+                               interp: sp.csr_matrix, rail_m: np.ndarray, prior_m: np.ndarray,
+                               free: np.ndarray) -> np.ndarray:
+    """The messenger's support heights (m), (n_sup,), fitted to the measured messenger heights: the messenger
+    (with its stitch wires) hangs under the droppers' forces of ``form``, its heights affine in its support
+    heights (:func:`catsim_core.ocl.measured.affine_basis`); supports in ``free`` are fitted, the others keep
+    ``prior_m``."""
+    assert geometry.messenger_height_m is not None
+
+    def heights(support_m: np.ndarray) -> np.ndarray:
+        return hang_messenger(line, st, nodes, positions_m, weight_N, form.dropper_force_N, support_m)[0]
+
+    zero, basis = measured.affine_basis(heights, len(st.support))
+    return measured.fit_heights(interp @ basis, geometry.messenger_height_m + rail_m - interp @ zero, prior_m, free)
 
 
 def _element_vectors(positions_m: np.ndarray, connectivity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1178,17 +1314,28 @@ def build_line(
     ------
     ParameterError
         A dropper without positive length, or a compensated wire that does not end along X.
+
+    Warns
+    -----
+    MeasuredGeometryWarning
+        On a measured line, where the measurement contradicts the design (:func:`measured.contradictions`).
     """
     if alignment is None:
         alignment = Alignment.from_params(straight_track(line.start_m + line.length_m + 1.0))
     g = environment.gravity_m_s2
-    st = stations(line, element_length_m, extra_stations_m)
+    masses_m = [m.x_m - line.start_m for m in line.contact_wire_masses]
+    st = stations(line, element_length_m, (*extra_stations_m, *masses_m))
     contact_reg, messenger_reg = registration_points(line, alignment)
     nodes = node_numbers(st)
     elements = wire_elements(line, st, nodes)
     point_mass = point_masses(line, st, nodes)
     chords = chord_positions(st, nodes, contact_reg, messenger_reg, auxiliary_registration(line, contact_reg))
     form = design_form(line, st, nodes, elements, point_mass, chords, contact_reg, messenger_reg, g)
+    fit = None
+    if line.measured is not None:
+        form, fit = measured_form(line, st, nodes, elements, point_mass, alignment, form, g)
+        for message in measured.contradictions(line, fit, line.start_m + st.x_m[st.dropper]):
+            warnings.warn(message, measured.MeasuredGeometryWarning, stacklevel=2)
     _check_link_lengths(line, st, nodes, form)
     pos = form.positions_m
     weight = nodal_weights(pos, elements, point_mass, g)
@@ -1203,11 +1350,11 @@ def build_line(
     load = load + wind_load(pos, elements.nodes, elements.diameter_m, environment)
     beams = elements.beam_set(rest_lengths(pos, elements, axial, environment.temperature_change_K))
     structure = Structure(pos, beams, springs, point_mass, ends.fixed_dofs, load, GROUPS)
-    return _ocl_model(line, st, nodes, elements, structure, form, clamp_preload)
+    return _ocl_model(line, st, nodes, elements, structure, form, clamp_preload, fit)
 
 
 def _ocl_model(line: LineParams, st: Stations, nodes: NodeNumbers, elements: Elements, structure: Structure,
-               form: DesignForm, clamp_preload_N: np.ndarray) -> OclModel:
+               form: DesignForm, clamp_preload_N: np.ndarray, fit: measured.MeasuredLine | None) -> OclModel:
     """The :class:`OclModel` of a built line: its structure and the index arrays that name its parts."""
     a0, a1 = rayleigh_coefficients(line.damping_ratio, line.damping_frequencies_Hz)
     n_seg = len(nodes.contact) - 1
@@ -1235,6 +1382,7 @@ def _ocl_model(line: LineParams, st: Stations, nodes: NodeNumbers, elements: Ele
         auxiliary_beams=np.flatnonzero(elements.group == AUXILIARY_WIRE),
         stitch_nodes=nodes.stitch[nodes.stitch >= 0],
         stitch_beams=np.flatnonzero(elements.group == STITCH_WIRE),
+        measured=fit,
     )
 
 
