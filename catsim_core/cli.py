@@ -215,7 +215,7 @@ def _write_run(out: Path, scenario_file: Path, overrides: list[str], scenario: S
 
 
 PLOT_FILES = ("contact_force.png", "heights.png", "static_profile.png", "elasticity.png", "wire_histories.png",
-              "geometry.png")
+              "geometry.png", "measured_fit.png")
 """Every plot ``catsim run`` may write (the ones a run does not write are removed from its folder)."""
 
 
@@ -290,6 +290,12 @@ def _write_plots(out: Path, scenario: Scenario, result: SimulationResult) -> lis
             points.append((f"contact points on {line}", pts[::20]))
         extra.append(plotting.plot_geometry(out / "geometry.png", geo["wires"], droppers=geo["droppers"],
                                             contact_points=points, title=title))
+    if result.static_state is not None and result.static_state.measured:
+        fit = result.static_state.measured[0]
+        extra.append(plotting.plot_measured_fit(
+            out / "measured_fit.png", fit.x_m, fit.measured_height_m, fit.static_height_m, support_x_m=fit.support_x_m,
+            title=f"line {fit.line!r}: measured contact wire ({Path(fit.file).name}) and the static wire form-found "
+                  f"to it (rms {1e3 * np.sqrt(np.mean((fit.static_height_m - fit.measured_height_m) ** 2)):.1f} mm)"))
     return extra + [
         plotting.plot_contact_force(out / "contact_force.png", history.t_s, force, filtered,
                                     stats=result.statistics[0].contact_force, window_mask=mask, title=title),

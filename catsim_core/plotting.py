@@ -28,7 +28,8 @@ if TYPE_CHECKING:
     from catsim_core.statistics import ContactForceStatistics
 
 __all__ = [
-    "plot_contact_force", "plot_geometry", "plot_heights", "plot_profile", "plot_wire_histories", "plots_available",
+    "plot_contact_force", "plot_geometry", "plot_heights", "plot_measured_fit", "plot_profile", "plot_wire_histories",
+    "plots_available",
 ]
 
 _INSTALL_HINT = "plotting needs matplotlib; install it with: pip install 'catsim[plot]'"
@@ -260,6 +261,63 @@ def plot_profile(
         If ``profiles`` is empty or a profile does not have the shape of its positions.
     """
     return _plot_lines(path, x_m, profiles, ylabel, title, x_by_curve)
+
+
+def plot_measured_fit(
+    path: str | os.PathLike[str],
+    x_m: ArrayLike,
+    measured_m: ArrayLike,
+    static_m: ArrayLike,
+    title: str,
+    support_x_m: ArrayLike = (),
+) -> Path:
+    """Plot a measured line's contact wire heights (points) against its static form-found wire, and their
+    difference, as a PNG.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Target PNG file; its folder must exist.
+    x_m : array_like, shape (n,)
+        Sample positions along the track (m).
+    measured_m, static_m : array_like, shape (n,)
+        Measured and static contact wire height above rail at the samples (m).
+    title : str
+        Figure title.
+    support_x_m : array_like, optional
+        Support positions (m), drawn as vertical lines.
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+
+    Raises
+    ------
+    ImportError
+        If matplotlib is not installed.
+    ValueError
+        If the arrays differ in shape.
+    """
+    x = _as_1d("x_m", x_m)
+    measured = _as_1d("measured_m", measured_m, len(x))
+    static = _as_1d("static_m", static_m, len(x))
+    figure = _new_canvas((10.0, 6.5))
+    top, bottom = figure.subplots(2, 1, sharex=True, height_ratios=(2, 1))
+    top.plot(x, measured, ".", markersize=2, color="0.45", label="measured")
+    top.plot(x, static, "-", linewidth=1.0, color="C0", label="static, form-found to the measurement")
+    bottom.plot(x, _MM_PER_M * (measured - static), ".", markersize=2, color="C3")
+    for s_x in np.asarray(support_x_m, float):
+        for ax in (top, bottom):
+            ax.axvline(s_x, color="0.85", linewidth=0.6, zorder=0)
+    top.set_ylabel("contact wire height above rail (m)")
+    bottom.set_ylabel("measured - static (mm)")
+    bottom.set_xlabel("position along the track (m)")
+    top.legend(loc="best")
+    top.set_title(title)
+    for ax in (top, bottom):
+        ax.grid(True, alpha=0.3)
+    return _save(figure, path)
 
 
 _MM_PER_M = 1000.0

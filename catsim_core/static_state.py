@@ -28,6 +28,10 @@ touches it (:attr:`catsim_core.model.Model.static`). This module compares the tw
   than the panhead's ``working_half_width_m`` the panhead may lose the wire (dewire); such stretches are
   :class:`WorkingWidthExcursion` and :func:`warn_static_state` issues a :class:`WorkingWidthWarning`.
   Car-body roll and sway on the suspension are not modelled.
+- **measured fit**: on a line form-found to measured geometry (``[line.measured]``), the static contact wire's
+  height at every sample against the measured one (:class:`MeasuredFit`): rms and largest difference over the
+  line and per span, and the droppers the data did not determine. The form goes through the samples as well
+  as a taut wire can; a temperature change or wind then moves the static wire off them.
 - **wave speed**: ``sqrt(H / rho_A)`` of each wire at its static tension. The scenario's check of the
   train speed against 70 % of the contact wire's wave speed uses the nominal tension; when a temperature
   rise between fixed terminations lowers the tension enough to cross that line, :func:`warn_static_state`
@@ -44,11 +48,13 @@ import numpy as np
 
 from catsim_core.fem.model import DOF_PER_NODE, beam_axial_forces
 from catsim_core.model import Model
+from catsim_core.ocl.measured import per_span_errors
 from catsim_core.ocl.network import track_alignments
 from catsim_core.params import InputWarning
 from catsim_core.scenario import SPEED_RATIO_WARNING, Scenario, SpeedWarning
 
 __all__ = [
+    "MeasuredFit",
     "StaticState",
     "WireState",
     "WorkingWidthCheck",
@@ -236,12 +242,60 @@ class WorkingWidthCheck:
 
 
 @dataclass(frozen=True)
+class MeasuredFit:
+    """A measured line's static contact wire against its measurement.
+
+    Attributes
+    ----------
+    line : str
+        The OCL's result name.
+    file : str
+        The measurement file.
+    x_m : ndarray (n,)
+        Sample positions along the track (m).
+    measured_height_m, static_height_m : ndarray (n,)
+        Measured and static contact wire height above rail at the samples (m).
+    support_x_m : ndarray (n_sup,)
+        The supports' positions along the track (m): span k runs from support k to k + 1.
+    undetermined_droppers : tuple of dict
+        ``{"dropper", "span", "x_m", "length_m"}`` of every dropper no sample determined (index along the line,
+        its span, position along the track, the design length it kept).
+    dropper_x_m, dropper_length_change_m : ndarray (n_d,)
+        Every dropper's position along the track and its fitted less its design length (m).
+    """
+
+    line: str
+    file: str
+    x_m: np.ndarray
+    measured_height_m: np.ndarray
+    static_height_m: np.ndarray
+    support_x_m: np.ndarray
+    undetermined_droppers: tuple[dict[str, Any], ...]
+    dropper_x_m: np.ndarray
+    dropper_length_change_m: np.ndarray
+
+    def summary(self) -> dict[str, Any]:
+        """``static.measured_fit`` of ``summary.json``: static less measured height, rms and largest absolute (mm),
+        over the line and per span with samples; the undetermined droppers; the largest dropper length change."""
+        error = self.static_height_m - self.measured_height_m
+        k = int(np.argmax(np.abs(self.dropper_length_change_m)))
+        return {"line": self.line, "file": self.file, "samples": len(self.x_m),
+                "rms_mm": float(1e3 * np.sqrt(np.mean(error**2))), "max_mm": float(1e3 * np.max(np.abs(error))),
+                "per_span": per_span_errors(self.x_m, error, self.support_x_m),
+                "undetermined_droppers": list(self.undetermined_droppers),
+                "largest_dropper_length_change_mm": float(1e3 * self.dropper_length_change_m[k]),
+                "largest_dropper_length_change_at_m": float(self.dropper_x_m[k])}
+
+
+@dataclass(frozen=True)
 class StaticState:
-    """Every wire's static state, the working-width check of every pantograph and the train speed (km/h)."""
+    """Every wire's static state, the working-width check of every pantograph and the train speed (km/h);
+    the measured lines' fits."""
 
     wires: tuple[WireState, ...]
     working_width: tuple[WorkingWidthCheck, ...]
     speed_km_h: float
+    measured: tuple[MeasuredFit, ...] = ()
 
     def warnings(self) -> list[tuple[type[Warning], str]]:
         """Category and message of each warning (see module docstring): a :class:`WorkingWidthWarning`
@@ -267,8 +321,15 @@ class StaticState:
         return out
 
     def summary(self) -> dict[str, Any]:
-        return {"wires": [w.summary() for w in self.wires],
-                "working_width": [c.summary() for c in self.working_width]}
+        """The static state's figures; ``measured_fit`` is the first measured line's fit (the main line's, if
+        it is measured), ``measured_fits`` every measured line's when there are several."""
+        out: dict[str, Any] = {"wires": [w.summary() for w in self.wires],
+                               "working_width": [c.summary() for c in self.working_width]}
+        if self.measured:
+            out["measured_fit"] = self.measured[0].summary()
+        if len(self.measured) > 1:
+            out["measured_fits"] = [m.summary() for m in self.measured]
+        return out
 
 
 def evaluate_static_state(scenario: Scenario, model: Model) -> StaticState:
@@ -310,7 +371,28 @@ def evaluate_static_state(scenario: Scenario, model: Model) -> StaticState:
                 tension_N=horizontal[beams], height_change_m=u[nodes, 2],
                 lateral_displacement_m=np.einsum("ij,ij->i", u[nodes], lateral),
                 support_station=ocl.support_station, midspan_station=mid))
-    return StaticState(tuple(wires), _working_width(sc, model, xyz), sc.operation.speed_km_h)
+    return StaticState(tuple(wires), _working_width(sc, model, xyz), sc.operation.speed_km_h,
+                       _measured_fits(model, aligns, xyz, [p.track for p in sc.ocls]))
+
+
+def _measured_fits(model: Model, aligns: dict[str, Any], xyz: np.ndarray, tracks: list[str]) -> tuple[MeasuredFit, ...]:
+    """The fit of every measured OCL's static contact wire (``xyz`` the static node positions, m)."""
+    out = []
+    for name, track, ocl in zip(model.line_names, tracks, model.network.lines):
+        fit = ocl.measured
+        if fit is None:
+            continue
+        g = fit.geometry
+        rail = np.atleast_2d(aligns[track].point(g.x_m))[:, 2]
+        static = np.interp(g.x_m, ocl.station_x_m, xyz[ocl.contact_nodes, 2]) - rail
+        x_d = ocl.station_x_m[ocl.dropper_station]
+        span = np.searchsorted(ocl.station_x_m[ocl.support_station], x_d, side="right") - 1
+        loose = tuple({"dropper": int(k), "span": int(span[k]), "x_m": float(x_d[k]),
+                       "length_m": float(ocl.dropper_length_m[k])} for k in fit.undetermined_droppers)
+        out.append(MeasuredFit(name, g.file, g.x_m, g.contact_wire_height_m, static,
+                               ocl.station_x_m[ocl.support_station], loose, x_d,
+                               ocl.dropper_length_m[:len(fit.design_dropper_length_m)] - fit.design_dropper_length_m))
+    return tuple(out)
 
 
 def _working_width(sc: Scenario, model: Model, xyz: np.ndarray) -> tuple[WorkingWidthCheck, ...]:
