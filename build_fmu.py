@@ -140,9 +140,27 @@ def _stage_layout(tmp: Path, scenario: Path):
     folder = tmp / "layout"
     folder.mkdir()
     (folder / module.LAYOUT_FILE).write_text(layout.to_json(), encoding="utf-8")
-    resolved = f"# {scenario.name}, resolved by build_fmu.py (its base merged in)\n" + dump_toml(scenario_table(scenario))
+    table, data = _staged_data_files(scenario_table(scenario), folder)
+    resolved = f"# {scenario.name}, resolved by build_fmu.py (its base merged in)\n" + dump_toml(table)
     (folder / module.DEFAULT_SCENARIO_FILE).write_text(resolved, encoding="utf-8")
-    return layout, [folder / module.LAYOUT_FILE, folder / module.DEFAULT_SCENARIO_FILE]
+    return layout, [folder / module.LAYOUT_FILE, folder / module.DEFAULT_SCENARIO_FILE, *data]
+
+
+def _staged_data_files(table: dict, folder: Path) -> tuple[dict, list[Path]]:
+    """The data files a resolved scenario names (``[line.measured] file``, also of ``[[lines]]``; absolute after
+    :func:`catsim_core.scenario.scenario_table`) copied into ``folder`` as ``catsim_measured_<k>_<name>``, and the
+    table naming those copies, which sit beside the bundled scenario in the FMU's resources."""
+    lines = [table["line"]] if isinstance(table.get("line"), dict) else list(table.get("lines", []))
+    staged = []
+    for k, line in enumerate(lines):
+        measured = line.get("measured")
+        if isinstance(measured, dict) and isinstance(measured.get("file"), str):
+            source = Path(measured["file"])
+            target = folder / f"catsim_measured_{k}_{source.name}"
+            shutil.copyfile(source, target)
+            measured["file"] = target.name
+            staged.append(target)
+    return table, staged
 
 
 def _stage_core(tmp: Path) -> Path:
