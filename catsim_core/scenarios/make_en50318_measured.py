@@ -19,7 +19,7 @@ The static contact wire and messenger are sampled as a recording car samples the
 0.05 to 3 m (log-uniform), two gaps (150.0-153.5 m, over the dropper at 150 m, which the data then cannot
 determine; 505-508 m, between droppers), normal noise of 2 mm rms on the contact wire height and 3 mm rms on
 the messenger height. The random numbers come from ``numpy.random.default_rng(seed)``: the same seed gives
-the same file. ``--only`` keeps the named defects only (the README's runs of one defect at a time).
+X
 """
 
 from __future__ import annotations
@@ -116,7 +116,8 @@ def write(path: Path, columns: dict[str, np.ndarray], defects: tuple[str, ...], 
 def main(argv: list[str] | None = None) -> Path:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=50318)
-    parser.add_argument("--only", nargs="+", choices=DEFECTS, default=list(DEFECTS))
+    parser.add_argument("--only", nargs="*", choices=DEFECTS, default=list(DEFECTS),
+                        help="the defects to keep (none: the line as designed, measured with its noise)")
     parser.add_argument("--out", type=Path, default=HERE / "en50318_measured.csv")
     args = parser.parse_args(argv)
     defects = tuple(d for d in DEFECTS if d in args.only)
