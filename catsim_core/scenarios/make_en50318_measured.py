@@ -19,7 +19,8 @@ The static contact wire and messenger are sampled as a recording car samples the
 0.05 to 3 m (log-uniform), two gaps (150.0-153.5 m, over the dropper at 150 m, which the data then cannot
 determine; 505-508 m, between droppers), normal noise of 2 mm rms on the contact wire height and 3 mm rms on
 the messenger height. The random numbers come from ``numpy.random.default_rng(seed)``: the same seed gives
-X
+the same file. ``--only`` keeps the named defects only, none when it names none (the README's runs of one
+defect at a time, and their baseline).
 """
 
 from __future__ import annotations
