@@ -207,10 +207,20 @@ def _line_system(scenario: Scenario, network: Network, ops: BeamOperators, stati
         wire_lengths_m=np.linalg.norm(wire_static[:, 1] - wire_static[:, 0], axis=1),
         wire_tension_N=beam_axial_forces(st, static.u)[all_beams],
         wire_index=WireIndex(wire_static, pad_m=0.3),
+        wire_surface_lift_m=_surface_lift(network),
         support_uz=reduced[DOF_PER_NODE * cn[ocl.support_station] + 2],
         probe_dofs=contact_dofs[len(contact_dofs) // 2],
         cable=_cable_system(st, ops, static, free, reduced) if scenario.solver.mode == "nonlinear" else None,
     )
+
+
+def _surface_lift(network: Network) -> np.ndarray | None:
+    """The worn wires' running-surface lift at both ends of every contact-wire element (m), (n_e, 2); None
+    when no wire is worn."""
+    depth = [ln.contact_wear_depth_m for ln in network.lines]
+    if not any(d.any() for d in depth):
+        return None
+    return np.concatenate([np.stack([d[:-1], d[1:]], axis=1) for d in depth])
 
 
 def _cable_system(st: Structure, ops: BeamOperators, static: StaticSolution, free: np.ndarray,

@@ -15,6 +15,7 @@ and other values replace). A base may have a base of its own.
 
 from __future__ import annotations
 
+import copy
 import itertools
 import math
 import re
@@ -39,6 +40,7 @@ from catsim_core.params import (
     parameter_error,
     shipped_toml,
 )
+from catsim_core.wear import WearParams, WornWireParams, check_traffic_pantographs, read_worn_wire_file
 
 __all__ = [
     "SPEED_RATIO_WARNING",
@@ -277,6 +279,8 @@ class LineParams:
     messenger_support: SupportParams = param(doc="messenger support at each support")
     midpoint_anchor: MidpointAnchorParams | None = param(None, doc="mid-point anchor (needed when both ends "
                                                                    "are compensated); none: no anchor")
+    worn_wire: WornWireParams | None = param(None, doc="residual height of a worn contact wire along the line "
+                                                       "(catsim wear's wear.csv); none: a new wire")
     termination_start: Literal["fixed", "compensated"] = param("fixed", doc="termination at the first support")
     termination_end: Literal["fixed", "compensated"] = param("fixed", doc="termination at the last support")
     damping_ratio: float = param(0.0, unit="-", min=0.0, max=0.2, doc="structural (Rayleigh) damping ratio")
@@ -309,6 +313,17 @@ class LineParams:
             raise parameter_error("presag_m", self.presag_m, "m", f"< system_height_m / 2 = {self.system_height_m / 2}")
         self._check_stitch_wire(self.stitch_wire)
         self._check_auxiliary_wire(self.auxiliary_wire)
+        self._check_worn_wire(self.worn_wire)
+
+    def _check_worn_wire(self, ww: WornWireParams | None) -> None:
+        """A residual height no larger than the new wire's (its catalogue diameter, see catsim_core.wear)."""
+        if ww is None:
+            return
+        new_mm = 1e3 * self.contact_wire.resolved().diameter_m
+        k = max(range(len(ww.residual_height_mm)), key=ww.residual_height_mm.__getitem__)
+        if ww.residual_height_mm[k] > new_mm * (1 + 1e-9):
+            raise parameter_error(f"worn_wire.residual_height_mm[{k}]", ww.residual_height_mm[k], "mm",
+                                  f"<= the new wire's height, the diameter of {self.contact_wire.type} = {new_mm:g} mm")
 
     def _check_anchoring(self) -> None:
         """A line compensated at both ends has a mid-point anchor, at an interior support."""
@@ -539,6 +554,8 @@ class Scenario:
     lines: tuple[LineParams, ...] = param((), doc="several OCLs in one 3D space (overlaps, crossings)")
     tracks: tuple[TrackParams, ...] = param((), doc="track alignments; none: one straight track along X")
     crossings: tuple[CrossingParams, ...] = param((), doc="crossing clamps between OCLs")
+    wear: WearParams | None = param(None, doc="contact-wire wear law and its accumulation (catsim wear); none: "
+                                              "the defaults of catsim_core.wear")
 
     @property
     def ocls(self) -> tuple[LineParams, ...]:
@@ -566,6 +583,8 @@ class Scenario:
         the evaluation window, the mesh, the speed against the wave speed."""
         self._check_names()
         offsets = self._check_pantographs()
+        if self.wear is not None:
+            check_traffic_pantographs(self.wear, [p.name for p in self.pantographs])
         self._check_run(max(offsets))
         if self.output.statistics_end_m > self.operation.end_m or self.output.statistics_start_m < self.operation.start_m:
             raise parameter_error("output.statistics_start_m/statistics_end_m",
@@ -699,6 +718,7 @@ def load_scenario_table(table: Mapping[str, Any], source: Path, overrides: Seque
         table = apply_overrides(table, list(overrides))
     if values:
         table = apply_values(table, values)
+    table = _with_files_read(table, source)  # a file an override names, relative to the scenario
     path = source
     scenario = load_dataclass(Scenario, table, source=str(path))
     ratio = scenario.speed_ratio
@@ -744,6 +764,7 @@ def _scenario_table(path: Path, chain: tuple[Path, ...]) -> dict[str, Any]:
 
 def _with_base(table: dict[str, Any], path: Path, chain: tuple[Path, ...]) -> dict[str, Any]:
     """``table`` (read from ``path``) laid over the tables of its ``base``, if it names one."""
+    table = _with_files_read(table, path)
     if "base" not in table:
         return table
     base = table.pop("base")
@@ -754,6 +775,23 @@ def _with_base(table: dict[str, Any], path: Path, chain: tuple[Path, ...]) -> di
                              + " -> ".join(p.name for p in (*here, base_path)) + f") [in {path}]",
                              key="base", value=base, source=str(path))
     return merge_tables(_scenario_table(base_path, here), table)
+
+
+def _with_files_read(table: dict[str, Any], path: Path) -> dict[str, Any]:
+    """``table`` (of the scenario file ``path``) with every ``worn_wire.file`` of its lines read into the worn
+    wire's arrays (:func:`catsim_core.wear.read_worn_wire_file`), so that the tables need no other file."""
+    lines = [("line", table["line"])] if isinstance(table.get("line"), Mapping) else []
+    if isinstance(table.get("lines"), list):
+        lines += [(f"lines[{k}]", ln) for k, ln in enumerate(table["lines"]) if isinstance(ln, Mapping)]
+    if not any(isinstance(ln.get("worn_wire"), Mapping) and "file" in ln["worn_wire"] for _, ln in lines):
+        return table
+    table = copy.deepcopy(table)
+    for key, ln in lines:
+        worn = ln.get("worn_wire")
+        if isinstance(worn, Mapping) and "file" in worn:
+            target = table["line"] if key == "line" else table["lines"][int(key[6:-1])]
+            target["worn_wire"] = read_worn_wire_file(worn, f"{key}.worn_wire", path)
+    return table
 
 
 def scenario_path(name: Any, relative_to: Path, key: str = "base") -> Path:

@@ -14,6 +14,7 @@ bending length sqrt(EI/T) of 0.09 m).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from types import MappingProxyType
 
@@ -38,6 +39,9 @@ class WireType:
         Coefficient of linear thermal expansion.
     provenance : str
         Where each value comes from, with its tag.
+    section_area_m2 : float or None
+        Nominal cross-section (the wear of a contact wire takes it off this); None where the catalogue gives
+        none (then the round section ``pi d^2 / 4`` [D]).
     """
 
     name: str
@@ -48,6 +52,12 @@ class WireType:
     diameter_m: float
     thermal_expansion_1_K: float
     provenance: str
+    section_area_m2: float | None = None
+
+    @property
+    def nominal_area_m2(self) -> float:
+        """``section_area_m2``, or ``pi d^2 / 4`` where the catalogue gives none (m^2)."""
+        return self.section_area_m2 if self.section_area_m2 is not None else 0.25 * math.pi * self.diameter_m**2
 
     @property
     def polar_radius_sq_m2(self) -> float:
@@ -71,8 +81,9 @@ CATALOGUE: MappingProxyType[str, WireType] = MappingProxyType(
                     "EN 50318:2002 reference contact wire. mass 1.35 kg/m, EI 195 N m^2 [S] "
                     "(EN 50318:2002 reconstruction, one public code repository); EA 1.4e7 N [D] = 1.2e11 Pa x 120 mm^2 (CuAg 120); "
                     "diameter 13.2 mm [U] (AC-120 nominal); GJ 150 N m^2 [D] = G J with "
-                    "G = E/2.6 and J = 2 EI/E; alpha 17e-6/K [U] (copper)"
+                    "G = E/2.6 and J = 2 EI/E; alpha 17e-6/K [U] (copper); section 120 mm^2 [U] (CuAg 120, as for EA)"
                 ),
+                section_area_m2=120e-6,
             ),
             WireType(
                 name="EN50318-messenger",
@@ -116,8 +127,10 @@ CATALOGUE: MappingProxyType[str, WireType] = MappingProxyType(
                 provenance=(
                     "Grooved hard-copper trolley wire 110 mm^2 (RTRI, paper Table 1). mass about "
                     "0.99 kg/m, EA about 1.3e7 N, EI about 130 N m^2, alpha 17e-6/K [D] "
-                    "(estimates for Japanese wire types); diameter 12.3 mm [U]; GJ 100 N m^2 [D] = E/2.6 x 2I"
+                    "(estimates for Japanese wire types); diameter 12.3 mm [U]; GJ 100 N m^2 [D] = E/2.6 x 2I; section 110 mm^2 [C] (the wire's name in the "
+                    "paper's Table 1)"
                 ),
+                section_area_m2=110e-6,
             ),
             WireType(
                 name="St90",
@@ -144,8 +157,10 @@ CATALOGUE: MappingProxyType[str, WireType] = MappingProxyType(
                 provenance=(
                     "Precipitation-hardened Cu-alloy contact wire 110 mm^2 (paper Table 2). mass about "
                     "0.99 kg/m, EA about 1.3e7 N, EI about 130 N m^2, alpha 17e-6/K [D] "
-                    "(estimates for Japanese wire types); diameter 12.3 mm [U]; GJ [D] as GT110"
+                    "(estimates for Japanese wire types); diameter 12.3 mm [U]; GJ [D] as GT110; section 110 mm^2 [C] "
+                    "(the wire's name in the paper's Table 2)"
                 ),
+                section_area_m2=110e-6,
             ),
             WireType(
                 name="PH150",

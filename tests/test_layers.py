@@ -72,9 +72,10 @@ def test_engine_room_functions_and_classes_stay_short_unless_their_docstring_say
     assert too_long == []
 
 
-GROUND_FLOOR = ("params", "scenario", "wires", "alignment", "contact", "accelerators", "fem", "ocl", "pantograph")
+GROUND_FLOOR = ("params", "scenario", "wires", "wear", "alignment", "contact", "accelerators", "fem", "ocl",
+                "pantograph")
 ABOVE_SOLVER = ("model", "simulation", "history", "statistics", "results", "plotting", "summary", "study",
-                "validation", "bench", "cli", "elasticity", "static_state")
+                "validation", "bench", "cli", "elasticity", "static_state", "wear_traffic")
 
 
 def test_no_import_runs_upwards() -> None:

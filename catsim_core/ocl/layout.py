@@ -41,6 +41,8 @@ arrays or a frozen dataclass and modifies none of its inputs:
 1. :func:`stations` along the line, :func:`registration_points` (stagger and height at the supports) and
    :func:`auxiliary_registration`;
 2. :func:`node_numbers`, :func:`wire_elements` (connectivity and section properties), :func:`point_masses`;
+   :func:`worn_elements` (a worn contact wire's section, used from step 4's rest lengths on: the droppers are
+   those of the new wire);
 3. :func:`chord_positions`, then :func:`design_form` (passes of :func:`hang_wires` under
    :func:`nodal_weights`, the messenger and its stitch wires by :func:`hang_messenger`, a stitched line's
    plan by :func:`stitched_plan` between passes): node heights, dropper (and hanger) forces and lengths;
@@ -72,6 +74,7 @@ from catsim_core.fem.model import (
 from catsim_core.ocl import formfinding
 from catsim_core.params import ParameterError, parameter_error
 from catsim_core.scenario import EnvironmentParams, LineParams
+from catsim_core.wear import worn_section
 
 GROUPS = ("contact_wire", "messenger", "dropper", "stitch_wire", "auxiliary_wire", "hanger")
 CONTACT_WIRE, MESSENGER, DROPPER, STITCH_WIRE, AUXILIARY_WIRE, HANGER = 0, 1, 2, 3, 4, 5
@@ -113,6 +116,9 @@ class OclModel:
         The auxiliary messenger's nodes and beams along the line (empty unless compound).
     stitch_nodes, stitch_beams : ndarray int
         Every stitch wire's own nodes (its clamps are messenger nodes) and beams (empty unless stitched).
+    contact_wear_depth_m : ndarray (n_st,)
+        Depth of the wear flat at each contact wire node (m; 0 for a new wire): the running surface the
+        panhead touches is that much above the new wire's, whose bottom the model's wire line stands for.
     """
 
     structure: Structure
@@ -136,6 +142,7 @@ class OclModel:
     auxiliary_beams: np.ndarray
     stitch_nodes: np.ndarray
     stitch_beams: np.ndarray
+    contact_wear_depth_m: np.ndarray
 
     @property
     def support_contact_nodes(self) -> np.ndarray:
@@ -461,6 +468,42 @@ def wire_elements(line: LineParams, st: Stations, nodes: NodeNumbers) -> Element
     return Elements(connectivity, group, per_element("ea_N"), per_element("ei_Nm2"), per_element("gj_Nm2"),
                     per_element("mass_per_length_kg_m"), per_element("polar_radius_sq_m2"),
                     per_element("thermal_expansion_1_K"), per_element("diameter_m"))
+
+
+def worn_elements(line: LineParams, st: Stations, elements: Elements) -> Elements:
+    """The elements with the contact wire's section reduced where it is worn (``line.worn_wire``).
+
+    Each contact-wire element takes the residual height at its midpoint; its mass per length and ``EA`` scale
+    with the remaining area, its ``EI`` and ``GJ`` with the worn round section's second and polar moments
+    (:func:`catsim_core.wear.worn_section`). Without a worn wire, ``elements`` itself.
+
+    Parameters
+    ----------
+    line : LineParams
+    st : Stations
+    elements : Elements
+        The new wires, from :func:`wire_elements` (the contact wire's elements first, in order along the line).
+
+    Returns
+    -------
+    Elements
+    """
+    if line.worn_wire is None:
+        return elements
+    cw = line.contact_wire.resolved()
+    x_mid = line.start_m + 0.5 * (st.x_m[:-1] + st.x_m[1:])
+    section = worn_section(wear_depth_m(line, x_mid), cw.diameter_m, cw.nominal_area_m2)
+    n = len(x_mid)
+
+    def scaled(values: np.ndarray, factor: np.ndarray) -> np.ndarray:
+        out = values.copy()
+        out[:n] = values[:n] * factor
+        return out
+
+    return replace(elements, ea_N=scaled(elements.ea_N, section.area_factor),
+                   mass_per_length_kg_m=scaled(elements.mass_per_length_kg_m, section.area_factor),
+                   ei_Nm2=scaled(elements.ei_Nm2, section.bending_factor),
+                   gj_Nm2=scaled(elements.gj_Nm2, section.torsion_factor))
 
 
 def point_masses(line: LineParams, st: Stations, nodes: NodeNumbers) -> np.ndarray:
@@ -1201,9 +1244,14 @@ def build_line(
     ends = terminations(line, pos, st, nodes)
     springs, load = balance_weights(support_preloads(design, st, nodes), ends, gravity)
     load = load + wind_load(pos, elements.nodes, elements.diameter_m, environment)
-    beams = elements.beam_set(rest_lengths(pos, elements, axial, environment.temperature_change_K))
+    # a worn contact wire hangs on the droppers as installed on the new one: lighter, it settles where the
+    # static solve puts it, and it carries the tension on its smaller section
+    worn = worn_elements(line, st, elements)
+    if worn is not elements:
+        load = load + gravity_load(nodal_weights(pos, worn, point_mass, g)) - gravity
+    beams = worn.beam_set(rest_lengths(pos, worn, axial, environment.temperature_change_K))
     structure = Structure(pos, beams, springs, point_mass, ends.fixed_dofs, load, GROUPS)
-    return _ocl_model(line, st, nodes, elements, structure, form, clamp_preload)
+    return _ocl_model(line, st, nodes, worn, structure, form, clamp_preload)
 
 
 def _ocl_model(line: LineParams, st: Stations, nodes: NodeNumbers, elements: Elements, structure: Structure,
@@ -1235,7 +1283,17 @@ def _ocl_model(line: LineParams, st: Stations, nodes: NodeNumbers, elements: Ele
         auxiliary_beams=np.flatnonzero(elements.group == AUXILIARY_WIRE),
         stitch_nodes=nodes.stitch[nodes.stitch >= 0],
         stitch_beams=np.flatnonzero(elements.group == STITCH_WIRE),
+        contact_wear_depth_m=wear_depth_m(line, line.start_m + st.x_m),
     )
+
+
+def wear_depth_m(line: LineParams, x_m: np.ndarray) -> np.ndarray:
+    """Depth of the contact wire's wear flat (m) at the positions ``x_m`` along the track (m), (n,): the new
+    wire's height (its diameter) less the residual height of ``line.worn_wire``; zeros for a new wire."""
+    if line.worn_wire is None:
+        return np.zeros(len(x_m))
+    new = line.contact_wire.resolved().diameter_m
+    return new - line.worn_wire.residual_height_m_at(np.asarray(x_m, dtype=float), new)
 
 
 def _check_link_lengths(line: LineParams, st: Stations, nodes: NodeNumbers, form: DesignForm) -> None:

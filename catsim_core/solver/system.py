@@ -87,6 +87,9 @@ class LineSystem:
         condensation windows is measured.
     cable : CableSystem or None
         The cable action, for the nonlinear mode (None for a linearized run).
+    wire_surface_lift_m : ndarray (n_e, 2) or None
+        Height of the running surface above the wire line at both ends of every contact-wire element (m): the
+        depth of a worn wire's flat, added to the contact gap; None for new wires.
     """
 
     mass: np.ndarray
@@ -108,6 +111,7 @@ class LineSystem:
     support_uz: np.ndarray
     probe_dofs: np.ndarray
     cable: CableSystem | None = None
+    wire_surface_lift_m: np.ndarray | None = None
 
     @property
     def n(self) -> int:
