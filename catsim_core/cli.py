@@ -3,6 +3,7 @@
 Usage::
 
     catsim run SCENARIO.toml --out DIR [--set dotted.key=value ...] [--no-plots]
+    catsim wear SCENARIO.toml --passages N --out DIR [--set ...] [--workers N | --serial] [--no-plots]
     catsim validate en50318 [--json FILE] [--mode linearized|nonlinear]
     catsim bench [--json FILE] [--mode linearized|nonlinear] [--scenario FILE] [--repeat N]
     catsim --version
@@ -328,6 +329,53 @@ def _print_run(scenario: Scenario, result: SimulationResult) -> None:
         print(_table(rows, right=(False, True, False)))
 
 
+# -- catsim wear -----------------------------------------------------------------------------------------
+
+
+def _cmd_wear(args: argparse.Namespace) -> int:
+    from catsim_core import wear_traffic
+
+    overrides = list(args.set or [])
+    if not args.serial:
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError:
+            raise ValueError("catsim wear runs its passages on dask.distributed: pip install 'catsim[sweep]' (or "
+                             "use --serial)") from None
+    load_scenario(args.scenario, overrides=overrides)  # the loader's verdict before the output folder
+    out = ensure_output_dir(args.out)
+    use_user_cache()
+    with _ProgressBar("passages") as bar:
+        run = wear_traffic.run_wear(args.scenario, args.passages, out, overrides=overrides, workers=args.workers,
+                                    serial=args.serial, progress=lambda done, n: bar(round(done), n))
+    written = [_write_columns_csv(out / "wear.csv", wear_traffic.wear_table(run)), write_json(out / "wear.json",
+                                                                                              run.report)]
+    if not args.no_plots and plotting.plots_available():
+        r, g = run.report, run.grid
+        table = wear_traffic.wear_table(run)
+        written.append(plotting.plot_wear(
+            out / "wear.png", table["x_m"], table["residual_height_mm"], 1e3 * g.diameter_m,
+            1e3 * g.diameter_m * (1 - r["limit_percent"] / 100), title=f"{Path(args.scenario).name}: contact wire "
+            f"after {r['passages']} passages", window_m=tuple(r["evaluation_window_m"])))
+    _print_wear(run.report)
+    print(f"wrote {', '.join(p.name for p in written)} and cycles/ to {out}")
+    return 0
+
+
+def _print_wear(report: Mapping[str, Any]) -> None:
+    window = report["evaluation_window_m"]
+    print(f"{report['passages']} passages in {len(report['cycles'])} update cycles; in {window[0]:g} .. "
+          f"{window[1]:g} m: largest wear {report['max_wear_mm']:.3f} mm "
+          f"({100 * report['max_wear_mm'] / report['new_wire']['height_mm']:.2f} % of "
+          f"{report['new_wire']['height_mm']:g} mm), stress at the tension up to "
+          f"{report['max_stress_at_tension_MPa']:.1f} MPa (new {report['new_wire']['stress_at_tension_MPa']:.1f} MPa)")
+    if report["passages_to_limit"] is None:
+        print(f"wear limit {report['limit_percent']:g} %: not reached, and no wear to extrapolate")
+    else:
+        print(f"wear limit {report['limit_percent']:g} % first at {report['first_limit_x_m']:.2f} m after "
+              f"{report['passages_to_limit']} passages ({report['passages_to_limit_basis']})")
+
+
 # -- catsim validate --------------------------------------------------------------------------------------
 
 
@@ -489,6 +537,22 @@ def _parser() -> argparse.ArgumentParser:
                           "pantographs[0].static_uplift_N=100 (repeatable)")
     run.add_argument("--no-plots", action="store_true", help="do not draw the PNG plots")
     run.set_defaults(func=_cmd_run)
+
+    wr = commands.add_parser("wear", help="wear the contact wire by many passages of the scenario's traffic",
+                             description="Run the scenario's traffic ([[wear.traffic]], or its own train) for N "
+                                         "passages; every [wear] update_every_passages the worn section of the "
+                                         "contact wire is updated and the passages run again on it. Writes "
+                                         "wear.csv, wear.json, wear.png and cycles/ (each cycle's study) into DIR.")
+    wr.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file (its [wear] table sets the law)")
+    wr.add_argument("--passages", required=True, type=_positive_int, metavar="N", help="passages of the traffic")
+    wr.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
+    wr.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="override a scenario value, e.g. wear.update_every_passages=50000 (repeatable)")
+    wr.add_argument("--workers", type=_positive_int, metavar="N",
+                    help="dask worker processes for a cycle's passages (default: the machine's cores)")
+    wr.add_argument("--serial", action="store_true", help="run the passages in this process, without dask")
+    wr.add_argument("--no-plots", action="store_true", help="do not draw wear.png")
+    wr.set_defaults(func=_cmd_wear)
 
     val = commands.add_parser("validate", help="check the model against a validation standard or measurements",
                               description="en50318: run the EN 50318 reference case at each speed and compare "

@@ -28,7 +28,8 @@ if TYPE_CHECKING:
     from catsim_core.statistics import ContactForceStatistics
 
 __all__ = [
-    "plot_contact_force", "plot_geometry", "plot_heights", "plot_profile", "plot_wire_histories", "plots_available",
+    "plot_contact_force", "plot_geometry", "plot_heights", "plot_profile", "plot_wear", "plot_wire_histories",
+    "plots_available",
 ]
 
 _INSTALL_HINT = "plotting needs matplotlib; install it with: pip install 'catsim[plot]'"
@@ -260,6 +261,44 @@ def plot_profile(
         If ``profiles`` is empty or a profile does not have the shape of its positions.
     """
     return _plot_lines(path, x_m, profiles, ylabel, title, x_by_curve)
+
+
+def plot_wear(path: str | os.PathLike[str], x_m: ArrayLike, residual_height_mm: ArrayLike, new_height_mm: float,
+              limit_height_mm: float, title: str, window_m: tuple[float, float] | None = None) -> Path:
+    """Plot the residual height of a worn contact wire along the line, with the new height and the limit.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Target PNG file; its folder must exist.
+    x_m, residual_height_mm : array_like, shape (n,)
+        Position along the line (m) and the wire's residual height there (mm).
+    new_height_mm, limit_height_mm : float
+        The new wire's height and the residual height at the wear limit (mm).
+    title : str
+    window_m : (float, float), optional
+        The evaluation window, shaded.
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    x = _as_1d("x_m", x_m)
+    h = _as_1d("residual_height_mm", residual_height_mm, x.size)
+    figure, ax = _new_figure()
+    if window_m is not None:
+        ax.axvspan(*window_m, color="0.92", label="evaluation window")
+    ax.plot(x, h, label="residual height")
+    ax.axhline(new_height_mm, color="0.4", linestyle=":", label=f"new wire {new_height_mm:.1f} mm")
+    ax.axhline(limit_height_mm, color="tab:red", linestyle="--", label=f"wear limit {limit_height_mm:.2f} mm")
+    low = min(float(np.nanmin(h)), limit_height_mm)
+    ax.set_ylim(low - 0.1 * (new_height_mm - low) - 0.05, new_height_mm + 0.1 * (new_height_mm - low) + 0.05)
+    ax.set_xlabel("position along the line (m)")
+    ax.set_ylabel("contact wire residual height (mm)")
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower right")
+    return _save(figure, path)
 
 
 _MM_PER_M = 1000.0

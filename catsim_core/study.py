@@ -62,7 +62,8 @@ from catsim_core.params import ParameterError, apply_overrides, load_toml, shipp
 from catsim_core.results import write_json, write_timeseries_csv
 from catsim_core.scenario import load_scenario, scenario_path, scenario_table
 
-__all__ = ["Case", "Study", "StudyProgress", "bundled_study", "case_summary", "load_study", "run_study"]
+__all__ = ["Case", "CaseTask", "Study", "StudyProgress", "bundled_study", "case_id", "case_summary", "load_study",
+           "run_case", "run_study"]
 
 STUDY_KEYS = ("scenario", "description", "grid", "cases", "sample")
 DISTRIBUTIONS = ("uniform", "normal", "choice")
@@ -341,16 +342,11 @@ def _refusal(scenario: Path, overrides: tuple[str, ...]) -> str:
 
 
 # ------------------------------------------------------------------------------------------------ one case
-def case_summary(case: Case, keep_timeseries: bool = False) -> dict[str, Any]:
-    """Build, run and summarise one case (a dask task): ``{"case_id", "summary"[, "timeseries", "sample_every"]}``,
-    the time series a :class:`~catsim_core.history.PassageHistory` and the case's ``output.sample_every``.
-
-    Runs in a worker process; raises what the run raises (a ParameterError, a StepError), for dask to retry
-    and report.
-    """
+def run_case(case: Case) -> tuple[Any, Any, list[dict[str, str]]]:
+    """Load and simulate one case in this process: ``(scenario, result, warnings)``, the warnings as
+    ``{"category", "message"}`` of every one the case gave. Raises what the run raises."""
     from catsim_core.simulation import simulate
     from catsim_core.solver.kernel_cache import use_user_cache
-    from catsim_core.summary import run_summary
 
     use_user_cache()  # in the worker process, before its first stepper
     with warnings.catch_warnings(record=True) as caught:
@@ -358,6 +354,20 @@ def case_summary(case: Case, keep_timeseries: bool = False) -> dict[str, Any]:
         scenario = load_scenario(case.scenario, overrides=case.overrides)
         result = simulate(scenario)
     shown = [{"category": w.category.__name__, "message": " ".join(str(w.message).split())} for w in caught]
+    return scenario, result, shown
+
+
+def case_summary(case: Case, keep_timeseries: bool = False) -> dict[str, Any]:
+    """Build, run and summarise one case (a dask task): ``{"case_id", "summary"[, "timeseries", "sample_every"]}``,
+    the time series a :class:`~catsim_core.history.PassageHistory` and the case's ``output.sample_every``.
+
+    Runs in a worker process; raises what the run raises (a ParameterError, a StepError), for dask to retry
+    and report. Another task given to :func:`run_study` returns the same keys and may add ``"files"``, a
+    ``{name: text}`` of files to write into the case's folder.
+    """
+    from catsim_core.summary import run_summary
+
+    scenario, result, shown = run_case(case)
     out: dict[str, Any] = {"case_id": case.case_id,
                            "summary": run_summary(Path(case.scenario), list(case.overrides), scenario, result, shown)}
     if keep_timeseries:
@@ -366,10 +376,14 @@ def case_summary(case: Case, keep_timeseries: bool = False) -> dict[str, Any]:
     return out
 
 
+CaseTask = Callable[[Case, bool], dict[str, Any]]
+"""A study's task, ``task(case, keep_timeseries)``: :func:`case_summary` or one that returns what it does."""
+
+
 # ------------------------------------------------------------------------------------------------ a study
 def run_study(study: Study, out_dir: str | Path, *, workers: int | None = None, scheduler: str | None = None,
               retries: int = 1, keep_timeseries: bool = False, serial: bool = False,
-              progress: StudyProgress | None = None) -> dict[str, Any]:
+              progress: StudyProgress | None = None, task: CaseTask = case_summary) -> dict[str, Any]:
     """Run every case not already in ``out_dir`` and write the study's results (see module docstring).
 
     Parameters
@@ -389,6 +403,9 @@ def run_study(study: Study, out_dir: str | Path, *, workers: int | None = None, 
         Run the cases one after the other in this process, without dask (a reference for benchmarks).
     progress : callable, optional
         ``progress(done, failed, cached, total, elapsed_s)`` after each case.
+    task : callable, optional
+        What runs each case (:data:`CaseTask`, a module-level function for dask to send); default
+        :func:`case_summary`. The ``"files"`` it returns are written into the case's folder.
 
     Returns
     -------
@@ -418,10 +435,10 @@ def run_study(study: Study, out_dir: str | Path, *, workers: int | None = None, 
     if progress is not None:
         progress(0, counts["failed"], counts["cached"], len(study.cases), 0.0)
     if todo and serial:
-        _run_serially(todo, finished, keep_timeseries)
+        _run_serially(todo, finished, keep_timeseries, task)
     elif todo:
         _run_on_dask(todo, finished, workers=workers, scheduler=scheduler, retries=retries,
-                     keep_timeseries=keep_timeseries)
+                     keep_timeseries=keep_timeseries, task=task)
     report = _sweep_report(study, records, t0)
     write_json(out / "sweep.json", report)
     _write_results_table(out, study, report)
@@ -445,8 +462,11 @@ def _known_cases(study: Study, out: Path) -> tuple[dict[str, dict[str, Any]], li
 
 
 def _write_case(folder: Path, result: Mapping[str, Any]) -> None:
-    """A finished case's ``summary.json`` (last: it marks the case done) and, if kept, ``timeseries.csv``."""
+    """A finished case's ``summary.json`` (last: it marks the case done), its task's files and, if kept,
+    ``timeseries.csv``."""
     folder.mkdir(parents=True, exist_ok=True)
+    for name, text in result.get("files", {}).items():
+        (folder / name).write_text(text, encoding="utf-8")
     if "timeseries" in result:
         write_timeseries_csv(folder / "timeseries.csv", named_channels(result["timeseries"]),
                              every=result["sample_every"])
@@ -454,11 +474,11 @@ def _write_case(folder: Path, result: Mapping[str, Any]) -> None:
 
 
 def _run_serially(todo: list[Case], finished: Callable[[Case, dict[str, Any] | None, str], None],
-                  keep_timeseries: bool) -> None:
+                  keep_timeseries: bool, task: CaseTask = case_summary) -> None:
     """Run the cases one after the other in this process, each reported to `finished`."""
     for case in todo:
         try:
-            finished(case, case_summary(case, keep_timeseries), "")
+            finished(case, task(case, keep_timeseries), "")
         except Exception as err:  # noqa: BLE001 - a failed case is recorded, the study goes on
             finished(case, None, _error_line(err))
 
@@ -482,7 +502,7 @@ def _sweep_report(study: Study, records: Mapping[str, dict[str, Any]], t0: float
 
 
 def _run_on_dask(todo: list[Case], finished, *, workers: int | None, scheduler: str | None, retries: int,
-                 keep_timeseries: bool) -> None:
+                 keep_timeseries: bool, task: CaseTask = case_summary) -> None:
     import dask
     from dask.distributed import Client, LocalCluster, as_completed
 
@@ -495,7 +515,7 @@ def _run_on_dask(todo: list[Case], finished, *, workers: int | None, scheduler: 
             cluster = stack.enter_context(LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                                        dashboard_address=None))
             client = stack.enter_context(Client(cluster))
-        futures = {client.submit(case_summary, case, keep_timeseries, key=f"catsim-case-{case.case_id}",
+        futures = {client.submit(task, case, keep_timeseries, key=f"catsim-case-{case.case_id}",
                                  retries=retries, pure=False): case for case in todo}
         for future in as_completed(futures):
             case = futures[future]

@@ -1,0 +1,322 @@
+"""Wear over traffic: ``catsim wear``, the contact wire worn by many passages, its section updated as it wears.
+
+The wire is cut into the bins of its mesh (the main OCL's contact-wire elements, from node to node). A
+cycle runs one passage of every kind of train of the traffic mix (``[[wear.traffic]]``; without it, the
+scenario's own train) on the wire as worn so far: the passages are the cases of a study
+(:func:`catsim_core.study.run_study`, on dask or serially), each of which returns the volume it wore per bin
+(:func:`catsim_core.wear.passage_wear_volume_m3`). The wear per passage of the mix is the share-weighted sum;
+it is taken as constant for the ``[wear] update_every_passages`` passages of the cycle, after which the worn
+volume sets each bin's flat (:func:`catsim_core.wear.segment_depth_m`), the line is built again with that
+residual height (``[line.worn_wire]``: a lighter, thinner wire whose running surface is higher) and the next
+cycle runs. A worn spot that changes the contact force so changes its own wear rate.
+
+The limit (``[wear] limit_percent`` of the new wire's height) is looked for in the scenario's evaluation
+window (``[output] statistics_start_m .. statistics_end_m``), which leaves out the run-in and run-out of the
+passages. Within a cycle the volume grows linearly with the passages, so the passage at which a bin reaches
+the limit is interpolated in the cycle; where no bin reaches it in the run, the passages to the limit are
+extrapolated from the last cycle's wear rate, and ``wear.json`` says which.
+
+Every cycle's study is kept in ``DIR/cycles/<k>/`` (its cases' ``summary.json`` and ``passage_wear.csv``): a
+run stopped part-way resumes from the cases already there, as a study does.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from catsim_core.params import ParameterError, to_dict, toml_value
+from catsim_core.scenario import Scenario, load_scenario
+from catsim_core.study import Case, Study, case_id, run_case, run_study
+from catsim_core.wear import (
+    DEFAULT_COEFFICIENTS,
+    WearParams,
+    passage_wear_volume_m3,
+    segment_area_m2,
+    segment_depth_m,
+    wear_rate_m2,
+)
+
+__all__ = ["PASSAGE_WEAR_FILE", "WearGrid", "WearRun", "passage_wear_task", "run_wear", "wear_grid", "wear_table"]
+
+PASSAGE_WEAR_FILE = "passage_wear.csv"
+"""What a cycle's case writes into its folder: the volume its passage wore per bin."""
+
+#: ``progress(passages_done, passages)``, passages done counted in fractions while a cycle runs.
+WearProgress = Callable[[float, int], None]
+
+
+@dataclass(frozen=True)
+class WearGrid:
+    """The bins along the main contact wire, and its new section.
+
+    Attributes
+    ----------
+    edges_m : ndarray (n + 1,)
+        Bin edges along the track (m): the contact wire's nodes.
+    diameter_m, section_area_m2 : float
+        The new wire's height (its catalogue diameter) and nominal section.
+    tension_N : float
+    """
+
+    edges_m: np.ndarray
+    diameter_m: float
+    section_area_m2: float
+    tension_N: float
+
+    @property
+    def x_m(self) -> np.ndarray:
+        """Bin midpoints (m), (n,)."""
+        return 0.5 * (self.edges_m[1:] + self.edges_m[:-1])
+
+    @property
+    def length_m(self) -> np.ndarray:
+        """Bin lengths (m), (n,)."""
+        return np.diff(self.edges_m)
+
+    def depth_m(self, volume_m3: np.ndarray) -> np.ndarray:
+        """Depth of the flat (m) of the volumes ``volume_m3`` worn off the bins (m^3), (n,)."""
+        return segment_depth_m(volume_m3 / self.length_m, self.diameter_m)
+
+    def volume_m3(self, depth_m: np.ndarray) -> np.ndarray:
+        """Volume worn off the bins (m^3) by flats of the depths ``depth_m`` (m), (n,)."""
+        return segment_area_m2(depth_m, self.diameter_m) * self.length_m
+
+
+def wear_grid(scenario: Scenario) -> WearGrid:
+    """The bins of the scenario's main contact wire: the stations of its mesh (as the model lays them out)."""
+    from catsim_core.ocl.layout import stations
+
+    line = scenario.main_line
+    st = stations(line, scenario.solver.element_length_m)
+    cw = line.contact_wire.resolved()
+    return WearGrid(line.start_m + st.x_m, cw.diameter_m, cw.nominal_area_m2, line.contact_wire.tension_N)
+
+
+# ------------------------------------------------------------------------------------------------ one passage
+def passage_wear_task(case: Case, keep_timeseries: bool = False) -> dict[str, Any]:
+    """A cycle's case (a :data:`catsim_core.study.CaseTask`): run the passage and return its summary and the
+    volume it wore per bin of the main contact wire, as the file :data:`PASSAGE_WEAR_FILE`.
+
+    Every pantograph wears the wire where the main OCL's contact force on it is positive, at the train speed
+    and its traffic's current (``[wear] current_A``, which the cycle sets per kind of train).
+    """
+    from catsim_core.summary import run_summary
+
+    scenario, result, shown = run_case(case)
+    wear = scenario.wear or WearParams()
+    edges = np.asarray(result.static_profile["lines"][0]["station_x_m"], dtype=float)
+    history = result.history
+    volume = np.zeros(len(edges) - 1)
+    for i in range(len(history.pantographs)):
+        rate = wear_rate_m2(history.line_contact_force_N[:, i, 0], scenario.operation.speed_m_s, wear.current_A, wear)
+        volume += passage_wear_volume_m3(edges, history.position_m[:, i], rate)
+    text = io.StringIO()
+    np.savetxt(text, np.column_stack([edges[:-1], edges[1:], volume]), fmt="%.17g", delimiter=",",
+               header="x_left_m,x_right_m,volume_m3", comments="")
+    out: dict[str, Any] = {"case_id": case.case_id,
+                           "summary": run_summary(Path(case.scenario), list(case.overrides), scenario, result, shown),
+                           "files": {PASSAGE_WEAR_FILE: text.getvalue()}}
+    if keep_timeseries:
+        out["timeseries"] = history
+        out["sample_every"] = scenario.output.sample_every
+    return out
+
+
+def _read_passage_wear(path: Path, grid: WearGrid) -> np.ndarray:
+    """The volumes (m^3) of a case's :data:`PASSAGE_WEAR_FILE`, on bins that must be ``grid``'s."""
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    if len(data) != len(grid.x_m) or not np.allclose(data[:, 0], grid.edges_m[:-1], atol=1e-9):
+        raise ValueError(f"{path}: its bins are not those of the wire's mesh (a case of another line?)")
+    return data[:, 2]
+
+
+# ------------------------------------------------------------------------------------------------ a cycle
+def _traffic(scenario: Scenario, wear: WearParams) -> list[dict[str, Any]]:
+    """The kinds of train: ``{"speed_km_h", "pantograph", "share", "current_A"}``; the scenario's own one
+    when there is no ``[[wear.traffic]]``."""
+    if not wear.traffic:
+        return [{"speed_km_h": scenario.operation.speed_km_h, "pantograph": "", "share": 1.0,
+                 "current_A": wear.current_A}]
+    return [{"speed_km_h": t.speed_km_h, "pantograph": t.pantograph, "share": t.share,
+             "current_A": wear.current_A if t.current_A is None else t.current_A} for t in wear.traffic]
+
+
+def _worn_key(scenario: Scenario) -> str:
+    return "line.worn_wire" if scenario.line is not None else "lines[0].worn_wire"
+
+
+def _cycle_cases(scenario_file: Path, overrides: list[str], scenario: Scenario, grid: WearGrid,
+                 depth_m: np.ndarray | None) -> list[Case]:
+    """One case per kind of train on the wire worn to ``depth_m`` (None: the scenario's wire as it is)."""
+    worn: list[str] = []
+    if depth_m is not None:
+        key = _worn_key(scenario)
+        residual = [float(v) for v in 1e3 * (grid.diameter_m - depth_m)]
+        worn = [f"{key}.x_m={toml_value([float(v) for v in grid.x_m])}", f"{key}.residual_height_mm={toml_value(residual)}"]
+    cases = []
+    for k, kind in enumerate(_traffic(scenario, scenario.wear or WearParams())):
+        own = [f"operation.speed_km_h={toml_value(kind['speed_km_h'])}", f"wear.current_A={toml_value(kind['current_A'])}"]
+        if kind["pantograph"]:
+            pan = next(p for p in scenario.pantographs if p.name == kind["pantograph"])
+            own.append(f"pantographs={toml_value([to_dict(replace(pan, offset_m=0.0))])}")
+        ovs = tuple(overrides + own + worn)
+        try:
+            load_scenario(scenario_file, overrides=ovs)
+        except ParameterError as err:
+            raise ParameterError(f"wear.traffic[{k}] ({kind['speed_km_h']:g} km/h): {err}", key=f"wear.traffic[{k}]") \
+                from None
+        values = {"traffic": k, "speed_km_h": kind["speed_km_h"], "pantograph": kind["pantograph"],
+                  "share": kind["share"]}
+        cases.append(Case(case_id(scenario_file, ovs), values, str(scenario_file), ovs))
+    return cases
+
+
+@dataclass(frozen=True)
+class WearRun:
+    """What ``catsim wear`` found: the grid, the worn volume after the run and the figures of ``wear.json``.
+
+    Attributes
+    ----------
+    grid : WearGrid
+    volume_m3 : ndarray (n,)
+        Volume worn off each bin after the run (including a scenario's worn wire at the start).
+    rate_m3 : ndarray (n,)
+        Volume worn per passage of the mix in the last cycle.
+    report : dict
+        The content of ``wear.json``.
+    """
+
+    grid: WearGrid
+    volume_m3: np.ndarray
+    rate_m3: np.ndarray
+    report: dict[str, Any]
+
+
+def _first_limit(need_m3: np.ndarray, rate_m3: np.ndarray, inside: np.ndarray) -> tuple[float, int]:
+    """Passages until the first bin of ``inside`` wears the volumes ``need_m3`` more at ``rate_m3`` per
+    passage, and that bin: ``(inf, -1)`` where none wears."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        passages = np.where(need_m3 <= 0.0, 0.0, np.where(rate_m3 > 0.0, need_m3 / rate_m3, np.inf))
+    passages = np.where(inside, passages, np.inf)
+    k = int(np.argmin(passages))
+    return (float(passages[k]), k) if math.isfinite(passages[k]) else (math.inf, -1)
+
+
+def run_wear(scenario_file: str | Path, passages: int, out_dir: str | Path, *, overrides: list[str] | None = None,
+             workers: int | None = None, serial: bool = False, progress: WearProgress | None = None) -> WearRun:
+    """Run ``passages`` passages of the scenario's traffic, updating the worn wire every
+    ``[wear] update_every_passages`` (see module docstring); the cycles' studies go to ``out_dir/cycles``.
+
+    Raises
+    ------
+    ParameterError
+        A bad scenario, or a kind of train the scenario refuses (named by its ``wear.traffic`` index).
+    ValueError
+        A passage that failed (its error line), or a wire worn through.
+    """
+    file, overrides = Path(scenario_file), list(overrides or [])
+    scenario = load_scenario(file, overrides=overrides)
+    wear, grid = scenario.wear or WearParams(), wear_grid(scenario)
+    window = (scenario.output.statistics_start_m, scenario.output.statistics_end_m)
+    inside = (grid.x_m >= window[0]) & (grid.x_m <= window[1])
+    from catsim_core.ocl.layout import wear_depth_m
+
+    volume = grid.volume_m3(wear_depth_m(scenario.main_line, grid.x_m))
+    worn_at_start = scenario.main_line.worn_wire is not None
+    limit = grid.volume_m3(np.full(len(grid.x_m), wear.limit_percent / 100.0 * grid.diameter_m))
+    done, reached = 0, None
+    cycles: list[dict[str, Any]] = []
+    rate = np.zeros(len(grid.x_m))
+    while done < passages:
+        n = min(wear.update_every_passages, passages - done)
+        depth = grid.depth_m(volume) if (done or worn_at_start) else None
+
+        def in_cycle(fraction: float, start: int = done, n: int = n) -> None:
+            if progress is not None:
+                progress(start + fraction * n, passages)
+
+        rate = _cycle_rate(file, overrides, scenario, grid, depth, Path(out_dir) / "cycles" / f"{len(cycles):03d}",
+                           workers=workers, serial=serial, progress=in_cycle)
+        if reached is None:
+            p, k = _first_limit(limit - volume, rate, inside)
+            reached = (done + math.ceil(p), k) if p <= n else None
+        volume = volume + n * rate
+        cycles.append({"first_passage": done + 1, "passages": n, "folder": f"cycles/{len(cycles):03d}",
+                       "max_wear_mm": 1e3 * float(grid.depth_m(volume)[inside].max(initial=0.0))})
+        done += n
+        if progress is not None:
+            progress(done, passages)
+    report = _report(scenario, wear, grid, volume, rate, passages, reached, inside, limit, cycles, window)
+    return WearRun(grid, volume, rate, report)
+
+
+def _cycle_rate(file: Path, overrides: list[str], scenario: Scenario, grid: WearGrid, depth_m: np.ndarray | None,
+                folder: Path, *, workers: int | None, serial: bool,
+                progress: Callable[[float], None] | None) -> np.ndarray:
+    """The volume per passage of the traffic mix (m^3 per bin), from one cycle's study in ``folder``."""
+    cases = _cycle_cases(file, overrides, scenario, grid, depth_m)
+    study = Study(file, file, f"wear cycle of {file.name}", ("traffic", "speed_km_h", "pantograph", "share"), (), (),
+                  tuple(cases))
+
+    def on_case(done: int, failed: int, cached: int, total: int, elapsed_s: float) -> None:
+        if progress is not None:
+            progress((done + failed + cached) / max(total, 1))
+
+    report = run_study(study, folder, workers=workers, serial=serial, progress=on_case, task=passage_wear_task)
+    failed = [r for r in report["cases"] if r["status"] == "failed"]
+    if failed:
+        raise ValueError(f"a passage of {failed[0]['values']} failed: {failed[0]['error']} (see {folder})")
+    return sum((c.values["share"] * _read_passage_wear(folder / "cases" / c.case_id / PASSAGE_WEAR_FILE, grid)
+                for c in cases), np.zeros(len(grid.x_m)))
+
+
+def _report(scenario: Scenario, wear: WearParams, grid: WearGrid, volume: np.ndarray, rate: np.ndarray, passages: int,
+            reached: tuple[int, int] | None, inside: np.ndarray, limit: np.ndarray, cycles: list[dict[str, Any]],
+            window: tuple[float, float]) -> dict[str, Any]:
+    """The content of ``wear.json``."""
+    depth = grid.depth_m(volume)
+    to_limit: int | None
+    basis: str | None
+    if reached is not None:
+        to_limit, k, basis = reached[0], reached[1], "reached in the run (interpolated within its update cycle)"
+    else:
+        p, k = _first_limit(limit - volume, rate, inside)
+        to_limit = passages + math.ceil(p) if k >= 0 else None
+        basis = "extrapolated from the last update cycle's wear rate" if k >= 0 else None
+    area_left = grid.section_area_m2 - volume / grid.length_m
+    return {
+        "passages": passages,
+        "law": wear.law,
+        "limit_percent": wear.limit_percent,
+        "max_wear_mm": 1e3 * float(depth[inside].max(initial=0.0)),
+        "first_limit_x_m": float(grid.x_m[k]) if k >= 0 else None,
+        "passages_to_limit": to_limit,
+        "passages_to_limit_basis": basis,
+        "evaluation_window_m": list(window),
+        "update_every_passages": wear.update_every_passages,
+        "traffic": _traffic(scenario, wear),
+        "new_wire": {"type": scenario.main_line.contact_wire.type, "height_mm": 1e3 * grid.diameter_m,
+                     "section_mm2": 1e6 * grid.section_area_m2,
+                     "stress_at_tension_MPa": 1e-6 * grid.tension_N / grid.section_area_m2},
+        "max_stress_at_tension_MPa": 1e-6 * grid.tension_N / float(area_left[inside].min(initial=grid.section_area_m2)),
+        "coefficient_provenance": DEFAULT_COEFFICIENTS,
+        "cycles": cycles,
+    }
+
+
+def wear_table(run: WearRun) -> dict[str, np.ndarray]:
+    """The columns of ``wear.csv``: ``x_m``, ``wear_per_passage_mm`` (the height the last passage wore),
+    ``wear_mm``, ``residual_height_mm``, ``residual_percent``."""
+    g = run.grid
+    depth = g.depth_m(run.volume_m3)
+    before = g.depth_m(np.maximum(run.volume_m3 - run.rate_m3, 0.0))
+    return {"x_m": g.x_m, "wear_per_passage_mm": 1e3 * (depth - before), "wear_mm": 1e3 * depth,
+            "residual_height_mm": 1e3 * (g.diameter_m - depth),
+            "residual_percent": 100.0 * (g.diameter_m - depth) / g.diameter_m}
