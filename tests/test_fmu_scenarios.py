@@ -146,3 +146,28 @@ def test_ssp_of_a_scenario_with_a_base_reads_its_values(tmp_path, dist):
     ssd = zipfile.ZipFile(ssp).read("SystemStructure.ssd").decode()
     assert 'name="pantograph_start_position"' in ssd
     assert f'stopTime="{(570.0 - 30.0) / (300 / 3.6)!r}"' in ssd
+
+
+def test_an_fmu_built_from_a_scenario_with_a_worn_wire_runs_it(tmp_path):
+    """build_fmu --scenario of a file whose [line.worn_wire] names a CSV beside it (a catsim wear output): the
+    staged scenario carries the residual heights, and the FMU's contact force over the worn stretch at the
+    start equals a direct core run of that scenario, and differs from the new line's."""
+    import warnings
+
+    from catsim_core.scenario import load_scenario
+    from catsim_core.simulation import simulate
+
+    (tmp_path / "wear.csv").write_text("x_m,residual_height_mm\n0,13.2\n31,13.2\n33,12.2\n36,12.2\n38,13.2\n600,13.2\n")
+    worn = tmp_path / "worn.toml"
+    worn.write_text('base = "en50318_2002"\n[line.worn_wire]\nfile = "wear.csv"\n')
+    fmu = build_fmus(tmp_path / "fmu", only="catenary", scenario=worn) / "CatenaryPantograph.fmu"
+    n = 120  # 10 m at 300 km/h: over the worn stretch 33..36 m and its ramps
+    _, rows = in_fresh_process(child_default_run, fmu, 1e-3, n)
+    short = ["operation.end_m=50", "output.statistics_start_m=30", "output.statistics_end_m=50"]
+    forces = []
+    for path in (worn, ROOT / "catsim_core" / "scenarios" / "en50318_2002.toml"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            forces.append(simulate(load_scenario(path, overrides=short)).history.contact_force_N[: n + 1, 0])
+    np.testing.assert_array_equal(rows[:, 1], forces[0])
+    assert np.abs(forces[0] - forces[1]).max() > 1.0
