@@ -172,7 +172,7 @@ def _cycle_cases(scenario_file: Path, overrides: list[str], scenario: Scenario, 
         except ParameterError as err:
             raise ParameterError(f"wear.traffic[{k}] ({kind['speed_km_h']:g} km/h): {err}", key=f"wear.traffic[{k}]") \
                 from None
-        values = {"traffic": k, "speed_km_h": kind["speed_km_h"], "pantograph": kind["pantograph"],
+        values = {"traffic": k, "speed_km_h": kind["speed_km_h"], "traffic_pantograph": kind["pantograph"],
                   "share": kind["share"]}
         cases.append(Case(case_id(scenario_file, ovs), values, str(scenario_file), ovs))
     return cases
@@ -262,8 +262,9 @@ def _cycle_rate(file: Path, overrides: list[str], scenario: Scenario, grid: Wear
                 progress: Callable[[float], None] | None) -> np.ndarray:
     """The volume per passage of the traffic mix (m^3 per bin), from one cycle's study in ``folder``."""
     cases = _cycle_cases(file, overrides, scenario, grid, depth_m)
-    study = Study(file, file, f"wear cycle of {file.name}", ("traffic", "speed_km_h", "pantograph", "share"), (), (),
-                  tuple(cases))
+    # results.csv has a pantograph column of its own: the traffic's is traffic_pantograph
+    study = Study(file, file, f"wear cycle of {file.name}", ("traffic", "speed_km_h", "traffic_pantograph", "share"),
+                  (), (), tuple(cases))
 
     def on_case(done: int, failed: int, cached: int, total: int, elapsed_s: float) -> None:
         if progress is not None:
