@@ -28,7 +28,8 @@ if TYPE_CHECKING:
     from catsim_core.statistics import ContactForceStatistics
 
 __all__ = [
-    "plot_contact_force", "plot_geometry", "plot_heights", "plot_measured_fit", "plot_profile", "plot_wire_histories",
+    "plot_contact_force", "plot_geometry", "plot_heights", "plot_measured_fit", "plot_profile", "plot_wear",
+    "plot_wire_histories",
     "plots_available",
 ]
 
@@ -261,6 +262,58 @@ def plot_profile(
         If ``profiles`` is empty or a profile does not have the shape of its positions.
     """
     return _plot_lines(path, x_m, profiles, ylabel, title, x_by_curve)
+
+
+def plot_wear(path: str | os.PathLike[str], x_m: ArrayLike, residual_height_mm: ArrayLike, new_height_mm: float,
+              limit_height_mm: float, title: str, window_m: tuple[float, float] | None = None) -> Path:
+    """Plot the residual height of a worn contact wire along the line, with the new height and the limit.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Target PNG file; its folder must exist.
+    x_m, residual_height_mm : array_like, shape (n,)
+        Position along the line (m) and the wire's residual height there (mm).
+    new_height_mm, limit_height_mm : float
+        The new wire's height and the residual height at the wear limit (mm).
+    title : str
+    window_m : (float, float), optional
+        The evaluation window, shaded.
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    x = _as_1d("x_m", x_m)
+    h = _as_1d("residual_height_mm", residual_height_mm, x.size)
+    figure, ax = _new_figure()
+    if window_m is not None:
+        ax.axvspan(*window_m, color="0.92", label="evaluation window")
+    ax.plot(x, h, label="residual height")
+    ax.axhline(new_height_mm, color="0.4", linestyle=":", label=f"new wire {new_height_mm:.1f} mm")
+    ax.axhline(limit_height_mm, color="tab:red", linestyle="--", label=f"wear limit {limit_height_mm:.2f} mm")
+    low = min(float(np.nanmin(h)), limit_height_mm)
+    ax.set_ylim(low - 0.1 * (new_height_mm - low) - 0.05, new_height_mm + 0.1 * (new_height_mm - low) + 0.05)
+    ax.set_xlabel("position along the line (m)")
+    ax.set_ylabel("contact wire residual height (mm)")
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower right")
+    return _save(figure, path)
+
+
+_MM_PER_M = 1000.0
+_GEOMETRY_FIGSIZE_IN = (12.0, 10.0)
+_HISTORY_FIGSIZE_IN = (10.0, 8.0)
+# Lines of one OCL share a colour and differ by style; point sets differ by marker.
+_LINE_STYLES = ("-", "--", "-.", ":")
+_MARKERS = ("o", "s", "^", "D", "v", "P")
+# Smallest 3D box sides relative to the running direction: a 200 m line with 5 m of lateral and 1.5 m of
+# vertical extent would otherwise show as a flat needle.
+_MIN_BOX_LATERAL = 0.3
+_MIN_BOX_VERTICAL = 0.2
+# Keeps the widened projection of a flat box within the 3D panel of _GEOMETRY_FIGSIZE_IN.
+_BIRD_ZOOM = 1.6
 
 
 def plot_measured_fit(
