@@ -36,7 +36,6 @@ from catsim_core.scenario import Scenario
 from catsim_core.solver.newmark import NewmarkConstants
 from catsim_core.solver.statics import StaticSolution, static_equilibrium
 from catsim_core.solver.system import CableSystem, LineSystem, PantographSystem, RunPlan, SolverOptions, System
-from catsim_core.wire_shape import static_bends
 
 
 @dataclass(frozen=True)
@@ -189,8 +188,7 @@ def _line_system(scenario: Scenario, network: Network, ops: BeamOperators, stati
     clamp_k = st.springs.stiffness_N_m[clamps, 2].copy()
     all_beams = np.concatenate([ln.contact_beams for ln in network.lines])
     wire_dofs = reduced[DOF_PER_NODE * st.beams.nodes[all_beams][:, :, None] + np.arange(3)]
-    wire_nodes = st.beams.nodes[all_beams]
-    wire_static = (st.positions_m + static.u.reshape(-1, DOF_PER_NODE)[:, :3])[wire_nodes]
+    wire_static = (st.positions_m + static.u.reshape(-1, DOF_PER_NODE)[:, :3])[st.beams.nodes[all_beams]]
     cn = ocl.contact_nodes
     return LineSystem(
         mass=lumped_mass_diagonal(st, ops)[free],
@@ -208,10 +206,6 @@ def _line_system(scenario: Scenario, network: Network, ops: BeamOperators, stati
         wire_line=np.concatenate([np.full(len(ln.contact_beams), k) for k, ln in enumerate(network.lines)]),
         wire_lengths_m=np.linalg.norm(wire_static[:, 1] - wire_static[:, 0], axis=1),
         wire_tension_N=beam_axial_forces(st, static.u)[all_beams],
-        wire_node_dofs=reduced[DOF_PER_NODE * wire_nodes[:, :, None] + np.arange(DOF_PER_NODE)].reshape(-1, 12),
-        wire_axis=ops.frames[all_beams, 0],
-        wire_beam_length_m=ops.length_m[all_beams],
-        wire_bend_m=static_bends(wire_nodes, wire_static),
         wire_index=WireIndex(wire_static, pad_m=0.3),
         wire_surface_lift_m=_surface_lift(network),
         support_uz=reduced[DOF_PER_NODE * cn[ocl.support_station] + 2],

@@ -92,12 +92,13 @@ def test_initial_state_takes_the_initial_base_roll() -> None:
     roll = [PantographInputs(base_roll_rad=0.01)]
     st = stepper.initial_state(roll)
     assert outputs(model.system, st).contact_force_N[0] == pytest.approx(120.0)
-    # the strip found with the rolled pose sits F0 / alpha inside the wire
+    # the strip found with the rolled pose sits F0 (1/alpha + in-element kink) inside the wire's chord
     lever = st.head_reference_m[0] - sc.pantographs[0].base_height_m
     q0 = st.q[0]
     search = stepper.search  # type: ignore[attr-defined]  # the linearized stepper's contact search
     (pair,) = search.pairs(0, model.pantograph_x_m(0)[0], st.u, q0, lever, roll[0].pose())
-    assert -pair.gap_m == pytest.approx(120.0 / 5.0e4, rel=1e-6)
+    kink = model.line.contact_local_compliance(pair.element, pair.s)
+    assert -pair.gap_m == pytest.approx(120.0 * (1.0 / 5.0e4 + kink), rel=1e-6)
     (level,) = search.pairs(0, model.pantograph_x_m(0)[0], st.u, q0, lever, PantographInputs().pose())
     # the rolled strip is moved sideways by lever * sin(phi) (lever: base point to head), so the wire crosses
     # it that much further along: Y = -width/2 + r width

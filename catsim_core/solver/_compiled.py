@@ -285,7 +285,7 @@ def _add_window(y, z, length, start, scale, saved_row):  # pragma: no cover - co
 def solve_step(col, col_dinv, row_rev, row_dinv_rev, fwd, bwd, u_out, rhs,  # noqa: C901
                zc, zc_start, zc_len, c_dofs, c_w,
                zd, zd_start, zd_len, g_dd, top, messenger, clamp_static, clamp_k, play_force, has_play, law_offset,
-               delta_base, rate_const, alpha, beta, pan_c, stop_excess, stop_k, stop_engaged,
+               delta_base, rate_const, alpha, beta, local, pan_c, stop_excess, stop_k, stop_engaged,
                in_c, pen, slack, dt, frozen, saved):  # pragma: no cover - compiled
     """``LinearizedStepper._solve_step`` in one compiled call: the same steps in the same order.
 
@@ -360,6 +360,7 @@ def solve_step(col, col_dinv, row_rev, row_dinv_rev, fwd, bwd, u_out, rhs,  # no
         for c1 in range(n_c):
             for c2 in range(n_c):
                 h[c1, c2] = g_cc[c1, c2] + pan_c[c1, c2]
+            h[c1, c1] += local[c1]
             for jj in range(n_sl):
                 j = sl[jj]
                 g = _window_dot(zc[c1], zc_len[c1], zc_start[c1], zd[j], zd_len[j], zd_start[j])

@@ -82,9 +82,9 @@ class StepProblem:
     contacts : list of Contact
     q_star : list of ndarray
         Pantograph displacement without contact and stopper forces, per pantograph.
-    delta_base, rate_const, alpha, beta : ndarray (n_c,)
-        Per contact: the penetration without the unknown forces (m), the constant part of its rate (m/s)
-        and the penalty law's coefficients.
+    delta_base, rate_const, local, alpha, beta : ndarray (n_c,)
+        Per contact: the penetration without the unknown forces (m), the constant part of its rate (m/s),
+        the wire's local compliance (m/N), the penalty law's coefficients.
     pan_compliance : ndarray (n_c + n_s, n_c + n_s)
         The pantographs' compliance between contacts and stoppers.
     in_contact, penetrating : ndarray (n_c,) bool
@@ -100,6 +100,7 @@ class StepProblem:
     q_star: list[np.ndarray]
     delta_base: np.ndarray
     rate_const: np.ndarray
+    local: np.ndarray
     pan_compliance: np.ndarray
     alpha: np.ndarray
     beta: np.ndarray
@@ -283,6 +284,7 @@ class LineCondensation:
             h[s0:, s0:] += pc[n_c:, n_c:]
             h[:n_c, s0:] += pc[:n_c, n_c:]
             h[s0:, :n_c] += pc[n_c:, :n_c]
+        h.flat[:n_c * (n_u + 1):n_u + 1] += prob.local  # the contacts' diagonal
         return h
 
     def _total_rhs(self, total: np.ndarray, contacts: list[Contact], nu: np.ndarray, sl: np.ndarray,
@@ -325,7 +327,7 @@ class LineCondensation:
             rhs, zc, zc_start, zc_len, c_dofs, c_w,
             self._zd, self._zd_start, self._zd_len, self._clamp_gram, line.clamp_top, line.clamp_messenger,
             line.clamp_static_N, line.clamp_stiffness_N_m, self.play_force, self.has_play, self.clamp_law[2],
-            prob.delta_base, prob.rate_const, prob.alpha, prob.beta, prob.pan_compliance,
+            prob.delta_base, prob.rate_const, prob.alpha, prob.beta, prob.local, prob.pan_compliance,
             prob.stop_excess, prob.stop_k, prob.stop_engaged, in_c, pen, slack, dt, frozen, self._saved)
         u_new, nu, delta, new_in, new_pen, engaged, used, new_slack, its, touched, retries, status = solved
         counters["active_set_iterations"] = counters.get("active_set_iterations", 0) + its

@@ -316,7 +316,7 @@ def _warm_up(compiled) -> None:
     compiled.solve_step(rows, np.ones(2), rows, np.ones(2), np.zeros(3), np.zeros(3), np.zeros(2), np.zeros(2),
                         np.ones((1, 2)), i1, i1 + 2, i1.reshape(1, 1), f1.reshape(1, 1),
                         np.ones((1, 2)), i1, i1 + 2, 0.5 * f1.reshape(1, 1), i1, i1 + 1, f1, f1, 0.0 * f1, b1, f1,
-                        0.0 * f1, 0.0 * f1, f1, 0.0 * f1, np.eye(2), 0.0 * f1, f1, b1, b1, b1, b1, 1.0, False,
+                        0.0 * f1, 0.0 * f1, f1, 0.0 * f1, f1, np.eye(2), 0.0 * f1, f1, b1, b1, b1, b1, 1.0, False,
                         np.zeros((2, 2)))
     compiled.predictor(z, z, z, z, z, z, z, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.zeros(2))
     compiled.newmark_update(z, z, z, 0.0, 1.0, *(np.zeros(2) for _ in range(6)), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)

@@ -51,7 +51,7 @@ _REACH_M = 0.05
 """Pairs whose gap exceeds this at the start of a step cannot close within it (relative speeds stay far below
 50 m/s) and are left out of the step's unknowns unless they were in contact."""
 
-_NO_PAIR = PairState(False, False, 0.0, np.nan, -1, 0.0, np.zeros(3))
+_NO_PAIR = PairState(False, False, 0.0, np.nan, -1, 0.0, np.zeros(3), 0.0)
 
 
 class LinearizedStepper:
@@ -155,14 +155,15 @@ class LinearizedStepper:
             for _ in range(5):
                 found = touching(i, u0, levers[i])
                 low = min(found, key=lambda p: p.gap_m)
-                # gap = wire - strip along the normal; move the head so that -gap = F / alpha
-                change = (-low.gap_m - f_share / alpha) / low.normal[2]
+                compliance = line.contact_local_compliance(low.element, low.s) + 1.0 / alpha
+                # gap = wire - strip along the normal; move the head so that -gap = F * compliance
+                change = (-low.gap_m - f_share * compliance) / low.normal[2]
                 levers[i] -= change
                 if abs(change) < 1e-12:
                     break
             for p in shares[i]:
                 pairs[(i, p.line, p.part)] = PairState(True, False, f_share, -f_share / alpha, p.element, p.s,
-                                                       p.normal)
+                                                       p.normal, line.contact_local_compliance(p.element, p.s))
         return State(
             step=0, u=u0, v=np.zeros(self.n), a=np.zeros(self.n),
             ks_u=line.k_struct @ u0, ks_v=np.zeros(self.n), ks_a=np.zeros(self.n),
@@ -200,20 +201,21 @@ class LinearizedStepper:
     def problem(self, state: State, inputs: list[PantographInputs]) -> StepProblem:
         """Pantograph predictors and the contact pairs of the coming step, frozen within it."""
         sysm = self.system
-        dt = sysm.dt
+        line, dt = sysm.line, sysm.dt
         n_next = state.step + 1
         q_star = self.pantographs.predictors(state, inputs)
         contacts, moved = self._contacts(state, inputs, n_next)
         n_c = len(contacts)
+        local = np.array([line.contact_local_compliance(c.element, c.s) for c in contacts])
         base = np.empty(n_c)
         rate_const = np.empty(n_c)
         for k, c in enumerate(contacts):
             i = c.pan
             base[k] = -c.gap_m + c.a @ (q_star[i] - state.q[i]) + c.weights @ state.u[c.dofs]
             # Penetration rate: the change over the step caused by the motion of the two bodies,
-            # (x_r(n+1) - x_r(n)) / dt with x_r(n) taken at the new contact point, so sliding along the
-            # wire does not count as approach.
-            previous = -c.gap_m - moved[k]
+            # (x_r(n+1) - x_r(n)) / dt with x_r(n) taken at the new contact point (the wire kinked by the
+            # previous force), so sliding along the discretised wire does not count as approach.
+            previous = -c.gap_m - moved[k] - state.pairs.get(c.key, _NO_PAIR).force_N * local[k]
             rate_const[k] = -previous / dt
         ops = self.pantographs
         n_st = len(ops.stop_pan)
@@ -228,6 +230,7 @@ class LinearizedStepper:
             q_star=q_star,
             delta_base=base,
             rate_const=rate_const,
+            local=local,
             pan_compliance=pan_c,
             alpha=np.array([sysm.pantographs[c.pan].contact_stiffness_N_m for c in contacts]),
             beta=np.array([sysm.pantographs[c.pan].contact_damping_Ns_m for c in contacts]),
@@ -298,7 +301,7 @@ class LinearizedStepper:
             f = float(sol.nu[k])
             response[c.pan] += f * c.b
             pairs[c.key] = PairState(bool(sol.in_contact[k]), bool(sol.penetrating[k]), f, -float(sol.delta[k]),
-                                     c.element, c.s, c.normal)
+                                     c.element, c.s, c.normal, float(prob.local[k]))
         state.pairs = pairs
         n_c = len(prob.contacts)
         offset = n_c + (len(sol.nu) - n_c - len(prob.stop_k))

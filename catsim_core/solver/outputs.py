@@ -69,8 +69,8 @@ def outputs(system: System, state: State) -> Outputs:
 
     Per pantograph, the pairs are taken in the order the step solved them: forces and flags add up, the
     gap is the smallest, and the reported contact point is the one with the largest force (else the
-    nearest); per OCL the height is that of the nearest pair. A contact point lies on the wire's cubic
-    (:mod:`catsim_core.wire_shape`).
+    nearest); per OCL the height is that of the nearest pair. A contact point lies on the wire's chord
+    plus the kink the pair's force makes inside the element.
     """
     line = system.line
     n_p, n_l = len(system.pantographs), len(line.line_names)
@@ -90,7 +90,7 @@ def outputs(system: System, state: State) -> Outputs:
         force[i] += f
         in_contact[i] |= p.in_contact
         penetrating[i] |= p.penetrating
-        point = line.wire_point_m(p.element, p.s, u)
+        point = line.wire_point_m(p.element, p.s, u) + f * p.local_m_N * p.normal
         line_force[i, w] += f
         part_force[i, w, system.pantographs[i].part_kind[part]] += f
         if not gap >= gap_m[i]:

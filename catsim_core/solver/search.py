@@ -2,9 +2,7 @@
 
 Every contact-wire element near a panhead (plan index) is tried against every panhead contact element
 (collector strips and horns); of the crossings of one OCL's wire with one part the nearest is kept
-(Koyama et al. 2021, section 3.1). Crossings are found on the elements' chords; a pair's gap is then
-taken to the wire's cubic (:mod:`catsim_core.wire_shape`), which lies off the chord by a fraction of a
-millimetre. When no wire crosses a panhead, :func:`no_crossing_error` tells a
+(Koyama et al. 2021, section 3.1). When no wire crosses a panhead, :func:`no_crossing_error` tells a
 dewirement (a wire beside the panhead) from a pantograph that has left the modelled lines.
 """
 
@@ -121,10 +119,8 @@ class ContactSearch:
                 if held is None or gaps[e] < gaps[held]:
                     chosen[kind] = e
             for kind, e in chosen.items():
-                element, s, normal = int(elems[res.element[e]]), float(res.s[e]), res.normal[e]
-                # the crossing is found on the chords; the wire's cubic lies off its chord by the offset
-                gap = gaps[e] + float(normal @ line.wire_offset_m(element, s, u))
-                best[(int(w), kind)] = Pair(int(w), kind, element, s, e, float(res.r[e]), normal, gap)
+                best[(int(w), kind)] = Pair(int(w), kind, int(elems[res.element[e]]), float(res.s[e]), e,
+                                            float(res.r[e]), res.normal[e], gaps[e])
         return list(best.values())
 
     def no_crossing_error(self, pan: int, x_p: float, u: np.ndarray, q: np.ndarray, lever: float, pose: Pose,

@@ -72,6 +72,8 @@ class PairState:
         Position on it (0..1).
     normal : ndarray (3,)
         Unit contact normal, strip to wire, global axes.
+    local_m_N : float
+        The wire's deflection inside the element per unit force relative to its chord (m/N).
     """
 
     in_contact: bool
@@ -81,6 +83,7 @@ class PairState:
     element: int
     s: float
     normal: np.ndarray
+    local_m_N: float
 
 
 @dataclass
@@ -163,7 +166,7 @@ class State:
         """The defining fields as plain data (arrays, lists, tuples, dicts; references, not copies): what an
         FMU state file holds. :meth:`from_saved` rebuilds the state."""
         data = {name: getattr(self, name) for name in self.SAVED}
-        data["pairs"] = {k: (p.in_contact, p.penetrating, p.force_N, p.gap_m, p.element, p.s, p.normal)
+        data["pairs"] = {k: (p.in_contact, p.penetrating, p.force_N, p.gap_m, p.element, p.s, p.normal, p.local_m_N)
                          for k, p in self.pairs.items()}
         return data
 
@@ -174,6 +177,6 @@ class State:
         # poses are tuples of floats (they key the panhead frame cache): a state file may hold lists
         fields_["poses"] = [tuple(float(x) for x in p) for p in data["poses"]]
         fields_["pairs"] = {tuple(k): PairState(bool(v[0]), bool(v[1]), float(v[2]), float(v[3]), int(v[4]),
-                                                float(v[5]), np.asarray(v[6], float))
+                                                float(v[5]), np.asarray(v[6], float), float(v[7]))
                             for k, v in data["pairs"].items()}
         return cls(**fields_).copy()

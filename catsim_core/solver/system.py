@@ -22,7 +22,6 @@ from catsim_core.alignment import Alignment
 from catsim_core.contact import WireIndex
 from catsim_core.pantograph import STRIP, PantographModel
 from catsim_core.solver.newmark import NewmarkConstants
-from catsim_core.wire_shape import offset_from_chord, unit_load
 
 
 @dataclass(frozen=True)
@@ -79,15 +78,6 @@ class LineSystem:
         Index into ``line_names`` of each element.
     wire_lengths_m, wire_tension_N : ndarray (n_e,)
         Static length (m) and axial force (N) of each element.
-    wire_node_dofs : ndarray (n_e, 12) int
-        Reduced DOFs (translations and rotations) of both end nodes of every element (-1 where constrained).
-    wire_axis : ndarray (n_e, 3)
-        Reference axis of every element (unit; the beam's local ``e1``).
-    wire_beam_length_m : ndarray (n_e,)
-        Reference length of every element (m): the length of its shape functions.
-    wire_bend_m : ndarray (n_e, 2, 3)
-        The static shape's end derivatives minus the static chord (m), at both ends
-        (:func:`catsim_core.wire_shape.static_bends`): the smooth wire the panhead slides on.
     wire_index : WireIndex
         Plan index of the elements for the contact search.
     support_uz : ndarray (n_sup,) int
@@ -117,10 +107,6 @@ class LineSystem:
     wire_line: np.ndarray
     wire_lengths_m: np.ndarray
     wire_tension_N: np.ndarray
-    wire_node_dofs: np.ndarray
-    wire_axis: np.ndarray
-    wire_beam_length_m: np.ndarray
-    wire_bend_m: np.ndarray
     wire_index: WireIndex
     support_uz: np.ndarray
     probe_dofs: np.ndarray
@@ -171,35 +157,38 @@ class LineSystem:
     def contact_element_vector(self, element: int, s: float, normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reduced DOFs and weights of a unit force along ``normal`` at ``s`` on a contact wire element.
 
-        The beam's own cubic interpolation (:func:`catsim_core.wire_shape.unit_load`): forces and moments
-        on both end nodes.
+        The contact point moves with the element's chord (linear interpolation of the nodal translations),
+        the shape function of the cable action that carries the contact force; the kink the force makes
+        inside the element is added by :meth:`contact_local_compliance`.
 
         Returns
         -------
         dofs : ndarray (k,) int
         weights : ndarray (k,)
-            Nodal loads per unit contact force (N/N, N m/N); also the weights with which the nodal DOFs
+            Nodal forces per unit contact force (N/N); also the weights with which the nodal displacements
             make up the point's displacement along ``normal``.
         """
-        w = unit_load(s, normal, self.wire_axis[element], float(self.wire_beam_length_m[element]))
-        dofs = self.wire_node_dofs[element]
+        w = np.concatenate([(1.0 - s) * normal, s * normal])
+        dofs = self.wire_dofs[element].ravel()
         keep = dofs >= 0
         return dofs[keep], w[keep]
 
-    def wire_offset_m(self, element: int, s: float, u: np.ndarray) -> np.ndarray:
-        """The wire's point at ``s`` minus the displaced chord's point there (m), (3,): what the contact
-        search, which runs on chords, adds to its gap along the normal."""
-        d = self.wire_node_dofs[element]
-        disp = np.where(d >= 0, u[np.maximum(d, 0)], 0.0)
-        return offset_from_chord(s, self.wire_bend_m[element], self.wire_axis[element],
-                                 float(self.wire_beam_length_m[element]), disp)
+    def contact_local_compliance(self, element: int, s: float) -> float:
+        """Deflection inside an element per unit point force at ``s`` relative to its chord (m/N).
+
+        A taut string of length ``h`` and tension ``T`` under a point force at ``s h`` kinks by
+        ``s (1 - s) h / T``: the part of the wire's response that nodal values cannot show. Adding it to the
+        contact compliance removes the element-passing ripple (a force fluctuation at V / h) that the chord
+        interpolation alone would give.
+        """
+        return s * (1.0 - s) * self.wire_lengths_m[element] / self.wire_tension_N[element]
 
     def wire_point_m(self, element: int, s: float, u: np.ndarray) -> np.ndarray:
-        """Position of the point at ``s`` on a contact-wire element displaced by ``u`` (m), (3,)."""
+        """Position of the point at ``s`` on a contact-wire element's chord, displaced by ``u`` (m), (3,)."""
         d = self.wire_dofs[element]
         disp = np.where(d >= 0, u[np.maximum(d, 0)], 0.0)
         x = self.wire_static_m[element] + disp
-        return (1.0 - s) * x[0] + s * x[1] + self.wire_offset_m(element, s, u)
+        return (1.0 - s) * x[0] + s * x[1]
 
 
 @dataclass(frozen=True)
