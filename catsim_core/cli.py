@@ -333,6 +333,11 @@ def _print_run(scenario: Scenario, result: SimulationResult) -> None:
         rows = [("quantity", "value", "unit")]
         rows += [(label, _format_value(values[key], unit), unit) for key, (label, unit) in _QUANTITIES.items()]
         print(_table(rows, right=(False, True, False)))
+        zones = stats.support_zones
+        if zones is not None:
+            print(f"  raw force in the {zones.before_m:g} m before the supports: std {zones.raw_std_N:.1f} N (inside "
+                  f"the spans {zones.inside_raw_std_N:.1f} N), max {zones.raw_max_N:.1f} N, contact loss "
+                  f"{zones.contact_loss_percent:.2f} %")
 
 
 # -- catsim wear -----------------------------------------------------------------------------------------

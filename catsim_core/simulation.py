@@ -22,7 +22,13 @@ from catsim_core.solver.outputs import Outputs, outputs
 from catsim_core.solver.state import PantographInputs, State
 from catsim_core.solver.stepping import advance, make_stepper
 from catsim_core.static_state import StaticState, evaluate_static_state, warn_static_state
-from catsim_core.statistics import ContactForceStatistics, contact_force_statistics, max_uplift_mm
+from catsim_core.statistics import (
+    ContactForceStatistics,
+    SupportZoneStatistics,
+    contact_force_statistics,
+    max_uplift_mm,
+    support_zone_statistics,
+)
 
 
 @dataclass(frozen=True)
@@ -34,12 +40,15 @@ class PassageStatistics:
     max_uplift_at_support_mm: float
     window_start_m: float
     window_end_m: float
+    support_zones: SupportZoneStatistics | None = None
 
     def as_dict(self) -> dict:
         d = {"pantograph": self.pantograph, **self.contact_force.as_dict()}
         d["max_uplift_at_support_mm"] = self.max_uplift_at_support_mm
         d["window_start_m"] = self.window_start_m
         d["window_end_m"] = self.window_end_m
+        if self.support_zones is not None:
+            d.update(self.support_zones.as_dict())
         return d
 
 
@@ -244,7 +253,8 @@ def passage_statistics(model: Model, history: PassageHistory, output: OutputPara
         cf = contact_force_statistics(history.contact_force_N[:, i], model.dt, mask,
                                       cutoff_Hz=out.filter_cutoff_Hz)
         up = max_uplift_mm(uplift, mask) if uplift.shape[1] else float("nan")
-        stats.append(PassageStatistics(name, cf, up, start, end))
+        zones = support_zone_statistics(history.contact_force_N[:, i], x, support_x, mask)
+        stats.append(PassageStatistics(name, cf, up, start, end, zones))
     return tuple(stats)
 
 

@@ -13,7 +13,10 @@ The evaluation of a pantograph passage follows EN 50318:2002 (validation of simu
        max, min = extremes of F_filt
        loss %   = 100 * #(F_raw <= 0) / n               (raw, unfiltered force)
 
-4. the uplift at a support is the largest vertical displacement of the contact wire at a steady arm,
+4. the raw force in the last metres before each support (the steady arm, the line's hard point) against the
+   raw force inside the spans (:func:`support_zone_statistics`; not part of the standards: where a model's
+   or a line's force is roughest, and whether a finer mesh or step changes it),
+5. the uplift at a support is the largest vertical displacement of the contact wire at a steady arm,
    relative to its static position, over the same window (unfiltered).
 
 Filtering runs on the *whole* record and the window is cut afterwards. A forward-backward filter starts and
@@ -43,9 +46,11 @@ from scipy import signal as sp_signal
 
 __all__ = [
     "ContactForceStatistics",
+    "SupportZoneStatistics",
     "contact_force_statistics",
     "lowpass_zero_phase",
     "max_uplift_mm",
+    "support_zone_statistics",
 ]
 
 #: A window: a boolean mask over the samples, or a half-open ``(start_index, stop_index)`` pair.
@@ -291,3 +296,83 @@ def max_uplift_mm(uplift_m: ArrayLike, window_mask: Window) -> float:
     if not np.all(np.isfinite(selected)):
         raise ValueError("uplift_m contains NaN or infinite values inside the evaluation window")
     return 1000.0 * float(np.max(selected))
+
+
+@dataclass(frozen=True)
+class SupportZoneStatistics:
+    """The raw contact force in the stretches before the supports against the force inside the spans.
+
+    Attributes
+    ----------
+    before_m : float
+        Length of each stretch before a support (m).
+    n_samples, n_inside : int
+        Window samples in the stretches before supports, and farther than ``before_m`` from every support.
+    raw_std_N, raw_max_N : float
+        Standard deviation (ddof = 0) and largest value of the raw force before the supports (N).
+    contact_loss_percent : float
+        Share of those samples with a raw force <= 0 (%).
+    inside_raw_std_N : float
+        Standard deviation of the raw force inside the spans (N).
+    """
+
+    before_m: float
+    n_samples: int
+    n_inside: int
+    raw_std_N: float
+    raw_max_N: float
+    contact_loss_percent: float
+    inside_raw_std_N: float
+
+    def as_dict(self) -> dict[str, float | int]:
+        """Flat, JSON-ready, keys prefixed ``support_zone_`` (``inside_span_raw_std_N`` for the spans)."""
+        return {"support_zone_before_m": self.before_m, "support_zone_n_samples": self.n_samples,
+                "support_zone_raw_std_N": self.raw_std_N, "support_zone_raw_max_N": self.raw_max_N,
+                "support_zone_contact_loss_percent": self.contact_loss_percent,
+                "inside_span_raw_std_N": self.inside_raw_std_N}
+
+
+def support_zone_statistics(force_N: ArrayLike, position_m: ArrayLike, support_x_m: ArrayLike, window: Window,
+                            *, before_m: float = 5.0) -> SupportZoneStatistics | None:
+    """The raw force over the last ``before_m`` metres before every support against the rest of the window.
+
+    A sample at ``x`` is before a support at ``x_s`` when ``x_s - before_m <= x < x_s``; it is inside the
+    spans when it is farther than ``before_m`` from every support (on either side).
+
+    Parameters
+    ----------
+    force_N, position_m : array_like, shape (n,)
+        Raw contact force (N) and the pantograph's position along the track (m) at every sample.
+    support_x_m : array_like, shape (n_sup,)
+        Support positions (m).
+    window : array_like of bool, shape (n,), or tuple of (int, int)
+        Evaluation window, as for :func:`contact_force_statistics`.
+    before_m : float, optional
+        Length of the stretch before each support (m), > 0.
+
+    Returns
+    -------
+    SupportZoneStatistics or None
+        None when no window sample lies before a support or none inside the spans.
+    """
+    if not before_m > 0.0:
+        raise ValueError(f"before_m must be > 0 m, got {before_m!r}")
+    raw = np.asarray(force_N, dtype=np.float64)
+    x = np.asarray(position_m, dtype=np.float64)
+    if x.shape != raw.shape or raw.ndim != 1:
+        raise ValueError(f"force_N and position_m must have one shape (n,), got {raw.shape} and {x.shape}")
+    mask = _window_mask(window, raw.size)
+    sup = np.asarray(support_x_m, dtype=np.float64).reshape(-1)
+    if sup.size == 0:
+        return None
+    ahead = sup[None, :] - x[:, None]  # distance to each support ahead (> 0) or behind (< 0)
+    before = mask & np.any((ahead > 0.0) & (ahead <= before_m), axis=1)
+    inside = mask & (np.min(np.abs(ahead), axis=1) > before_m)
+    if not before.any() or not inside.any():
+        return None
+    zone = raw[before]
+    return SupportZoneStatistics(
+        before_m=float(before_m), n_samples=int(zone.size), n_inside=int(np.count_nonzero(inside)),
+        raw_std_N=float(np.std(zone)), raw_max_N=float(np.max(zone)),
+        contact_loss_percent=100.0 * int(np.count_nonzero(zone <= 0.0)) / zone.size,
+        inside_raw_std_N=float(np.std(raw[inside])))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy import signal as sp_signal
@@ -204,3 +206,33 @@ def test_max_uplift_is_window_maximum_over_supports_in_mm() -> None:
     assert max_uplift_mm(uplift[:, 2], mask) == pytest.approx(30.1, rel=1e-12)
     with pytest.raises(ValueError, match="empty"):
         max_uplift_mm(uplift, (10, 10))
+
+
+def test_support_zone_statistics_of_a_ripple_before_each_support() -> None:
+    """A constant force inside the spans and a sine of amplitude A (mean F0) in the last 5 m before each
+    support: the stretches' standard deviation is A / sqrt(2), the spans' 0, the stretches' maximum F0 + A;
+    forces <= 0 there count as contact loss."""
+    from catsim_core.statistics import support_zone_statistics
+
+    x = np.arange(0.0, 200.0, 0.01)
+    supports = np.array([0.0, 60.0, 120.0, 180.0])
+    force = np.full_like(x, 100.0)
+    amp, f0 = 40.0, 100.0
+    ahead = supports[None, :] - x[:, None]
+    before = np.any((ahead > 0) & (ahead <= 5.0), axis=1)
+    force[before] = f0 + amp * np.sin(2 * np.pi * x[before] / 0.25)  # 20 periods in each 5 m stretch
+    force[np.flatnonzero(before)[:7]] = 0.0  # seven samples lost, in the stretch before 60 m
+    window = (x >= 50.0) & (x <= 190.0)
+    z = support_zone_statistics(force, x, supports, window)
+    assert z is not None
+    in_zone = before & window
+    assert z.n_samples == int(in_zone.sum())  # the stretches before 60, 120 and 180 m
+    assert z.contact_loss_percent == pytest.approx(100.0 * 7 / z.n_samples)
+    # the 0.01 m sampling misses the crest by at most half a sample: A (1 - cos(2 pi 0.005 / 0.25))
+    assert f0 + amp - amp * (1 - math.cos(2 * math.pi * 0.005 / 0.25)) <= z.raw_max_N <= f0 + amp
+    assert z.inside_raw_std_N == pytest.approx(0.0, abs=1e-12)
+    later = support_zone_statistics(force, x, supports, x >= 100.0)  # the lost samples outside the window
+    assert later is not None
+    assert later.contact_loss_percent == 0.0
+    assert later.raw_std_N == pytest.approx(amp / math.sqrt(2), rel=2e-3)
+    assert support_zone_statistics(force, x, np.zeros(0), window) is None
