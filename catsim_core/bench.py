@@ -9,8 +9,10 @@ factorisation) is reported apart from the passage itself. It returns plain data 
 
 from __future__ import annotations
 
+import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -23,7 +25,7 @@ from catsim_core.simulation import simulate
 from catsim_core.solver.linearized import LinearizedStepper
 from catsim_core.summary import run_figures
 
-__all__ = ["line_passes_s_per_step", "run_benchmark", "sweep_speedup"]
+__all__ = ["line_passes_s_per_step", "line_passes_speedup", "run_benchmark", "sweep_speedup"]
 
 _REFERENCE_SPEED_KM_H = 300.0
 
@@ -57,7 +59,10 @@ def run_benchmark(
         (wall time over simulated time: below 1 is faster than real time), ``peak_memory_MB``
         (peak resident set size of this process so far, in MiB), ``repeat`` and ``real_time_factor_runs``
         (every passage's, in the order run); for the linearized mode also ``line_passes_s_per_step`` and
-        ``line_passes_real_time_factor`` (see :func:`line_passes_s_per_step`), else None.
+        ``line_passes_real_time_factor`` (see :func:`line_passes_s_per_step`), else None, and the figures of
+        :func:`line_passes_speedup` (the line passes against the one-sided factor on one thread, in one
+        run); ``factor`` and ``threads`` (the solver's), ``load_average_1min`` (the machine's load when it
+        ended: a two-thread figure means little on a busy machine).
 
     Raises
     ------
@@ -79,14 +84,19 @@ def run_benchmark(
     result = min(results, key=lambda r: r.wall_time_s)
     simulated_s = result.steps * scenario.solver.time_step_s
     floor = line_passes_s_per_step(scenario)
+    compared = line_passes_speedup(scenario)
     return {
         "scenario": str(path),
         **run_figures(scenario, result),
+        "factor": scenario.solver.factor,
+        "threads": scenario.solver.threads,
         "peak_memory_MB": _peak_memory_MB(),
         "repeat": repeat,
         "real_time_factor_runs": [r.wall_time_s / simulated_s for r in results],
         "line_passes_s_per_step": floor,
         "line_passes_real_time_factor": None if floor is None else floor / scenario.solver.time_step_s,
+        **(compared or {}),
+        "load_average_1min": os.getloadavg()[0],
     }
 
 
@@ -124,6 +134,42 @@ def line_passes_s_per_step(scenario: Scenario, steps: int = 200, blocks: int = 5
             stepper.line_passes(st, rhs)
         best = min(best, (time.perf_counter() - start) / steps)
     return best
+
+
+def line_passes_speedup(scenario: Scenario, steps: int = 100, rounds: int = 7) -> dict[str, Any] | None:
+    """The line passes of the scenario's solver against today's kernels, timed in turns in one process.
+
+    The reference is the same kernels with the one-sided factor on one thread (``solver.factor = "one_sided"``,
+    ``solver.threads = 1``). Each of ``rounds`` rounds times ``steps`` repetitions of each, one after the
+    other, so that a change of the machine's load falls on both alike.
+
+    Returns
+    -------
+    dict or None
+        ``line_passes_one_sided_s_per_step`` and ``line_passes_compared_s_per_step`` (the fastest round's time
+        per step of each), ``line_passes_speedup`` (their ratio) and ``line_passes_speedup_range`` (the lowest
+        and highest ratio of one round); None for the nonlinear mode.
+    """
+    if scenario.solver.mode != "linearized":
+        return None
+    system = build_model(scenario).system
+    reference = replace(system, options=replace(system.options, factor="one_sided", threads=1))
+    timed = {}
+    for key, sysm in (("compared", system), ("one_sided", reference)):
+        stepper = LinearizedStepper(sysm)
+        timed[key] = (stepper, stepper.initial_state(), 1e-3 * stepper.s_mass * sysm.line.mass)
+    times: dict[str, list[float]] = {key: [] for key in timed}
+    for _ in range(rounds):
+        for key, (stepper, st, rhs) in timed.items():
+            start = time.perf_counter()
+            for _ in range(steps):
+                stepper.line_passes(st, rhs)
+            times[key].append((time.perf_counter() - start) / steps)
+    ratios = np.array(times["one_sided"]) / np.array(times["compared"])
+    return {"line_passes_one_sided_s_per_step": min(times["one_sided"]),
+            "line_passes_compared_s_per_step": min(times["compared"]),
+            "line_passes_speedup": min(times["one_sided"]) / min(times["compared"]),
+            "line_passes_speedup_range": [float(ratios.min()), float(ratios.max())]}
 
 
 def _peak_memory_MB() -> float:

@@ -4,7 +4,7 @@ Usage::
 
     catsim run SCENARIO.toml --out DIR [--set dotted.key=value ...] [--no-plots]
     catsim validate en50318 [--json FILE] [--mode linearized|nonlinear]
-    catsim bench [--json FILE] [--mode linearized|nonlinear] [--scenario FILE] [--repeat N]
+    catsim bench [--json FILE] [--mode linearized|nonlinear] [--scenario FILE] [--repeat N] [--threads N]
     catsim --version
 
 This is the only module that talks to a terminal. User errors (a bad scenario or ``--set``, a missing
@@ -392,7 +392,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             write_json(args.json, result)
             print(f"wrote {args.json}")
         return 0
-    result = bench.run_benchmark(mode=args.mode, scenario_path=args.scenario, overrides=args.set or [],
+    overrides = list(args.set or []) + ([f"solver.threads={args.threads}"] if args.threads is not None else [])
+    result = bench.run_benchmark(mode=args.mode, scenario_path=args.scenario, overrides=overrides,
                                  repeat=args.repeat)
     print(_table([(key, _format_value(value)) for key, value in result.items()], right=(False, True)))
     if args.json is not None:
@@ -516,6 +517,9 @@ def _parser() -> argparse.ArgumentParser:
     ben.add_argument("--repeat", type=_positive_int, default=1, metavar="N",
                      help="time N passages and report the fastest (other load only slows a run down); "
                           "default: %(default)s")
+    ben.add_argument("--threads", type=_positive_int, metavar="N",
+                     help="solver.threads of the timed runs (2: the two-sided factor's chains on two cores); "
+                          "the line passes are also timed against the one-sided factor on one thread")
     ben.add_argument("--sweep-cases", type=_positive_int, metavar="N",
                      help="instead: time a study of N EN 50318 passages (200 to 340 km/h) on --workers Dask "
                           "workers against the same N serially, and print the speed-up")

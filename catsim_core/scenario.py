@@ -500,8 +500,20 @@ class SolverParams:
     kernels: Literal["auto", "compiled", "numpy"] = param(
         "auto", choices=("auto", "compiled", "numpy"),
         doc="line-wide passes of a step: numba-compiled, numpy/LAPACK, or compiled when numba is installed")
+    factor: Literal["one_sided", "two_sided"] = param(
+        "two_sided", choices=("one_sided", "two_sided"),
+        doc="banded factor of the effective matrix: eliminated from the first DOF on (one_sided), or from both "
+            "ends towards a middle block (two_sided: two independent chains per sweep)")
+    threads: int = param(1, unit="-", min=1, max=2,
+                         doc="threads of the line-wide sweeps: 2 runs the two-sided factor's chains on two cores")
 
     def check(self) -> None:
+        if self.threads == 2 and self.factor != "two_sided":
+            raise parameter_error("threads", self.threads, "", "1 with factor = 'one_sided': two threads run the "
+                                  "two chains of factor = 'two_sided'")
+        if self.threads == 2 and self.kernels == "numpy":
+            raise parameter_error("threads", self.threads, "", "1 with kernels = 'numpy': two threads run the "
+                                  "compiled kernels")
         if self.kernels == "compiled" and not compiled_available():
             raise parameter_error("kernels", self.kernels, "", "'auto' or 'numpy' on this interpreter: 'compiled' "
                                   "needs numba (pip install 'catsim[fast]')")

@@ -258,3 +258,110 @@ def test_a_kernels_cache_stamp_covers_the_sources_it_compiles_from(tmp_path) -> 
         stamps.append(source_stamp(kernel))
     assert len(set(stamps)) == 4
     assert source_stamp(kernel) == stamps[-1]  # and it is a stamp: the same sources give the same one
+
+
+# -- the two-sided (twisted) factor ------------------------------------------------------------------------
+
+
+def _twisted(n: int, kd: int, seed: int = 3):
+    from catsim_core.solver.twisted import TwistedCholesky
+
+    s, factor = _spd_band(n, kd, seed)
+    return s, factor, TwistedCholesky(s, factor)
+
+
+@pytest.mark.parametrize("kind, threads", [("numpy", 1), pytest.param("compiled", 1, marks=needs_numba),
+                                           pytest.param("compiled", 2, marks=needs_numba)])
+@pytest.mark.parametrize("n, kd", [(500, 1), (501, 3), (500, 4), (503, 7), (500, 20), (333, 23), (14, 1)])
+def test_two_sided_sweeps_solve_the_banded_system_as_the_one_sided_cholesky(kind: str, threads: int, n: int,
+                                                                               kd: int) -> None:
+    # S = F F^T with F eliminated from both ends towards a middle block: S x = r, and x is LAPACK's one-sided
+    # Cholesky solution (dpbtrs) to rounding; the forward solve is F^-1 r, so |F^-1 r|^2 = r^T S^-1 r
+    s, factor = _spd_band(n, kd)
+    k = LineKernels(factor, kind, "two_sided", threads, s)  # type: ignore[arg-type]
+    assert k.layout == "two_sided" and k.twisted is not None and 0 < k.twisted.m < n - kd
+    r = np.random.default_rng(1).standard_normal(n)
+    y = k.forward(r).copy()
+    x = k.backward(y).copy()
+    np.testing.assert_allclose(s @ x, r, rtol=0.0, atol=1e-12 * np.abs(r).max())
+    one_sided = lapack.dpbtrs(factor, r, lower=0)[0]
+    np.testing.assert_allclose(x, one_sided, rtol=0.0, atol=1e-14 * np.abs(one_sided).max())
+    assert y @ y == pytest.approx(r @ one_sided, rel=1e-13)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("kd", [3, 11])
+def test_two_sided_windows_are_the_forward_solve_where_it_is_not_zero(kind: str, kd: int) -> None:
+    # a load in the top part spreads down to the middle block, one in the bottom part up to it, one that
+    # touches the middle fills it and stops there: outside its window F^-1 w is zero (or below the dropped
+    # tail), inside it the window is F^-1 w; the compliances z_k . z_l are w_k^T S^-1 w_l
+    n = 400
+    s, factor, tw = _twisted(n, kd)
+    k = LineKernels(factor, kind, "two_sided", 1, s)  # type: ignore[arg-type]
+    m = tw.m
+    firsts = [0, 9, m - 60, m - kd - 3, m - kd, m - 2, m, m + kd - 2, m + kd, m + kd + 1, m + 70, n - 5]
+    loads, windows = [], []
+    rng = np.random.default_rng(4)
+    for first in firsts:
+        for length in (1_000, 25):
+            dofs = np.arange(first, min(first + 4, n))
+            w = np.zeros(n)
+            w[dofs] = rng.standard_normal(len(dofs))
+            start, z = k.window(dofs, w[dofs], length)
+            assert len(z) <= k.window_capacity(length)
+            full = k.forward(w).copy()
+            np.testing.assert_allclose(z, full[start:start + len(z)], rtol=0.0, atol=1e-15 * np.abs(full).max())
+            outside = np.concatenate([full[:start], full[start + len(z):]])
+            if length > n:  # nothing dropped: exactly zero outside
+                np.testing.assert_array_equal(outside, 0.0)
+            if length > n:  # every chain reaches the middle block: the window runs from the load to it
+                assert (start, start + len(z)) == (min(dofs[0], m), max(dofs[-1] + 1, m + kd))
+            elif dofs[-1] + length < m:  # far above the middle: the load's rows down the top chain
+                assert (start, len(z)) == (dofs[0], length)
+            elif dofs[0] - length > m + kd:  # far below it: up the bottom chain
+                assert (start, start + len(z)) == (dofs[-1] + 1 - length, dofs[-1] + 1)
+            if length > n:  # the compliances of the windows with nothing dropped
+                loads.append(w)
+                windows.append((start, z))
+    from catsim_core.solver.condensation import gram
+
+    np.testing.assert_allclose(gram(windows), np.array(loads) @ np.linalg.solve(s.toarray(), np.array(loads).T),
+                               rtol=1e-12, atol=1e-14)
+
+
+@needs_numba
+@pytest.mark.parametrize("threads", [1, 2])
+def test_two_sided_runs_give_the_one_sided_contact_force(threads: int, monkeypatch) -> None:
+    # EN 50318 from 240 to 300 m: the pantograph runs into the middle of the line, where its contact windows
+    # hold the two-sided factor's middle block; slack droppers and re-solves on the way. The contact force
+    # within 1e-9 of its peak of the one-sided factor's (the windows' dropped tails differ, below 1e-10)
+    from catsim_core.solver.twisted import TwistedCholesky
+
+    over = ["operation.start_m=240", "operation.end_m=300", "output.statistics_start_m=250",
+            "output.statistics_end_m=290"]
+    path = bundled_scenario("en50318_2002")
+    one = simulate(load_scenario(path, over + ["solver.factor=one_sided"]))
+    middle = []
+    extent = TwistedCholesky.window_extent
+
+    def spy(self, lo, hi, length):
+        found = extent(self, lo, hi, length)
+        middle.append(found[4])
+        return found
+
+    monkeypatch.setattr(TwistedCholesky, "window_extent", spy)
+    two = simulate(load_scenario(path, over + ["solver.factor=two_sided", f"solver.threads={threads}"]))
+    assert sum(middle) > 100, (sum(middle), len(middle))  # contact windows held the middle block
+    peak = np.abs(one.history.contact_force_N).max()
+    np.testing.assert_allclose(two.history.contact_force_N, one.history.contact_force_N, rtol=0.0, atol=1e-9 * peak)
+    assert two.counters == one.counters
+
+
+def test_two_threads_need_the_two_sided_factor_and_the_compiled_kernels() -> None:
+    path = bundled_scenario("en50318_2002")
+    with pytest.raises(ParameterError, match=r"threads.*2.*one_sided"):
+        load_scenario(path, ["solver.threads=2", "solver.factor=one_sided"])
+    with pytest.raises(ParameterError, match=r"threads.*2.*numpy"):
+        load_scenario(path, ["solver.threads=2", "solver.kernels=numpy"])
+    with pytest.raises(ParameterError, match=r"threads"):
+        load_scenario(path, ["solver.threads=3"])

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
+from numba.extending import overload
 
 from catsim_core import contact
 from catsim_core.solver import active_set
@@ -87,6 +88,139 @@ def backward_sweep(rows_rev, dinv_rev, y, work, out):  # pragma: no cover - comp
     written to ``out[i]``, so the caller gets it in DOF order without another pass.
     """
     _sweep(rows_rev, dinv_rev, y, work, out, True)
+
+
+# -- the two-sided factor's chains (catsim_core.solver.twisted) ------------------------------------------
+# Each chain is a forward substitution over its own rows, ``x_q = r_q d_q - c_q . w[q : q + K]`` with the
+# rows ``c_q`` scaled by the reciprocal diagonal ``d_q`` beforehand, so that a row's newest value enters
+# through one fused multiply-add: ``x_{q-1}`` is added last, the rest of the row does not wait for it. The
+# four newest values stay in registers (see _sweep for why the vector part must not read them from memory).
+# Rows are K = max(kd, 4) wide, zero-padded in front below kd = 4. A "direct" chain runs in DOF order and its
+# work array is the solution itself; a "reversed" one has its own work array in chain order, reads its
+# right-hand side backwards and writes its solution backwards into ``out``.
+
+
+@nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
+def chain(c, d, rhs, work, out, reverse):  # pragma: no cover - compiled
+    """One chain of rows ``c`` (n, K), ``d`` (n,): ``work[K + q] = x_q``, and ``out[L - 1 - q] = x_q`` with
+    ``reverse`` (``rhs`` then read at ``L - 1 - q`` too, ``L = len(rhs)``); ``work[:K]`` holds the values
+    before the chain's first row."""
+    n, kw = c.shape
+    p = kw - 4
+    last = rhs.shape[0] - 1
+    x1, x2, x3, x4 = work[kw - 1], work[kw - 2], work[kw - 3], work[kw - 4]
+    for q in range(n):
+        s = 0.0
+        for k in range(p):
+            s += c[q, k] * work[q + k]
+        r = rhs[last - q] if reverse else rhs[q]
+        t = r * d[q] - s - c[q, p] * x4 - c[q, p + 1] * x3 - c[q, p + 2] * x2
+        x = t - c[q, p + 3] * x1
+        work[kw + q] = x
+        if reverse:
+            out[last - q] = x
+        x4, x3, x2 = x3, x2, x1
+        x1 = x
+
+
+@nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
+def _two_chains(c_d, d_d, rhs_d, work_d, c_r, d_r, rhs_r, work_r, out_r):  # pragma: no cover - compiled
+    """A direct and a reversed :func:`_chain` interleaved in one loop (their rows share the loop's
+    overhead and their dependent multiply-adds overlap), then the longer one's remaining rows alone."""
+    kw = c_d.shape[1]
+    p = kw - 4
+    both = min(c_d.shape[0], c_r.shape[0])
+    last = rhs_r.shape[0] - 1
+    a1, a2, a3, a4 = work_d[kw - 1], work_d[kw - 2], work_d[kw - 3], work_d[kw - 4]
+    b1, b2, b3, b4 = work_r[kw - 1], work_r[kw - 2], work_r[kw - 3], work_r[kw - 4]
+    for q in range(both):
+        sa = 0.0
+        sb = 0.0
+        for k in range(p):
+            sa += c_d[q, k] * work_d[q + k]
+            sb += c_r[q, k] * work_r[q + k]
+        ta = rhs_d[q] * d_d[q] - sa - c_d[q, p] * a4 - c_d[q, p + 1] * a3 - c_d[q, p + 2] * a2
+        tb = rhs_r[last - q] * d_r[q] - sb - c_r[q, p] * b4 - c_r[q, p + 1] * b3 - c_r[q, p + 2] * b2
+        xa = ta - c_d[q, p + 3] * a1
+        xb = tb - c_r[q, p + 3] * b1
+        work_d[kw + q] = xa
+        work_r[kw + q] = xb
+        out_r[last - q] = xb
+        a4, a3, a2 = a3, a2, a1
+        a1 = xa
+        b4, b3, b2 = b3, b2, b1
+        b1 = xb
+    if c_d.shape[0] > both:
+        chain(c_d[both:], d_d[both:], rhs_d[both:], work_d[both:], rhs_d, False)
+    if c_r.shape[0] > both:
+        chain(c_r[both:], d_r[both:], rhs_r[:last + 1 - both], work_r[both:], out_r[:last + 1 - both], True)
+
+
+@nb.njit(cache=True, fastmath=_FLAGS, nogil=True, parallel=True)
+def _two_chains_threaded(c_d, d_d, rhs_d, work_d, c_r, d_r, rhs_r, work_r, out_r):  # pragma: no cover
+    """The chains of :func:`_two_chains` on two threads, one each (numba's thread pool)."""
+    for t in nb.prange(2):
+        if t == 0:
+            chain(c_d, d_d, rhs_d, work_d, rhs_d, False)
+        else:
+            chain(c_r, d_r, rhs_r, work_r, out_r, True)
+
+
+@nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
+def _chains(c_d, d_d, rhs_d, work_d, c_r, d_r, rhs_r, work_r, out_r, threads):  # pragma: no cover - compiled
+    if threads == 2:
+        _two_chains_threaded(c_d, d_d, rhs_d, work_d, c_r, d_r, rhs_r, work_r, out_r)
+    else:
+        _two_chains(c_d, d_d, rhs_d, work_d, c_r, d_r, rhs_r, work_r, out_r)
+
+
+@nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
+def twisted_forward(fac, rhs):  # pragma: no cover - compiled
+    """``y = F^-1 rhs`` with the twisted factor ``fac`` (``TwistedCholesky.compiled_arrays``); returns ``y``,
+    a view of the factor's work array ``ybig[K : K + n]``.
+
+    The top chain (direct) and the bottom chain (reversed) first, then the middle block:
+    ``y_M = L_M^-1 (r_M - X_T y_T - X_B y_B)``.
+    """
+    f_top, d_top, f_bot, d_bot, _b_top, _db_top, _b_bot, _db_bot, x_top, x_bot, lm, ybig, w_rev, _u, m, threads = fac
+    kw = f_top.shape[1]
+    kd = lm.shape[0]
+    n = rhs.shape[0]
+    y = ybig[kw:kw + n]
+    for j in range(kw):
+        w_rev[j] = 0.0  # nothing before the bottom chain's first row (the backward pass leaves u_M here)
+    _chains(f_top, d_top, rhs[:m], ybig[:kw + m], f_bot, d_bot, rhs[m + kd:], w_rev, y[m + kd:], threads)
+    for a in range(kd):
+        t = rhs[m + a]
+        for c in range(kd):
+            t -= x_top[a, c] * y[m - kd + c] + x_bot[a, c] * y[m + kd + c]
+        for c in range(a):
+            t -= lm[a, c] * y[m + c]
+        y[m + a] = t / lm[a, a]
+    return y
+
+
+@nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
+def twisted_backward(fac, y):  # pragma: no cover - compiled
+    """``u = F^-T y`` with the twisted factor ``fac``; returns ``u``, the factor's work array (n,).
+
+    The middle block first, ``u_M = L_M^-T y_M``, then the bottom chain down from it (direct, its work
+    array is ``u`` itself from ``m + kd - K``) and the top chain up from it (reversed, its work array starts
+    with ``u_M`` reversed).
+    """
+    _f_top, _d_top, _f_bot, _d_bot, b_top, db_top, b_bot, db_bot, _x_top, _x_bot, lm, _ybig, w_rev, u, m, threads = fac
+    kw = b_top.shape[1]
+    kd = lm.shape[0]
+    for a in range(kd - 1, -1, -1):
+        t = y[m + a]
+        for c in range(a + 1, kd):
+            t -= lm[c, a] * u[m + c]
+        u[m + a] = t / lm[a, a]
+    # the top chain's work array before its first row (DOF m - 1): u[m + K - 1 - j], zero past the middle
+    for j in range(kw):
+        w_rev[j] = u[m + kw - 1 - j] if kw - 1 - j < kd else 0.0
+    _chains(b_bot, db_bot, y[m + kd:], u[m + kd - kw:], b_top, db_top, y[:m], w_rev, u[:m], threads)
+    return u
 
 
 @nb.njit(cache=True, nogil=True)
@@ -280,9 +414,39 @@ def _add_window(y, z, length, start, scale, saved_row):  # pragma: no cover - co
         y[start + i] += scale * z[i]
 
 
+def line_forward(fac, rhs):  # pragma: no cover - replaced by its overload in compiled code
+    """The forward solve of the factor ``fac`` (one-sided sweep arrays or the two-sided factor), compiled only."""
+    raise NotImplementedError("line_forward is called from compiled code only")
+
+
+def line_backward(fac, y):  # pragma: no cover - replaced by its overload in compiled code
+    """The backward solve of the factor ``fac``, compiled only; returns the solution (a work array of ``fac``)."""
+    raise NotImplementedError("line_backward is called from compiled code only")
+
+
+@overload(line_forward)
+def _line_forward(fac, rhs):  # pragma: no cover - compiled
+    if len(fac) == 7:  # the one-sided sweeps: (col, col_dinv, row_rev, row_dinv_rev, fwd, bwd, u)
+        def one_sided(fac, rhs):
+            forward_sweep(fac[0], fac[1], rhs, fac[4])
+            return fac[4][fac[0].shape[1]:]
+        return one_sided
+    return lambda fac, rhs: twisted_forward(fac, rhs)
+
+
+@overload(line_backward)
+def _line_backward(fac, y):  # pragma: no cover - compiled
+    if len(fac) == 7:
+        def one_sided(fac, y):
+            backward_sweep(fac[2], fac[3], y, fac[5], fac[6])
+            return fac[6]
+        return one_sided
+    return lambda fac, y: twisted_backward(fac, y)
+
+
 # the numpy solve step by step in one compiled call (see its docstring): as branched as that solve
 @nb.njit(cache=True, nogil=True)
-def solve_step(col, col_dinv, row_rev, row_dinv_rev, fwd, bwd, u_out, rhs,  # noqa: C901
+def solve_step(fac, rhs,  # noqa: C901
                zc, zc_start, zc_len, c_dofs, c_w,
                zd, zd_start, zd_len, g_dd, top, messenger, clamp_static, clamp_k, play_force, has_play, law_offset,
                delta_base, rate_const, alpha, beta, local, pan_c, stop_excess, stop_k, stop_engaged,
@@ -308,12 +472,10 @@ def solve_step(col, col_dinv, row_rev, row_dinv_rev, fwd, bwd, u_out, rhs,  # no
     (``condensation.LineCondensation._solve_numpy``) step by step, kept in one piece so that the two read side
     by side; its sweeps, window products and law solve are already helpers.
     """
-    kd = col.shape[1]
     n_c = delta_base.shape[0]
     n_d = top.shape[0]
     n_st = stop_k.shape[0]
-    forward_sweep(col, col_dinv, rhs, fwd)
-    y = fwd[kd:]
+    y = line_forward(fac, rhs)
     delta_rhs = np.empty(n_c)
     for c in range(n_c):
         delta_rhs[c] = delta_base[c] - _window_dot(zc[c], zc_len[c], zc_start[c], y, y.shape[0], 0)
@@ -397,7 +559,7 @@ def solve_step(col, col_dinv, row_rev, row_dinv_rev, fwd, bwd, u_out, rhs,  # no
             saved_start[n_saved], saved_len[n_saved] = zd_start[j], zd_len[j]
             _add_window(y, zd[j], zd_len[j], zd_start[j], nu[n_c + jj], saved[n_saved])
             n_saved += 1
-        backward_sweep(row_rev, row_dinv_rev, y, bwd, u_out)
+        u_out = line_backward(fac, y)
         new_slack = np.empty(n_d, np.bool_)
         changed = slack_clamps(u_out, messenger, top, law_offset, clamp_k, slack, new_slack)
         if frozen or not changed:

@@ -59,3 +59,19 @@ class BandedCholesky:
         if info != 0:
             raise ValueError(f"dpbtrs: illegal argument {-info}")
         return x
+
+
+def influence_length(ab: np.ndarray, dofs: np.ndarray, tol: float, reach: int = 8000) -> int:
+    """Rows from ``min(dofs)`` holding every entry of ``U^-T e_k`` above ``tol * peak`` for each ``k`` in
+    ``dofs``, with ``U`` the upper band factor ``ab`` (the forward solve's reach, within ``reach`` rows)."""
+    n = ab.shape[1]
+    start = int(dofs.min())
+    stop = min(start + reach, n)
+    length = 1
+    for k in dofs:
+        rhs = np.zeros((stop - start, 1))
+        rhs[k - start, 0] = 1.0
+        z = lapack.dtbtrs(ab[:, start:stop], rhs, uplo="U", trans="T")[0][:, 0]
+        above = np.flatnonzero(np.abs(z) > tol * np.abs(z).max())
+        length = max(length, int(above[-1]) + 1)
+    return length

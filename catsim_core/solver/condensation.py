@@ -23,7 +23,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lapack
 
 from catsim_core.solver.active_set import NOT_FINITE, SETTLED
 from catsim_core.solver.errors import StepError
@@ -153,46 +152,38 @@ class LineCondensation:
         if len(np.unique(both)) != len(both):
             raise ValueError("two dropper clamps share a node: the linearized stepper needs one clamp per node")
         self.window = self._window_length(line.probe_dofs[line.probe_dofs >= 0], influence_tolerance)
+        # the longest window a load gives (longer than self.window where a two-sided factor's window holds
+        # the middle block): the width of the packed windows
+        self.capacity = kernels.window_capacity(self.window)
         # clamp vectors w_j: -1 at the dropper top, +1 at the messenger node; their windows z_j = U^-T w_j
         # packed one per row, zero beyond its length (the compiled solve reads the rows, the numpy one views)
         self.clamp_start = np.minimum(line.clamp_top, line.clamp_messenger)
         n_d = len(line.clamp_top)
-        self._zd = np.zeros((n_d, self.window))
-        self._zd_start = np.asarray(self.clamp_start, np.int64)
+        self._zd = np.zeros((n_d, self.capacity))
         self._zd_len = np.empty(n_d, np.int64)
         for j in range(n_d):
-            z = self.forward_window(np.array([line.clamp_top[j], line.clamp_messenger[j]]), np.array([-1.0, 1.0]))[1]
+            start, z = self.forward_window(np.array([line.clamp_top[j], line.clamp_messenger[j]]), np.array([-1.0, 1.0]))
+            self.clamp_start[j] = start
             self._zd[j, :len(z)] = z
             self._zd_len[j] = len(z)
+        self._zd_start = np.asarray(self.clamp_start, np.int64)
         self.clamp_z = [self._zd[j, :self._zd_len[j]] for j in range(n_d)]
-        self._saved = np.empty((0, self.window))  # the values a compiled solve's window adds overwrite; grown
+        self._saved = np.empty((0, self.capacity))  # the values a compiled solve's window adds overwrite; grown
         # their Gram matrix z_j . z_l, fixed for the run (the slack clamps' block of a step's compliance)
         self._clamp_gram = gram([(int(self.clamp_start[j]), self.clamp_z[j]) for j in range(n_d)])
         # the clamp law's arrays for the kernels' slack check: tension = offset + k (u[messenger] - u[top])
         self.clamp_law = line.clamp_law
 
     def forward_window(self, dofs: np.ndarray, weights: np.ndarray) -> tuple[int, np.ndarray]:
-        """``z = U^-T w`` for a vector with entries ``weights`` at ``dofs``, on its window: (start, z)."""
-        start = int(dofs.min())
-        stop = min(start + self.window, self.n)
-        rhs = np.zeros(stop - start)
-        rhs[dofs - start] = weights
-        return start, self.kernels.forward_window(start, rhs)
+        """``z = U^-T w`` (``F^-1 w`` with the two-sided factor) for a vector with entries ``weights`` at
+        ``dofs``, on its window: (start, z) (:meth:`LineKernels.window`)."""
+        return self.kernels.window(dofs, weights, self.window)
 
     def _window_length(self, dofs: np.ndarray, tol: float) -> int:
-        """Smallest window holding every entry of U^-T e_k above tol * peak, for the given DOFs, plus 20 %."""
-        ab = self.kernels.factor
-        n = ab.shape[1]
-        start = int(dofs.min())
-        stop = min(start + 8000, n)
-        length = 1
-        for k in dofs:
-            rhs = np.zeros((stop - start, 1))
-            rhs[k - start, 0] = 1.0
-            z = lapack.dtbtrs(ab[:, start:stop], rhs, uplo="U", trans="T")[0][:, 0]
-            above = np.flatnonzero(np.abs(z) > tol * np.abs(z).max())
-            length = max(length, int(above[-1]) + 1)
-        return min(int(1.2 * length) + self.kd, n)
+        """Smallest window holding every entry of the forward solve of e_k above tol * peak, for the given DOFs,
+        plus 20 %."""
+        length = self.kernels.influence_length(dofs, tol)
+        return min(int(1.2 * length) + self.kd, self.n)
 
     def solve(self, prob: StepProblem, rhs: np.ndarray, slack: np.ndarray, in_c: np.ndarray, pen: np.ndarray,
               counters: dict, *, frozen: bool, dt: float) -> StepSolution:
@@ -310,7 +301,7 @@ class LineCondensation:
         contacts = prob.contacts
         n_c = len(contacts)
         width = max((len(c.dofs) for c in contacts), default=1)
-        zc = np.zeros((n_c, self.window))
+        zc = np.zeros((n_c, self.capacity))
         zc_start = np.empty(n_c, np.int64)
         zc_len = np.empty(n_c, np.int64)
         c_dofs = np.full((n_c, width), -1, np.int64)
@@ -321,7 +312,7 @@ class LineCondensation:
             c_dofs[k, :len(c.dofs)] = c.dofs
             c_w[k, :len(c.dofs)] = c.weights
         if self._saved.shape[0] < n_c + len(self._zd_len):
-            self._saved = np.empty((n_c + len(self._zd_len) + 4, self.window))
+            self._saved = np.empty((n_c + len(self._zd_len) + 4, self.capacity))
         line = self.line
         solved = self.kernels.solve_step(
             rhs, zc, zc_start, zc_len, c_dofs, c_w,

@@ -35,15 +35,19 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.linalg import lapack
 
 from catsim_core.accelerators import compiled_available
 from catsim_core.contact import NearestPairs, nearest_contact_pairs
 from catsim_core.solver import active_set
+from catsim_core.solver.banded import influence_length
+from catsim_core.solver.twisted import TwistedCholesky
 
-__all__ = ["LineKernels", "compiled_available", "resolve_kernels"]
+__all__ = ["FactorChoice", "LineKernels", "compiled_available", "resolve_kernels"]
 
 KernelChoice = Literal["auto", "compiled", "numpy"]
+FactorChoice = Literal["one_sided", "two_sided"]
 
 
 def resolve_kernels(choice: KernelChoice) -> Literal["compiled", "numpy"]:
@@ -83,42 +87,59 @@ class LineKernels:
         :func:`catsim_core.solver.active_set.solve_laws`, compiled with the compiled kernels.
     """
 
-    def __init__(self, ab: np.ndarray, kind: Literal["compiled", "numpy"]):
+    def __init__(self, ab: np.ndarray, kind: Literal["compiled", "numpy"], factor: FactorChoice = "one_sided",
+                 threads: int = 1, matrix: sp.spmatrix | None = None):
         self.kind = kind
         self.kd = ab.shape[0] - 1
         self.n = ab.shape[1]
+        if factor == "two_sided" and self.n < TwistedCholesky.min_dofs(self.kd):
+            factor = "one_sided"  # too few DOFs for two chains and a middle block: one chain it is
+        self.layout = factor
+        self.threads = threads
+        if threads not in (1, 2) or (threads == 2 and (factor != "two_sided" or kind != "compiled")):
+            raise ValueError(f"threads = {threads}: 1, or 2 with the two-sided factor on the compiled kernels")
         self._ab = np.asfortranarray(ab)
         self.next_predictor: np.ndarray | None = None  # see update()
         # the step's law solver (:func:`catsim_core.solver.active_set.solve_laws`) in the same implementation
         self.solve_laws = active_set.solve_laws
+        self.twisted: TwistedCholesky | None = None
+        if factor == "two_sided":
+            if matrix is None:
+                raise ValueError("the two-sided factor is built from the matrix itself: pass matrix")
+            self.twisted = TwistedCholesky(matrix, ab)
         if kind == "compiled":
             from catsim_core.solver import _compiled
 
             self._c = _compiled
             self.solve_laws = _compiled.solve_laws
-            kd, n = self.kd, self.n
-            band = np.array(ab, order="C")
-            # entries of the band storage outside the matrix are not referenced by LAPACK: make them zero
-            for k in range(kd):
-                band[k, : kd - k] = 0.0
-            diag = band[kd].copy()
-            # forward sweep, row j of U^T: the column j of U above the diagonal, U[j - kd + m, j], m = 0..kd-1
-            self._col = np.ascontiguousarray(band[:kd].T)
-            self._col_dinv = 1.0 / diag
-            # backward sweep over reversed DOFs q = n - 1 - i: row q holds U[i, i + kd - m], m = 0..kd-1
-            # (the superdiagonal k = kd - m of row i, which is band[kd - k, i + k])
-            row = np.zeros((n, kd))
-            for k in range(1, kd + 1):
-                row[: n - k, kd - k] = band[kd - k, k:]
-            self._row_rev = np.ascontiguousarray(row[::-1])
-            self._row_dinv_rev = np.ascontiguousarray(1.0 / diag[::-1])
-            # work arrays reused every step: a fresh 0.2 MB array per pass costs more in page faults than
-            # the pass itself; the first kd entries stay zero (the padding the sweeps read)
-            self._fwd = np.zeros(n + kd)
-            self._bwd = np.zeros(n + kd)
-            self._u = np.empty(n)
-            self._r = np.empty(n)
-            _warm_up(_compiled)
+            self._r = np.empty(self.n)
+            if self.twisted is not None:
+                self._fac: tuple = self.twisted.compiled_arrays(threads)
+                self._u = self._fac[13]
+            else:
+                self._one_sided_arrays(ab)
+            _warm_up(_compiled, self.twisted is not None)
+
+    def _one_sided_arrays(self, ab: np.ndarray) -> None:
+        """The compiled sweeps' rows of the one-sided factor and their work arrays."""
+        kd, n = self.kd, self.n
+        band = np.array(ab, order="C")
+        # entries of the band storage outside the matrix are not referenced by LAPACK: make them zero
+        for k in range(kd):
+            band[k, : kd - k] = 0.0
+        diag = band[kd].copy()
+        # forward sweep, row j of U^T: the column j of U above the diagonal, U[j - kd + m, j], m = 0..kd-1
+        col = np.ascontiguousarray(band[:kd].T)
+        # backward sweep over reversed DOFs q = n - 1 - i: row q holds U[i, i + kd - m], m = 0..kd-1
+        # (the superdiagonal k = kd - m of row i, which is band[kd - k, i + k])
+        row = np.zeros((n, kd))
+        for k in range(1, kd + 1):
+            row[: n - k, kd - k] = band[kd - k, k:]
+        # work arrays reused every step: a fresh 0.2 MB array per pass costs more in page faults than
+        # the pass itself; the first kd entries stay zero (the padding the sweeps read)
+        self._u = np.empty(n)
+        self._fac = (col, 1.0 / diag, np.ascontiguousarray(row[::-1]), np.ascontiguousarray(1.0 / diag[::-1]),
+                     np.zeros(n + kd), np.zeros(n + kd), self._u)
 
     @property
     def factor(self) -> np.ndarray:
@@ -127,31 +148,69 @@ class LineKernels:
 
     # ------------------------------------------------------------------------------------------------
     def forward(self, rhs: np.ndarray) -> np.ndarray:
-        """``U^-T rhs`` over the whole line, (n,); valid until the next call (it may be a work array)."""
+        """``U^-T rhs`` (one-sided) or ``F^-1 rhs`` (two-sided) over the whole line, (n,); valid until the next
+        call (it may be a work array)."""
         if self.kind == "numpy":
+            if self.twisted is not None:
+                return self.twisted.forward(rhs)
             return lapack.dtbtrs(self._ab, rhs[:, None], uplo="U", trans="T")[0][:, 0]
-        self._c.forward_sweep(self._col, self._col_dinv, rhs, self._fwd)
-        return self._fwd[self.kd:]
+        if self.twisted is not None:
+            return self._c.twisted_forward(self._fac, rhs)
+        self._c.forward_sweep(self._fac[0], self._fac[1], rhs, self._fac[4])
+        return self._fac[4][self.kd:]
 
     def forward_window(self, start: int, rhs: np.ndarray) -> np.ndarray:
-        """``U^-T w`` on the window ``start : start + len(rhs)`` for a ``w`` that is zero before ``start``.
+        """``U^-T w`` of the one-sided factor on the window ``start : start + len(rhs)`` for a ``w`` that is
+        zero before ``start``.
 
         Forward substitution needs nothing before the first non-zero, so the window's rows alone give the
         exact values inside it; the caller chooses the window long enough that what lies beyond is
         negligible.
         """
         stop = start + len(rhs)
-        if self.kind == "numpy":
+        if self.kind == "numpy" or self.twisted is not None:
             return lapack.dtbtrs(self._ab[:, start:stop], rhs[:, None], uplo="U", trans="T")[0][:, 0]
         out = np.zeros(len(rhs) + self.kd)
-        self._c.forward_sweep(self._col[start:stop], self._col_dinv[start:stop], rhs, out)
+        self._c.forward_sweep(self._fac[0][start:stop], self._fac[1][start:stop], rhs, out)
         return out[self.kd:]
 
+    def window(self, dofs: np.ndarray, weights: np.ndarray, length: int) -> tuple[int, np.ndarray]:
+        """The forward solve of a load with entries ``weights`` at ``dofs`` where it is not negligible:
+        ``(start, z)``, ``z`` on ``start : start + len(z)``.
+
+        One-sided: ``U^-T w`` on ``length`` rows from the load's first DOF (:meth:`forward_window`).
+        Two-sided: ``F^-1 w``, which spreads from the load towards the middle block and stops there
+        (:meth:`TwistedCholesky.window`); at most :meth:`window_capacity` long.
+        """
+        if self.twisted is not None:
+            return self.twisted.window(dofs, weights, length, self._fac if self.kind == "compiled" else None)
+        start = int(dofs.min())
+        stop = min(start + length, self.n)
+        rhs = np.zeros(stop - start)
+        rhs[dofs - start] = weights
+        return start, self.forward_window(start, rhs)
+
+    def window_capacity(self, length: int) -> int:
+        """The longest window :meth:`window` gives for ``length``."""
+        return length if self.twisted is None else self.twisted.window_capacity(length)
+
+    def influence_length(self, dofs: np.ndarray, tol: float) -> int:
+        """Rows from the first of ``dofs`` that hold every entry of the forward solve of a unit load at any of
+        them above ``tol`` of its peak (in both directions the two-sided factor eliminates)."""
+        if self.twisted is not None:
+            return self.twisted.influence_length(self._ab, dofs, tol)
+        return influence_length(self._ab, dofs, tol)
+
     def backward(self, y: np.ndarray) -> np.ndarray:
-        """``U^-1 y`` over the whole line, (n,); valid until the next call (it may be a work array)."""
+        """``U^-1 y`` (one-sided) or ``F^-T y`` (two-sided) over the whole line, (n,); valid until the next call
+        (it may be a work array)."""
         if self.kind == "numpy":
+            if self.twisted is not None:
+                return self.twisted.backward(y)
             return lapack.dtbtrs(self._ab, y[:, None], uplo="U", trans="N")[0][:, 0]
-        self._c.backward_sweep(self._row_rev, self._row_dinv_rev, y, self._bwd, self._u)
+        if self.twisted is not None:
+            return self._c.twisted_backward(self._fac, y)
+        self._c.backward_sweep(self._fac[2], self._fac[3], y, self._fac[5], self._u)
         return self._u
 
     def solve_step(self, rhs: np.ndarray, *problem) -> tuple:
@@ -164,8 +223,7 @@ class LineKernels:
             The solution ``u`` (a work array, valid until the next call), then what ``_compiled.solve_step``
             returns.
         """
-        out = self._c.solve_step(self._col, self._col_dinv, self._row_rev, self._row_dinv_rev, self._fwd, self._bwd,
-                                 self._u, rhs, *problem)
+        out = self._c.solve_step(self._fac, rhs, *problem)
         return (self._u, *out)
 
     def nearest(self, ends: np.ndarray, strip_a: np.ndarray, strip_b: np.ndarray) -> NearestPairs:
@@ -294,7 +352,7 @@ class LineKernels:
         return u_new.copy(), v_new, a_new, k_new, kv_new, ka_new
 
 
-def _warm_up(compiled) -> None:
+def _warm_up(compiled, two_sided: bool) -> None:
     """Compile (or load from numba's cache) every kernel for the argument types of a run, on tiny arrays.
 
     numba compiles a kernel on its first call; done here, the cost falls into the model's set-up instead of
@@ -313,7 +371,17 @@ def _warm_up(compiled) -> None:
     compiled.remove_clamp_forces(z.copy(), z, idx, idx, z[:1])
     compiled.newmark_update_predict(z, z, z, 0.0, 1.0, *(np.zeros(2) for _ in range(5)), *(0.0,) * 10, np.zeros(2))
     i1, f1, b1 = np.zeros(1, np.int64), np.ones(1), np.zeros(1, bool)
-    compiled.solve_step(rows, np.ones(2), rows, np.ones(2), np.zeros(3), np.zeros(3), np.zeros(2), np.zeros(2),
+    fac = (rows, np.ones(2), rows, np.ones(2), np.zeros(3), np.zeros(3), np.zeros(2))
+    rhs = np.zeros(2)
+    if two_sided:  # the two-sided factor of a small SPD matrix, for its sweeps' argument types
+        s = sp.diags([np.full(13, -1.0), np.full(14, 4.0), np.full(13, -1.0)], [-1, 0, 1], format="csr")
+        band = np.zeros((2, 14), order="F")
+        band[0, 1:], band[1] = -1.0, 4.0
+        fac = TwistedCholesky(s, lapack.dpbtrf(band, lower=0)[0]).compiled_arrays(1)
+        compiled.twisted_backward(fac, compiled.twisted_forward(fac, np.ones(14)).copy())
+        compiled.chain(fac[0], fac[1], np.ones(len(fac[1])), np.zeros(len(fac[1]) + 4), np.zeros(len(fac[1])), True)
+        rhs = np.zeros(14)
+    compiled.solve_step(fac, rhs,
                         np.ones((1, 2)), i1, i1 + 2, i1.reshape(1, 1), f1.reshape(1, 1),
                         np.ones((1, 2)), i1, i1 + 2, 0.5 * f1.reshape(1, 1), i1, i1 + 1, f1, f1, 0.0 * f1, b1, f1,
                         0.0 * f1, 0.0 * f1, f1, 0.0 * f1, f1, np.eye(2), 0.0 * f1, f1, b1, b1, b1, b1, 1.0, False,

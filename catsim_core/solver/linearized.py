@@ -93,7 +93,8 @@ class LinearizedStepper:
             s = self.s_stiff * line.k_struct + self.k_clamp + sp.diags(self.s_mass * line.mass)
             factor = BandedCholesky(s)
             self.kd = factor.bandwidth
-            self.kernels = LineKernels(factor._factor, resolve_kernels(system.options.kernels))
+            opts = system.options
+            self.kernels = LineKernels(factor._factor, resolve_kernels(opts.kernels), opts.factor, opts.threads, s)
             self._newmark = (nm.c0, nm.c1, nm.c2, nm.c3, nm.c4, nm.c5)
             self.condensation = LineCondensation(line, self.kernels, system.options.influence_tolerance)
             self.window = self.condensation.window

@@ -293,6 +293,10 @@ class SolverOptions:
         (:func:`catsim_core.solver.kernels.resolve_kernels`).
     influence_tolerance : float
         Relative size below which a condensation window's tail is dropped.
+    factor : {"one_sided", "two_sided"}
+        Banded factor of the effective matrix (:class:`catsim_core.solver.twisted.TwistedCholesky`).
+    threads : int
+        Threads of the line-wide sweeps (2: the two-sided factor's chains on two cores).
     newton_tolerance_N : float
         Out-of-balance force at which the nonlinear mode's iterations stop (N).
     max_newton_iterations : int
@@ -303,6 +307,8 @@ class SolverOptions:
     influence_tolerance: float
     newton_tolerance_N: float
     max_newton_iterations: int
+    factor: Literal["one_sided", "two_sided"] = "one_sided"
+    threads: int = 1
 
 
 @dataclass(frozen=True)
