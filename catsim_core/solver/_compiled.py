@@ -104,29 +104,34 @@ def backward_sweep(rows_rev, dinv_rev, y, work, out):  # pragma: no cover - comp
 def chain(c, d, rhs, work, out, reverse):  # pragma: no cover - compiled
     """One chain of rows ``c`` (n, K), ``d`` (n,): ``work[K + q] = x_q``, and ``out[L - 1 - q] = x_q`` with
     ``reverse`` (``rhs`` then read at ``L - 1 - q`` too, ``L = len(rhs)``); ``work[:K]`` holds the values
-    before the chain's first row."""
+    before the chain's first row.
+
+    Indices are cast to unsigned: numba then leaves out the negative-index wrap-around of each access, which
+    made the loop about 8 % slower (it keeps more registers busy than the loop has to spare).
+    """
     n, kw = c.shape
     p = kw - 4
     last = rhs.shape[0] - 1
     x1, x2, x3, x4 = work[kw - 1], work[kw - 2], work[kw - 3], work[kw - 4]
     for q in range(n):
+        uq = np.uint64(q)
         s = 0.0
         for k in range(p):
-            s += c[q, k] * work[q + k]
-        r = rhs[last - q] if reverse else rhs[q]
-        t = r * d[q] - s - c[q, p] * x4 - c[q, p + 1] * x3 - c[q, p + 2] * x2
-        x = t - c[q, p + 3] * x1
-        work[kw + q] = x
+            s += c[uq, k] * work[uq + np.uint64(k)]
+        r = rhs[np.uint64(last - q)] if reverse else rhs[uq]
+        t = r * d[uq] - s - c[uq, p] * x4 - c[uq, p + 1] * x3 - c[uq, p + 2] * x2
+        x = t - c[uq, p + 3] * x1
+        work[uq + np.uint64(kw)] = x
         if reverse:
-            out[last - q] = x
+            out[np.uint64(last - q)] = x
         x4, x3, x2 = x3, x2, x1
         x1 = x
 
 
 @nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
 def _two_chains(c_d, d_d, rhs_d, work_d, c_r, d_r, rhs_r, work_r, out_r):  # pragma: no cover - compiled
-    """A direct and a reversed :func:`_chain` interleaved in one loop (their rows share the loop's
-    overhead and their dependent multiply-adds overlap), then the longer one's remaining rows alone."""
+    """A direct and a reversed :func:`chain` interleaved in one loop (their rows share the loop's overhead and
+    their dependent multiply-adds overlap), then the longer one's remaining rows alone."""
     kw = c_d.shape[1]
     p = kw - 4
     both = min(c_d.shape[0], c_r.shape[0])
@@ -134,18 +139,20 @@ def _two_chains(c_d, d_d, rhs_d, work_d, c_r, d_r, rhs_r, work_r, out_r):  # pra
     a1, a2, a3, a4 = work_d[kw - 1], work_d[kw - 2], work_d[kw - 3], work_d[kw - 4]
     b1, b2, b3, b4 = work_r[kw - 1], work_r[kw - 2], work_r[kw - 3], work_r[kw - 4]
     for q in range(both):
+        uq = np.uint64(q)
+        ur = np.uint64(last - q)
         sa = 0.0
         sb = 0.0
         for k in range(p):
-            sa += c_d[q, k] * work_d[q + k]
-            sb += c_r[q, k] * work_r[q + k]
-        ta = rhs_d[q] * d_d[q] - sa - c_d[q, p] * a4 - c_d[q, p + 1] * a3 - c_d[q, p + 2] * a2
-        tb = rhs_r[last - q] * d_r[q] - sb - c_r[q, p] * b4 - c_r[q, p + 1] * b3 - c_r[q, p + 2] * b2
-        xa = ta - c_d[q, p + 3] * a1
-        xb = tb - c_r[q, p + 3] * b1
-        work_d[kw + q] = xa
-        work_r[kw + q] = xb
-        out_r[last - q] = xb
+            sa += c_d[uq, k] * work_d[uq + np.uint64(k)]
+            sb += c_r[uq, k] * work_r[uq + np.uint64(k)]
+        ta = rhs_d[uq] * d_d[uq] - sa - c_d[uq, p] * a4 - c_d[uq, p + 1] * a3 - c_d[uq, p + 2] * a2
+        tb = rhs_r[ur] * d_r[uq] - sb - c_r[uq, p] * b4 - c_r[uq, p + 1] * b3 - c_r[uq, p + 2] * b2
+        xa = ta - c_d[uq, p + 3] * a1
+        xb = tb - c_r[uq, p + 3] * b1
+        work_d[uq + np.uint64(kw)] = xa
+        work_r[uq + np.uint64(kw)] = xb
+        out_r[ur] = xb
         a4, a3, a2 = a3, a2, a1
         a1 = xa
         b4, b3, b2 = b3, b2, b1
@@ -348,6 +355,19 @@ def newmark_update_predict(u_new, rhs, mass, s_mass, inv_s_stiff, u, v, a, ks_u,
         ks_v[i] = kvn
         ks_u[i] = k
         out[i] = mass[i] * (cu * un + cv * vn + ca * an) + ku * k + kv * kvn
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def newmark_update_predict_threaded(u_new, rhs, mass, s_mass, inv_s_stiff, u, v, a, ks_u, ks_v, c0, c1, c2, c3, c4,
+                                    cu, cv, ca, ku, kv, out):  # pragma: no cover - compiled
+    """:func:`newmark_update_predict` on two threads, each over half of the DOFs: elementwise, so the same bits."""
+    n = u_new.shape[0]
+    half = n // 2
+    for t in nb.prange(2):
+        lo = 0 if t == 0 else half
+        hi = half if t == 0 else n
+        newmark_update_predict(u_new[lo:hi], rhs[lo:hi], mass[lo:hi], s_mass, inv_s_stiff, u[lo:hi], v[lo:hi],
+                               a[lo:hi], ks_u[lo:hi], ks_v[lo:hi], c0, c1, c2, c3, c4, cu, cv, ca, ku, kv, out[lo:hi])
 
 
 @nb.njit(cache=True, fastmath=_FLAGS, nogil=True)

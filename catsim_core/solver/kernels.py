@@ -75,6 +75,14 @@ class LineKernels:
         Upper band Cholesky factor ``U`` of ``S`` in LAPACK storage (``ab[kd + i - j, j] = U[i, j]``).
     kind : {"compiled", "numpy"}
         Implementation (see the module docstring and :func:`resolve_kernels`).
+    factor : {"one_sided", "two_sided"}
+        The sweeps' factor: ``U`` itself, or the two-sided factor ``F`` of
+        :class:`catsim_core.solver.twisted.TwistedCholesky` built from ``matrix`` and ``U`` (one-sided
+        below :meth:`TwistedCholesky.min_dofs`).
+    threads : {1, 2}
+        2: the two-sided factor's chains and the Newmark update on two threads (compiled kernels only).
+    matrix : sparse matrix (n, n), optional
+        ``S`` itself, needed for the two-sided factor.
 
     Attributes
     ----------
@@ -83,6 +91,11 @@ class LineKernels:
     kd : int
         Half-bandwidth.
     kind : str
+    layout : {"one_sided", "two_sided"}
+        The factor in use.
+    threads : int
+    twisted : TwistedCholesky or None
+        The two-sided factor, if in use.
     solve_laws : callable
         :func:`catsim_core.solver.active_set.solve_laws`, compiled with the compiled kernels.
     """
@@ -93,7 +106,7 @@ class LineKernels:
         self.kd = ab.shape[0] - 1
         self.n = ab.shape[1]
         if factor == "two_sided" and self.n < TwistedCholesky.min_dofs(self.kd):
-            factor = "one_sided"  # too few DOFs for two chains and a middle block: one chain it is
+            factor, threads = "one_sided", 1  # too few DOFs for two chains and a middle block: one chain it is
         self.layout = factor
         self.threads = threads
         if threads not in (1, 2) or (threads == 2 and (factor != "two_sided" or kind != "compiled")):
@@ -333,8 +346,8 @@ class LineKernels:
             if predictor is not None and c5 == 0.0:
                 cu, cv, ca, ku, kv, _ka = predictor
                 r = self._r if out is None else out
-                self._c.newmark_update_predict(u_new, rhs, mass, s_mass, 1.0 / s_stiff, u, v, a, ks_u, ks_v,
-                                               c0, c1, c2, c3, c4, cu, cv, ca, ku, kv, r)
+                fused = self._c.newmark_update_predict_threaded if self.threads == 2 else self._c.newmark_update_predict
+                fused(u_new, rhs, mass, s_mass, 1.0 / s_stiff, u, v, a, ks_u, ks_v, c0, c1, c2, c3, c4, cu, cv, ca, ku, kv, r)
                 self.next_predictor = r
             else:
                 self._c.newmark_update(u_new, rhs, mass, s_mass, 1.0 / s_stiff, u, v, a, ks_u, ks_v, ks_a,
@@ -380,6 +393,8 @@ def _warm_up(compiled, two_sided: bool) -> None:
         fac = TwistedCholesky(s, lapack.dpbtrf(band, lower=0)[0]).compiled_arrays(1)
         compiled.twisted_backward(fac, compiled.twisted_forward(fac, np.ones(14)).copy())
         compiled.chain(fac[0], fac[1], np.ones(len(fac[1])), np.zeros(len(fac[1]) + 4), np.zeros(len(fac[1])), True)
+        compiled.newmark_update_predict_threaded(z, z, z, 0.0, 1.0, *(np.zeros(2) for _ in range(5)), *(0.0,) * 10,
+                                                 np.zeros(2))
         rhs = np.zeros(14)
     compiled.solve_step(fac, rhs,
                         np.ones((1, 2)), i1, i1 + 2, i1.reshape(1, 1), f1.reshape(1, 1),
