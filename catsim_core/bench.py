@@ -84,13 +84,14 @@ def run_benchmark(
     result = min(results, key=lambda r: r.wall_time_s)
     simulated_s = result.steps * scenario.solver.time_step_s
     floor = line_passes_s_per_step(scenario)
+    peak_MB = _peak_memory_MB()  # before the comparison builds two more steppers
     compared = line_passes_speedup(scenario)
     return {
         "scenario": str(path),
         **run_figures(scenario, result),
         "factor": scenario.solver.factor,
         "threads": scenario.solver.threads,
-        "peak_memory_MB": _peak_memory_MB(),
+        "peak_memory_MB": peak_MB,
         "repeat": repeat,
         "real_time_factor_runs": [r.wall_time_s / simulated_s for r in results],
         "line_passes_s_per_step": floor,

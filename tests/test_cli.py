@@ -476,5 +476,14 @@ def test_line_passes_solve_the_step_system_and_are_timed_for_the_linearized_mode
     np.testing.assert_array_equal(a.u, b.u)
     np.testing.assert_array_equal(outputs(stepper.system, a).contact_force_N, outputs(clean.system, b).contact_force_N)
     assert bench.line_passes_s_per_step(scenario, steps=3, blocks=2) > 0.0
+    # against the one-sided factor on one thread, in turns: the ratio of the fastest rounds, within the
+    # range of the rounds' ratios
+    compared = bench.line_passes_speedup(scenario, steps=3, rounds=2)
+    assert compared is not None
+    low, high = compared["line_passes_speedup_range"]
+    assert compared["line_passes_speedup"] == pytest.approx(
+        compared["line_passes_one_sided_s_per_step"] / compared["line_passes_compared_s_per_step"])
+    assert 0.0 < low <= high
     nonlinear = load_scenario(SCENARIO, SHORT + ["solver.mode=nonlinear"])
     assert bench.line_passes_s_per_step(nonlinear) is None
+    assert bench.line_passes_speedup(nonlinear) is None

@@ -129,8 +129,9 @@ class TwistedCholesky:
         if info != 0:
             raise np.linalg.LinAlgError(f"dpbtrf of the reversed matrix: info {info}")
         self.reverse_full = np.asfortranarray(rev)
-        self.upper = np.asfortranarray(upper[:, :m + kd])
-        self.reverse = np.asfortranarray(self.reverse_full[:, :n - m])
+        # views, not copies: a column slice of a Fortran-ordered band is Fortran-contiguous
+        self.upper = np.asfortranarray(upper)[:, :m + kd]
+        self.reverse = self.reverse_full[:, :n - m]
         nb = n - m - kd
         x_top = np.zeros((kd, kd))
         x_bottom = np.zeros((kd, kd))
