@@ -464,6 +464,12 @@ def _line_backward(fac, y):  # pragma: no cover - compiled
     return lambda fac, y: twisted_backward(fac, y)
 
 
+@nb.njit(cache=True, nogil=True)
+def line_solve(fac, rhs):  # pragma: no cover - compiled
+    """``S^-1 rhs``: the forward and the backward solve of the factor ``fac`` in one call (a work array)."""
+    return line_backward(fac, line_forward(fac, rhs))
+
+
 # the numpy solve step by step in one compiled call (see its docstring): as branched as that solve
 @nb.njit(cache=True, nogil=True)
 def solve_step(fac, rhs,  # noqa: C901

@@ -126,33 +126,10 @@ class LineKernels:
             self._c = _compiled
             self.solve_laws = _compiled.solve_laws
             self._r = np.empty(self.n)
-            if self.twisted is not None:
-                self._fac: tuple = self.twisted.compiled_arrays(threads)
-                self._u = self._fac[13]
-            else:
-                self._one_sided_arrays(ab)
+            self._fac: tuple = self.twisted.compiled_arrays(threads) if self.twisted is not None \
+                else _one_sided_sweeps(ab)
+            self._u = self._fac[-3] if self.twisted is not None else self._fac[-1]  # the solution's work array
             _warm_up(_compiled, self.twisted is not None)
-
-    def _one_sided_arrays(self, ab: np.ndarray) -> None:
-        """The compiled sweeps' rows of the one-sided factor and their work arrays."""
-        kd, n = self.kd, self.n
-        band = np.array(ab, order="C")
-        # entries of the band storage outside the matrix are not referenced by LAPACK: make them zero
-        for k in range(kd):
-            band[k, : kd - k] = 0.0
-        diag = band[kd].copy()
-        # forward sweep, row j of U^T: the column j of U above the diagonal, U[j - kd + m, j], m = 0..kd-1
-        col = np.ascontiguousarray(band[:kd].T)
-        # backward sweep over reversed DOFs q = n - 1 - i: row q holds U[i, i + kd - m], m = 0..kd-1
-        # (the superdiagonal k = kd - m of row i, which is band[kd - k, i + k])
-        row = np.zeros((n, kd))
-        for k in range(1, kd + 1):
-            row[: n - k, kd - k] = band[kd - k, k:]
-        # work arrays reused every step: a fresh 0.2 MB array per pass costs more in page faults than
-        # the pass itself; the first kd entries stay zero (the padding the sweeps read)
-        self._u = np.empty(n)
-        self._fac = (col, 1.0 / diag, np.ascontiguousarray(row[::-1]), np.ascontiguousarray(1.0 / diag[::-1]),
-                     np.zeros(n + kd), np.zeros(n + kd), self._u)
 
     @property
     def factor(self) -> np.ndarray:
@@ -225,6 +202,13 @@ class LineKernels:
             return self._c.twisted_backward(self._fac, y)
         self._c.backward_sweep(self._fac[2], self._fac[3], y, self._fac[5], self._u)
         return self._u
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """``S^-1 rhs`` over the whole line: :meth:`forward` then :meth:`backward`, as one compiled call with
+        the compiled kernels (as a step's solve is); valid until the next call (it may be a work array)."""
+        if self.kind == "numpy":
+            return self.backward(self.forward(rhs))
+        return self._c.line_solve(self._fac, rhs)
 
     def solve_step(self, rhs: np.ndarray, *problem) -> tuple:
         """A whole linearized step's solve as one compiled call (compiled kernels only): ``_compiled.solve_step``
@@ -365,6 +349,28 @@ class LineKernels:
         return u_new.copy(), v_new, a_new, k_new, kv_new, ka_new
 
 
+def _one_sided_sweeps(ab: np.ndarray) -> tuple:
+    """The compiled sweeps' rows of the one-sided factor ``U`` (band ``ab``) and their work arrays:
+    ``(col, col_dinv, row_rev, row_dinv_rev, fwd, bwd, u)``, as ``_compiled.line_forward`` reads them."""
+    kd, n = ab.shape[0] - 1, ab.shape[1]
+    band = np.array(ab, order="C")
+    # entries of the band storage outside the matrix are not referenced by LAPACK: make them zero
+    for k in range(kd):
+        band[k, : kd - k] = 0.0
+    diag = band[kd].copy()
+    # forward sweep, row j of U^T: the column j of U above the diagonal, U[j - kd + m, j], m = 0..kd-1
+    col = np.ascontiguousarray(band[:kd].T)
+    # backward sweep over reversed DOFs q = n - 1 - i: row q holds U[i, i + kd - m], m = 0..kd-1
+    # (the superdiagonal k = kd - m of row i, which is band[kd - k, i + k])
+    row = np.zeros((n, kd))
+    for k in range(1, kd + 1):
+        row[: n - k, kd - k] = band[kd - k, k:]
+    # work arrays reused every step: a fresh 0.2 MB array per pass costs more in page faults than
+    # the pass itself; the first kd entries stay zero (the padding the sweeps read)
+    return (col, 1.0 / diag, np.ascontiguousarray(row[::-1]), np.ascontiguousarray(1.0 / diag[::-1]),
+            np.zeros(n + kd), np.zeros(n + kd), np.empty(n))
+
+
 def _warm_up(compiled, two_sided: bool) -> None:
     """Compile (or load from numba's cache) every kernel for the argument types of a run, on tiny arrays.
 
@@ -396,6 +402,7 @@ def _warm_up(compiled, two_sided: bool) -> None:
         compiled.newmark_update_predict_threaded(z, z, z, 0.0, 1.0, *(np.zeros(2) for _ in range(5)), *(0.0,) * 10,
                                                  np.zeros(2))
         rhs = np.zeros(14)
+    compiled.line_solve(fac, rhs)
     compiled.solve_step(fac, rhs,
                         np.ones((1, 2)), i1, i1 + 2, i1.reshape(1, 1), f1.reshape(1, 1),
                         np.ones((1, 2)), i1, i1 + 2, 0.5 * f1.reshape(1, 1), i1, i1 + 1, f1, f1, 0.0 * f1, b1, f1,

@@ -329,7 +329,7 @@ class LinearizedStepper:
         """
         k = self.kernels
         with self.blas:
-            u = k.backward(k.forward(rhs))
+            u = k.solve(rhs)
             state.u, state.v, state.a, state.ks_u, state.ks_v, state.ks_a = k.update(
                 u, rhs, self.system.line.mass, self.s_mass, self.s_stiff,
                 (state.u, state.v, state.a, state.ks_u, state.ks_v, state.ks_a), self._newmark,
