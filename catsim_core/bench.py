@@ -137,12 +137,12 @@ def line_passes_s_per_step(scenario: Scenario, steps: int = 200, blocks: int = 5
     return best
 
 
-def line_passes_speedup(scenario: Scenario, steps: int = 100, rounds: int = 7) -> dict[str, Any] | None:
+def line_passes_speedup(scenario: Scenario, steps: int = 100, rounds: int = 10) -> dict[str, Any] | None:
     """The line passes of the scenario's solver against today's kernels, timed in turns in one process.
 
     The reference is the same kernels with the one-sided factor on one thread (``solver.factor = "one_sided"``,
     ``solver.threads = 1``). Each of ``rounds`` rounds times ``steps`` repetitions of each, one after the
-    other, so that a change of the machine's load falls on both alike.
+    other and in turns first, so that a change of the machine's load falls on both alike.
 
     Returns
     -------
@@ -160,8 +160,11 @@ def line_passes_speedup(scenario: Scenario, steps: int = 100, rounds: int = 7) -
         stepper = LinearizedStepper(sysm)
         timed[key] = (stepper, stepper.initial_state(), 1e-3 * stepper.s_mass * sysm.line.mass)
     times: dict[str, list[float]] = {key: [] for key in timed}
-    for _ in range(rounds):
-        for key, (stepper, st, rhs) in timed.items():
+    for r in range(rounds):
+        # the order alternates: timed against itself, the one-sided factor came out 1.1 times faster when
+        # always second
+        for key in (("compared", "one_sided") if r % 2 == 0 else ("one_sided", "compared")):
+            stepper, st, rhs = timed[key]
             start = time.perf_counter()
             for _ in range(steps):
                 stepper.line_passes(st, rhs)

@@ -24,6 +24,12 @@ implementations with the same interface:
     predictor in its pass. As numpy calls on arrays of a few entries, the active-set solve alone took
     about 0.12 ms of a 1.2 ms step; compiled, 0.02 ms.
 
+``solver.factor = "two_sided"`` (the default) sweeps the two-sided factor of
+:class:`catsim_core.solver.twisted.TwistedCholesky` instead of ``U``: two chains from the ends towards a middle
+block, interleaved in one compiled loop on one thread, or one per thread with ``solver.threads = 2``; its
+windows (:meth:`LineKernels.window`) stop at the middle block. The one-sided sweeps above stay selectable
+(``"one_sided"``), so that ``catsim bench`` times both in one run.
+
 The two give the same results to rounding (the dot products are summed in another order), not bit for bit;
 each is bit-reproducible on its own. ``solver.kernels = "auto"`` (the default) takes the compiled kernels
 when numba is importable. Compiled code is cached on disk by numba (``cache=True``), so only the first run
