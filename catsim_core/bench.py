@@ -137,7 +137,7 @@ def line_passes_s_per_step(scenario: Scenario, steps: int = 200, blocks: int = 5
     return best
 
 
-def line_passes_speedup(scenario: Scenario, steps: int = 100, rounds: int = 10) -> dict[str, Any] | None:
+def line_passes_speedup(scenario: Scenario, steps: int = 30, rounds: int = 40) -> dict[str, Any] | None:
     """The line passes of the scenario's solver against today's kernels, timed in turns in one process.
 
     The reference is the same kernels with the one-sided factor on one thread (``solver.factor = "one_sided"``,
@@ -161,8 +161,8 @@ def line_passes_speedup(scenario: Scenario, steps: int = 100, rounds: int = 10) 
         timed[key] = (stepper, stepper.initial_state(), 1e-3 * stepper.s_mass * sysm.line.mass)
     times: dict[str, list[float]] = {key: [] for key in timed}
     for r in range(rounds):
-        # the order alternates: timed against itself, the one-sided factor came out 1.1 times faster when
-        # always second
+        # the order alternates: timed against itself in 7 rounds, the one-sided factor came out 1.1 times
+        # faster when always second
         for key in (("compared", "one_sided") if r % 2 == 0 else ("one_sided", "compared")):
             stepper, st, rhs = timed[key]
             start = time.perf_counter()
