@@ -365,3 +365,33 @@ def test_two_threads_need_the_two_sided_factor_and_the_compiled_kernels() -> Non
         load_scenario(path, ["solver.threads=2", "solver.kernels=numpy"])
     with pytest.raises(ParameterError, match=r"threads"):
         load_scenario(path, ["solver.threads=3"])
+
+
+@needs_numba
+def test_two_models_on_two_threads_each_in_two_python_threads_do_not_interfere() -> None:
+    # solver.threads = 2 keeps no state outside its stepper: two steppers stepping at once in two Python
+    # threads (as an importer may run two FMU instances) give the bits of one stepping alone
+    import threading
+
+    from catsim_core.model import build_model
+    from catsim_core.solver.linearized import LinearizedStepper
+
+    scenario = load_scenario(bundled_scenario("en50318_2002"), ["solver.threads=2"])
+    system = build_model(scenario).system
+    steppers = [LinearizedStepper(system) for _ in range(3)]
+    states = [s.initial_state() for s in steppers]
+    inputs = [PantographInputs()]
+
+    def run(i: int) -> None:
+        for _ in range(100):
+            steppers[i].step(states[i], inputs)
+
+    run(0)
+    threads = [threading.Thread(target=run, args=(i,)) for i in (1, 2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    np.testing.assert_array_equal(states[1].u, states[0].u)
+    np.testing.assert_array_equal(states[2].u, states[0].u)
+    assert states[1].step == states[2].step == 100
