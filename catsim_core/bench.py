@@ -25,7 +25,7 @@ from catsim_core.simulation import simulate
 from catsim_core.solver.linearized import LinearizedStepper
 from catsim_core.summary import run_figures
 
-__all__ = ["line_passes_s_per_step", "line_passes_speedup", "run_benchmark", "sweep_speedup"]
+__all__ = ["line_passes_s_per_step", "line_passes_speedup", "memory_floor", "run_benchmark", "sweep_speedup"]
 
 _REFERENCE_SPEED_KM_H = 300.0
 
@@ -61,8 +61,11 @@ def run_benchmark(
         (every passage's, in the order run); for the linearized mode also ``line_passes_s_per_step`` and
         ``line_passes_real_time_factor`` (see :func:`line_passes_s_per_step`), else None, and the figures of
         :func:`line_passes_speedup` (the line passes against the one-sided factor on one thread, in one
-        run); ``factor`` and ``threads`` (the solver's), ``load_average_1min`` (the machine's load when it
-        ended: a two-thread figure means little on a busy machine).
+        run); the figures of :func:`memory_floor` with ``step_over_memory_floor`` and
+        ``line_passes_over_memory_floor`` (a step, and its line passes, as multiples of the time the bytes a
+        step must move take at the read bandwidth measured in this run); ``factor`` and ``threads`` (the
+        solver's), ``load_average_1min`` (the machine's load when it ended: a two-thread figure means little
+        on a busy machine).
 
     Raises
     ------
@@ -83,7 +86,8 @@ def run_benchmark(
     results = [simulate(scenario) for _ in range(repeat)]
     result = min(results, key=lambda r: r.wall_time_s)
     simulated_s = result.steps * scenario.solver.time_step_s
-    floor = line_passes_s_per_step(scenario)
+    floor, n_line, kd = _line_passes(scenario)
+    memory = memory_floor(n_line, kd)
     peak_MB = _peak_memory_MB()  # before the comparison builds two more steppers
     compared = line_passes_speedup(scenario)
     return {
@@ -96,9 +100,51 @@ def run_benchmark(
         "real_time_factor_runs": [r.wall_time_s / simulated_s for r in results],
         "line_passes_s_per_step": floor,
         "line_passes_real_time_factor": None if floor is None else floor / scenario.solver.time_step_s,
+        **memory,
+        "step_over_memory_floor": result.wall_time_s / result.steps / memory["memory_floor_s_per_step"],
+        "line_passes_over_memory_floor": None if floor is None else floor / memory["memory_floor_s_per_step"],
         **(compared or {}),
         "load_average_1min": os.getloadavg()[0],
     }
+
+
+def memory_floor(n_dof: int, half_bandwidth: int, repeats: int = 30) -> dict[str, float]:
+    """What a linearized step must read and write over the whole line, at this machine's read bandwidth.
+
+    A step sweeps the banded factor twice (``n (kd + 1)`` doubles each time) and passes over about 19 line
+    vectors of ``n`` doubles: each sweep reads and writes its right-hand side (4), the Newmark update reads
+    ``u, v, a``, the three ``K_s`` products, the solution, the total right-hand side and the mass (9) and
+    writes ``u, v, a``, the three products and the next predictor (7, less the one written in place). The
+    read bandwidth is measured here, in the same run, as the fastest of ``repeats`` sums of an array the size
+    of the factor (one thread, numpy's vectorised reduction): machines of the same kind differ by a factor
+    of four and more in it, so a step's cost is best read as a multiple of this floor.
+
+    Parameters
+    ----------
+    n_dof : int
+        Line DOFs ``n`` (reduced, without the pantographs').
+    half_bandwidth : int
+        ``kd`` of the effective matrix.
+    repeats : int
+        Timed sums.
+
+    Returns
+    -------
+    dict
+        ``memory_floor_bytes_per_step``, ``read_bandwidth_GB_s`` (1e9 bytes per second) and
+        ``memory_floor_s_per_step`` (their quotient).
+    """
+    factor = np.ones(n_dof * (half_bandwidth + 1))
+    best = np.inf
+    float(factor.sum())  # numpy's reduction runs on one thread (no BLAS)
+    for _ in range(repeats):
+        start = time.perf_counter()
+        float(factor.sum())
+        best = min(best, time.perf_counter() - start)
+    bandwidth = factor.nbytes / best
+    moved = 2 * factor.nbytes + 19 * 8 * n_dof
+    return {"memory_floor_bytes_per_step": float(moved), "read_bandwidth_GB_s": bandwidth / 1e9,
+            "memory_floor_s_per_step": moved / bandwidth}
 
 
 def line_passes_s_per_step(scenario: Scenario, steps: int = 200, blocks: int = 5) -> float | None:
@@ -122,9 +168,14 @@ def line_passes_s_per_step(scenario: Scenario, steps: int = 200, blocks: int = 5
         Seconds per step; None for the nonlinear mode (whose step re-forms the nonlinear forces each
         Newton iteration, so it has no such floor).
     """
-    if scenario.solver.mode != "linearized":
-        return None
+    return _line_passes(scenario, steps, blocks)[0]
+
+
+def _line_passes(scenario: Scenario, steps: int = 200, blocks: int = 5) -> tuple[float | None, int, int]:
+    """:func:`line_passes_s_per_step`, the line's DOFs and the half-bandwidth of its effective matrix."""
     stepper = LinearizedStepper(build_model(scenario).system)
+    if scenario.solver.mode != "linearized":
+        return None, stepper.n, stepper.kd
     st = stepper.initial_state()
     # a right-hand side of the size of the step's (the arithmetic does not depend on the values)
     rhs = 1e-3 * stepper.s_mass * stepper.system.line.mass
@@ -134,7 +185,7 @@ def line_passes_s_per_step(scenario: Scenario, steps: int = 200, blocks: int = 5
         for _ in range(steps):
             stepper.line_passes(st, rhs)
         best = min(best, (time.perf_counter() - start) / steps)
-    return best
+    return best, stepper.n, stepper.kd
 
 
 def line_passes_speedup(scenario: Scenario, steps: int = 30, rounds: int = 40) -> dict[str, Any] | None:

@@ -429,12 +429,16 @@ def test_bench_reports_the_fastest_of_repeated_passages(monkeypatch: pytest.Monk
         return SimpleNamespace(steps=1000, n_dof=10, wall_time_s=next(walls), setup_time_s=0.1)
 
     monkeypatch.setattr(bench, "simulate", fake_simulate)
-    monkeypatch.setattr(bench, "line_passes_s_per_step", lambda scenario: 4e-4)
+    monkeypatch.setattr(bench, "_line_passes", lambda scenario: (4e-4, 10, 3))
+    monkeypatch.setattr(bench, "memory_floor", lambda n, kd: {"memory_floor_s_per_step": 1e-4})
     result = bench.run_benchmark(repeat=3)
     assert result["wall_time_s"] == 2.0 and result["real_time_factor"] == pytest.approx(2.0 / 1.0)
     assert result["real_time_factor_runs"] == pytest.approx([3.0, 2.0, 2.5]) and result["repeat"] == 3
     # the line-wide passes' floor, per step and as a real-time factor (dt = 1 ms)
     assert result["line_passes_s_per_step"] == 4e-4 and result["line_passes_real_time_factor"] == pytest.approx(0.4)
+    # a step (2 ms) and its line passes as multiples of the memory floor
+    assert result["step_over_memory_floor"] == pytest.approx(2e-3 / 1e-4)
+    assert result["line_passes_over_memory_floor"] == pytest.approx(4e-4 / 1e-4)
     with pytest.raises(ParameterError, match="repeat"):
         bench.run_benchmark(repeat=0)
 
@@ -487,3 +491,15 @@ def test_line_passes_solve_the_step_system_and_are_timed_for_the_linearized_mode
     nonlinear = load_scenario(SCENARIO, SHORT + ["solver.mode=nonlinear"])
     assert bench.line_passes_s_per_step(nonlinear) is None
     assert bench.line_passes_speedup(nonlinear) is None
+
+
+def test_memory_floor_is_the_bytes_of_a_step_over_the_measured_bandwidth() -> None:
+    """Two sweeps through an n (kd + 1) factor and 19 line vectors of n doubles, at the bandwidth measured."""
+    from catsim_core.bench import memory_floor
+
+    n, kd = 20_000, 20
+    fig = memory_floor(n, kd, repeats=5)
+    assert fig["memory_floor_bytes_per_step"] == 8 * (2 * n * (kd + 1) + 19 * n)
+    assert fig["read_bandwidth_GB_s"] > 0.0
+    assert fig["memory_floor_s_per_step"] == pytest.approx(
+        fig["memory_floor_bytes_per_step"] / (1e9 * fig["read_bandwidth_GB_s"]), rel=1e-12)
