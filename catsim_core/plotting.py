@@ -302,20 +302,6 @@ def plot_wear(path: str | os.PathLike[str], x_m: ArrayLike, residual_height_mm: 
     return _save(figure, path)
 
 
-_MM_PER_M = 1000.0
-_GEOMETRY_FIGSIZE_IN = (12.0, 10.0)
-_HISTORY_FIGSIZE_IN = (10.0, 8.0)
-# Lines of one OCL share a colour and differ by style; point sets differ by marker.
-_LINE_STYLES = ("-", "--", "-.", ":")
-_MARKERS = ("o", "s", "^", "D", "v", "P")
-# Smallest 3D box sides relative to the running direction: a 200 m line with 5 m of lateral and 1.5 m of
-# vertical extent would otherwise show as a flat needle.
-_MIN_BOX_LATERAL = 0.3
-_MIN_BOX_VERTICAL = 0.2
-# Keeps the widened projection of a flat box within the 3D panel of _GEOMETRY_FIGSIZE_IN.
-_BIRD_ZOOM = 1.6
-
-
 def plot_measured_fit(
     path: str | os.PathLike[str],
     x_m: ArrayLike,
