@@ -257,7 +257,8 @@ def _replace_default_experiment(root: ET.Element, scenario: Path) -> None:
 
 
 def _describe_variables(variables: ET.Element, specs) -> dict[str, int]:
-    """Give each Real of ModelVariables its spec's attributes; returns each variable's index (from 1) by name."""
+    """Give each Real (and Integer: min, max) of ModelVariables its spec's attributes; returns each variable's
+    index (from 1) by name."""
     by_name = {s.name: s for s in specs}
     index: dict[str, int] = {}
     for i, sv in enumerate(variables.findall("ScalarVariable"), start=1):
@@ -267,6 +268,11 @@ def _describe_variables(variables: ET.Element, specs) -> dict[str, int]:
         real = sv.find("Real")
         if real is not None:
             _describe_real(real, spec)
+        integer = sv.find("Integer")
+        if integer is not None:
+            for attr in ("min", "max"):
+                if getattr(spec, attr) is not None:
+                    integer.set(attr, str(int(getattr(spec, attr))))
     return index
 
 

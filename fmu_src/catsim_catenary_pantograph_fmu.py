@@ -144,11 +144,12 @@ def _names(names: tuple[str, ...]) -> str:
 
 
 def scenario_parameters(scenario) -> dict[str, float]:
-    """The values of a loaded scenario that the FMU's Real parameters stand for (their start values)."""
+    """The values of a loaded scenario that the FMU's Real and Integer parameters stand for (their start values)."""
     return {"train_speed": scenario.operation.speed_m_s,
             "temperature_change": scenario.environment.temperature_change_K,
             "cross_wind_speed": scenario.environment.cross_wind_speed_m_s,
-            "static_uplift": scenario.pantographs[0].static_uplift_N}
+            "static_uplift": scenario.pantographs[0].static_uplift_N,
+            "solver_threads": scenario.solver.threads}
 
 
 def parameter_specs(starts: dict[str, float]) -> tuple[VarSpec, ...]:
@@ -156,7 +157,7 @@ def parameter_specs(starts: dict[str, float]) -> tuple[VarSpec, ...]:
     return (
         VarSpec("scenario", "String", "parameter",
                 "path of a catsim scenario TOML file; empty: the scenario the FMU was built from (bundled in "
-                "its resources); another file must have the same pantograph count and OCL names; the Real "
+                "its resources); another file must have the same pantograph count and OCL names; the Real and Integer "
                 "parameters a master does not set take that file's values", start=""),
         VarSpec("train_speed", "Real", "parameter",
                 "train speed (m/s); start: the build scenario's; 0: a standing train (static contact)",
@@ -173,10 +174,20 @@ def parameter_specs(starts: dict[str, float]) -> tuple[VarSpec, ...]:
     )
 
 
+def solver_specs(starts: dict[str, float]) -> tuple[VarSpec, ...]:
+    """The solver's parameters: last of all variables, so that the others keep their value references."""
+    return (
+        VarSpec("solver_threads", "Integer", "parameter",
+                "threads of the line's banded solve (solver.threads): 1, or 2 to run the two halves of the "
+                "two-sided factor on two cores (faster on a quiet machine only); start: the build scenario's",
+                start=int(starts["solver_threads"]), min=1, max=2),
+    )
+
+
 OVERRIDE_OF = {"train_speed": "operation.speed_km_h", "temperature_change": "environment.temperature_change_K",
                "cross_wind_speed": "environment.cross_wind_speed_m_s",
-               "static_uplift": "pantographs[0].static_uplift_N"}
-"""The scenario key each Real parameter replaces (``load_scenario`` override)."""
+               "static_uplift": "pantographs[0].static_uplift_N", "solver_threads": "solver.threads"}
+"""The scenario key each Real or Integer parameter replaces (``load_scenario`` override)."""
 
 
 def scenario_values(values: dict[str, float]) -> dict[str, float]:
@@ -185,7 +196,8 @@ def scenario_values(values: dict[str, float]) -> dict[str, float]:
 
     A direct catsim_core run of the same case loads the scenario with these values.
     """
-    return {OVERRIDE_OF[name]: float(value) * (3.6 if name == "train_speed" else 1.0) for name, value in values.items()}
+    return {OVERRIDE_OF[name]: int(value) if name == "solver_threads"
+            else float(value) * (3.6 if name == "train_speed" else 1.0) for name, value in values.items()}
 
 
 # input name suffix -> PantographInputs field
@@ -277,14 +289,15 @@ def variables(layout: Layout) -> tuple[VarSpec, ...]:
 
     The parameters, then pan1's inputs and totals (the variables, order and value references of the
     single-pantograph FMU), then pan1's per-OCL outputs and horn flag, then pan2, pan3, ... each with inputs,
-    totals, per-OCL outputs and horn flag. The list depends on nothing but the layout.
+    totals, per-OCL outputs and horn flag, then the solver's parameters. The list depends on nothing but the
+    layout.
     """
     specs = parameter_specs(dict(layout.parameter_starts)) + _pantograph_inputs("pan1") + _pantograph_totals("pan1")
     specs += _pantograph_per_line("pan1", layout)
     for k in range(2, len(layout.pantographs) + 1):
         p = f"pan{k}"
         specs += _pantograph_inputs(p) + _pantograph_totals(p) + _pantograph_per_line(p, layout)
-    return specs
+    return specs + solver_specs(dict(layout.parameter_starts))
 
 
 class CatenaryPantograph(CatsimSlave):
@@ -388,7 +401,7 @@ class CatenaryPantograph(CatsimSlave):
 
     # ---------------------------------------------------------------------------------------------- model
     def _parameter_values(self) -> dict[str, float]:
-        return {s.name: getattr(self, s.attr) for s in self._parameter_specs if s.kind == "Real"}
+        return {s.name: getattr(self, s.attr) for s in self._parameter_specs if s.kind in ("Real", "Integer")}
 
     def _build(self) -> None:
         """Load the scenario with the parameters the master set and build model and stepper (once per set).

@@ -50,7 +50,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real, String
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
 GRID_TOLERANCE = 1e-6
@@ -145,7 +145,7 @@ class VarSpec:
     ----------
     name : str
         Structured FMI name, e.g. ``pan1.base.dz``.
-    kind : {"Real", "Boolean", "String"}
+    kind : {"Real", "Integer", "Boolean", "String"}
     causality : {"parameter", "input", "output"}
     description : str
         Meaning and unit.
@@ -310,6 +310,7 @@ class CatsimSlave(Fmi2Slave):
         self._real_getters: dict = {}
         self._boolean_getters: dict = {}
         self._string_getters: dict = {}
+        self._integer_getters: dict = {}
         self._real_inputs: dict = {}
         self._spec_of: dict = {}
         for s in specs:
@@ -323,16 +324,16 @@ class CatsimSlave(Fmi2Slave):
                 setattr(self, s.attr, s.start)
                 causality = Fmi2Causality.parameter if s.causality == "parameter" else Fmi2Causality.input
                 variability = Fmi2Variability.fixed if s.causality == "parameter" else (
-                    Fmi2Variability.discrete if s.kind == "Boolean" else Fmi2Variability.continuous)
-                var_cls = {"Real": Real, "Boolean": Boolean, "String": String}[s.kind]
+                    Fmi2Variability.continuous if s.kind == "Real" else Fmi2Variability.discrete)
+                var_cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}[s.kind]
                 var = var_cls(s.name, causality=causality, variability=variability, description=s.description,
                               getter=_attr_getter(self, s.attr), setter=_attr_setter(self, s))
             self.register_variable(var)
             self._spec_of[var.value_reference] = s
             if s.kind == "Real" and s.causality == "input":
                 self._real_inputs[var.value_reference] = s.attr
-            getters = {"Real": self._real_getters, "Boolean": self._boolean_getters,
-                       "String": self._string_getters}[s.kind]
+            getters = {"Real": self._real_getters, "Integer": self._integer_getters,
+                       "Boolean": self._boolean_getters, "String": self._string_getters}[s.kind]
             getters[var.value_reference] = var.getter
         inputs = tuple(s for s in specs if s.causality == "input" and s.kind == "Real")
         self._checked_inputs = inputs
@@ -368,7 +369,11 @@ class CatsimSlave(Fmi2Slave):
             return self._get_checked(vrs, "String", self._string_getters, "")
 
     def get_integer(self, vrs):
-        return self._get_checked(vrs, "Integer", {}, 0)
+        try:
+            getters = self._integer_getters
+            return [int(getters[vr]()) for vr in vrs]
+        except Exception:  # noqa: BLE001
+            return self._get_checked(vrs, "Integer", self._integer_getters, 0)
 
     def set_real(self, vrs, values):
         try:
@@ -601,8 +606,8 @@ def _attr_setter(slave: CatsimSlave, spec: VarSpec):
             slave.log_error(f"parameter {spec.name} is fixed: it can only be set before "
                             f"fmi2ExitInitializationMode; the new value {value!r} is ignored")
             return
-        if spec.causality == "parameter" and spec.kind == "Real":
-            value = float(value)
+        if spec.causality == "parameter" and spec.kind in ("Real", "Integer"):
+            value = float(value) if spec.kind == "Real" else int(value)
             if not math.isfinite(value) or not (spec.min is None or value >= spec.min) \
                     or not (spec.max is None or value <= spec.max):
                 slave.log_error(f"parameter {spec.name} = {value!r} {spec.unit} is outside its range "

@@ -316,12 +316,17 @@ def test_variables_follow_the_layout_and_keep_their_references(fmu, two_pantogra
     per_line = [f"{EN_LINE}.contact_force", f"{EN_LINE}.contact_height", "horn_contact"]
     md = read_model_description(str(fmu))
     assert [(v.valueReference, v.name) for v in md.modelVariables] == list(enumerate(
-        single + [f"pan1.{x}" for x in per_line]))
+        single + [f"pan1.{x}" for x in per_line] + ["solver_threads"]))
+    threads = md.modelVariables[-1]
+    assert (threads.type, threads.causality, threads.variability, threads.start) == ("Integer", "parameter",
+                                                                                     "fixed", "1")
+    assert (threads.min, threads.max) == ("1", "2")
     two = read_model_description(str(two_pantographs[0]))
     names = [v.name for v in two.modelVariables]
     assert names[:23] == single + [f"pan1.{x}" for x in per_line]
     pan2_inputs = [f"pan2.{x.split('.', 1)[1]}" for x in single[5:13]]
-    assert names[23:] == pan2_inputs + [f"pan2.{t}" for t in totals] + [f"pan2.{x}" for x in per_line]
+    assert names[23:] == (pan2_inputs + [f"pan2.{t}" for t in totals] + [f"pan2.{x}" for x in per_line]
+                          + ["solver_threads"])
     horn = next(v for v in two.modelVariables if v.name == "pan2.horn_contact")
     assert (horn.type, horn.causality, horn.variability) == ("Boolean", "output", "discrete")
     deps = {o.variable.name: sorted(d.name for d in o.dependencies) for o in two.outputs}
@@ -363,6 +368,26 @@ def test_equals_direct_core_run(fmu, scenario):
     assert in_contact == bool(hist.in_contact[n, 0])
     # base force in the static state: the static uplift (pantograph.py)
     assert out[0, 5] == pytest.approx(120.0, rel=1e-12)
+
+
+def test_two_solver_threads_give_the_one_thread_run(fmu, scenario):
+    """``solver_threads = 2`` (an Integer parameter): the two halves of the factor on two threads, the contact
+    force of one thread within 1e-9 of its peak; a value outside 1..2 is refused with a log line."""
+    times = [i * 1e-3 for i in range(201)]
+    one, _, _ = in_fresh_process(child_run, fmu, scenario, times, {}, {})
+    two, _, _ = in_fresh_process(child_run, fmu, scenario, times, {"solver_threads": 2}, {})
+    np.testing.assert_allclose(two[:, 0], one[:, 0], rtol=0.0, atol=1e-9 * np.abs(one[:, 0]).max())
+    read, logs = in_fresh_process(child_threads_refused, fmu, scenario)
+    assert read == 1
+    assert any("solver_threads = 3" in m and "outside its range" in m for m in logs)
+
+
+def child_threads_refused(fmu, scenario):
+    s = _slave(fmu, "threads")
+    s.initialize(parameters={"scenario": str(scenario), "solver_threads": 3})
+    read = s.fmu.getInteger([s.vr["solver_threads"]])[0]
+    s.free()
+    return read, [m for _status, _category, m in s.logs]
 
 
 def _schedules(end_s: float) -> dict[str, list[float]]:

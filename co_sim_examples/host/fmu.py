@@ -65,6 +65,7 @@ class Slave:
             atexit.register(shutil.rmtree, unzip_dir, ignore_errors=True)
         self.unzip_dir = unzip_dir
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self._integers = {v.name for v in md.modelVariables if v.type == "Integer"}
         self.depends_on = {u.variable.name: tuple(d.name for d in (u.dependencies or ())) for u in md.outputs}
         self.logs: list[tuple[int, str, str]] = []
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip_dir,
@@ -106,7 +107,8 @@ class Slave:
         return out
 
     def set(self, values: Mapping[str, Any]) -> None:
-        """Set variables by name, as Real, Boolean or String by the value's Python type (int counts as Real).
+        """Set variables by name, as Real, Integer, Boolean or String: by the value's Python type, and an int as
+        Integer where the variable is one (else as Real).
 
         Raises
         ------
@@ -115,19 +117,24 @@ class Slave:
         TypeError
             A value of another type (nothing is set then).
         """
-        reals, booleans, strings = {}, {}, {}
+        reals, integers, booleans, strings = {}, {}, {}, {}
         for name, value in values.items():
             if isinstance(value, bool):
                 booleans[name] = value
+            elif isinstance(value, int) and name in self._integers:
+                integers[name] = value
             elif isinstance(value, float | int):
                 reals[name] = float(value)
             elif isinstance(value, str):
                 strings[name] = value
             else:
                 raise TypeError(f"{self.name}: {name} = {value!r}: a float, int, bool or str is needed")
-        refs = {kind: self.refs(group) for kind, group in (("r", reals), ("b", booleans), ("s", strings))}
+        refs = {kind: self.refs(group) for kind, group in (("r", reals), ("i", integers), ("b", booleans),
+                                                           ("s", strings))}
         if reals:
             self.fmu.setReal(refs["r"], list(reals.values()))
+        if integers:
+            self.fmu.setInteger(refs["i"], list(integers.values()))
         if booleans:
             self.fmu.setBoolean(refs["b"], list(booleans.values()))
         if strings:
