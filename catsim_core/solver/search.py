@@ -110,8 +110,7 @@ class ContactSearch:
             # equal ones); parts in the order of their first element (a dict keeps insertion order)
             gaps = res.gap_m.tolist()
             if line.wire_surface_lift_m is not None:  # a worn wire: its running surface is higher
-                lift = line.wire_surface_lift_m[elems[res.element]]
-                gaps = (res.gap_m + (1.0 - res.s) * lift[:, 0] + res.s * lift[:, 1]).tolist()
+                gaps = (res.gap_m + line.surface_lift_m(elems[res.element], res.s)).tolist()
             chosen: dict[int, int] = {}
             for e in hit.tolist():
                 kind = element_part[e]

@@ -183,12 +183,23 @@ class LineSystem:
         """
         return s * (1.0 - s) * self.wire_lengths_m[element] / self.wire_tension_N[element]
 
+    def surface_lift_m(self, element: int | np.ndarray, s: float | np.ndarray) -> float | np.ndarray:
+        """Height of the running surface above the wire line at ``s`` on ``element`` (m): a worn wire's flat,
+        interpolated along the element; 0 for new wires. ``element`` and ``s`` may be arrays of one shape."""
+        if self.wire_surface_lift_m is None:
+            return 0.0 * np.asarray(s, float)
+        lift = self.wire_surface_lift_m[element]
+        return (1.0 - s) * lift[..., 0] + s * lift[..., 1]
+
     def wire_point_m(self, element: int, s: float, u: np.ndarray) -> np.ndarray:
-        """Position of the point at ``s`` on a contact-wire element's chord, displaced by ``u`` (m), (3,)."""
+        """Position of the point at ``s`` on a contact-wire element's running surface (its chord, raised by a
+        worn wire's flat, :meth:`surface_lift_m`), displaced by ``u`` (m), (3,)."""
         d = self.wire_dofs[element]
         disp = np.where(d >= 0, u[np.maximum(d, 0)], 0.0)
         x = self.wire_static_m[element] + disp
-        return (1.0 - s) * x[0] + s * x[1]
+        point = (1.0 - s) * x[0] + s * x[1]
+        point[2] += self.surface_lift_m(element, s)
+        return point
 
 
 @dataclass(frozen=True)
