@@ -359,11 +359,10 @@ def _cmd_wear(args: argparse.Namespace) -> int:
     with _ProgressBar("passages") as bar:
         run = wear_traffic.run_wear(args.scenario, args.passages, out, overrides=overrides, workers=args.workers,
                                     serial=args.serial, progress=lambda done, n: bar(round(done), n))
-    written = [_write_columns_csv(out / "wear.csv", wear_traffic.wear_table(run)), write_json(out / "wear.json",
-                                                                                              run.report)]
+    table = wear_traffic.wear_table(run)
+    written = [_write_columns_csv(out / "wear.csv", table), write_json(out / "wear.json", run.report)]
     if not args.no_plots and plotting.plots_available():
         r, g = run.report, run.grid
-        table = wear_traffic.wear_table(run)
         written.append(plotting.plot_wear(
             out / "wear.png", table["x_m"], table["residual_height_mm"], 1e3 * g.diameter_m,
             1e3 * g.diameter_m * (1 - r["limit_percent"] / 100), title=f"{Path(args.scenario).name}: contact wire "
