@@ -395,3 +395,52 @@ def test_two_models_on_two_threads_each_in_two_python_threads_do_not_interfere()
     np.testing.assert_array_equal(states[1].u, states[0].u)
     np.testing.assert_array_equal(states[2].u, states[0].u)
     assert states[1].step == states[2].step == 100
+
+
+@needs_numba
+@pytest.mark.parametrize("name, over", [
+    # a 3D panhead with strips and horns under two OCLs
+    ("koyama2021_crossing", ["operation.start_m=112", "operation.end_m=118", "output.statistics_start_m=113",
+                             "output.statistics_end_m=117"]),
+    # a worn wire: the running surface's lift enters the gaps before the nearest pair is chosen
+    ("en50318_2002", ["line.n_spans=4", "operation.end_m=200", "output.statistics_start_m=120",
+                      "output.statistics_end_m=180", "line.worn_wire.x_m=[0.0, 100.0, 240.0]",
+                      "line.worn_wire.residual_height_mm=[13.2, 10.0, 13.2]"]),
+])
+def test_the_compiled_search_finds_the_python_searchs_pairs_bit_for_bit(name, over) -> None:
+    # _compiled.panhead_pairs runs the search after the candidates in one call: the same pairs, in the same
+    # order, with the same numbers, for displaced lines and panheads and base poses off nominal
+    import warnings
+
+    from catsim_core.model import build_model
+    from catsim_core.solver.linearized import LinearizedStepper
+    from catsim_core.solver.search import ContactSearch
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        system = build_model(load_scenario(bundled_scenario(name), over)).system
+    stepper = LinearizedStepper(system)
+    assert stepper.kernels.kind == "compiled"
+    python = ContactSearch(system, stepper.kinematics, stepper.kernels)
+    python._compiled = None  # the Python search, as the numpy kernels run it
+    static_lever = stepper.initial_state().head_reference_m - [p.model.base_height_m for p in system.pantographs]
+    rng = np.random.default_rng(50318)
+    compared = 0
+    seen: set = set()
+    for _ in range(40):
+        u = rng.normal(0.0, 0.01, system.line.n)
+        pose = (0.0, float(rng.normal(0.0, 0.05)), float(rng.normal(0.0, 0.01)), 0.0, 0.0)
+        x = float(system.plan.pantograph_x_m(0)[0] + rng.uniform(0.0, 6.0))
+        for i, ps in enumerate(system.pantographs):
+            q = rng.normal(0.0, 0.01, ps.model.n_dof)
+            lever = float(static_lever[i] + rng.uniform(-0.02, 0.02))
+            got = stepper.search.pairs(i, x, u, q, lever, pose)
+            expected = python.pairs(i, x, u, q, lever, pose)
+            assert [(p.line, p.part, p.element, p.s, p.pan_element, p.r, p.gap_m) for p in got] == \
+                [(p.line, p.part, p.element, p.s, p.pan_element, p.r, p.gap_m) for p in expected]
+            for a, b in zip(got, expected, strict=True):
+                assert np.array_equal(a.normal, b.normal)
+            compared += len(got)
+            seen.update((p.line, p.part) for p in got)
+    assert compared >= 30  # most trials found pairs (a few random states leave the wire beside the panhead)
+    assert {w for w, _ in seen} == set(range(len(system.line.line_names)))  # pairs on every OCL

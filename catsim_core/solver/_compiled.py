@@ -14,7 +14,7 @@ import numpy as np
 from numba.extending import overload
 
 from catsim_core import contact
-from catsim_core.solver import active_set
+from catsim_core.solver import active_set, twisted
 
 # fastmath for the reductions (the sweeps' dot products): reassociation lets them vectorise, contraction
 # fuses multiply-adds. Kernels compiled without these flags keep IEEE order and no fused multiply-adds
@@ -26,6 +26,7 @@ _FLAGS = {"reassoc", "contract"}
 # must give the Python one's numbers bit for bit
 solve_laws = nb.njit(cache=True, nogil=True)(active_set.solve_laws)
 _crossing = nb.njit(cache=True, nogil=True)(contact.crossing)
+_window_extent = nb.njit(cache=True, nogil=True)(twisted.window_extent)
 
 
 @nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
@@ -231,6 +232,48 @@ def twisted_backward(fac, y):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
+def twisted_window(f_top, d_top, f_bot, d_bot, dofs, weights, n, m, kd, length):  # pragma: no cover - compiled
+    """``TwistedCholesky.window`` in one call for a load whose window leaves out the middle block.
+
+    The window's bounds (``twisted.window_extent``), the load ``w`` on it (entries ``weights`` at ``dofs``,
+    added in order, as ``np.add.at``), the top chain over ``[lo, top_stop)`` and the bottom chain over
+    ``[bottom_start, hi]``, each from zero before its first row: the same chains, in the same order, as
+    ``chain`` called one by one from Python.
+
+    Returns
+    -------
+    start, z, middle
+        ``z`` (``stop - start``,) from ``start``; with ``middle`` (the window holds the middle block) nothing
+        is solved (``z`` empty): the caller solves it.
+    """
+    lo, hi = dofs[0], dofs[0]
+    for i in range(dofs.shape[0]):
+        lo, hi = min(lo, dofs[i]), max(hi, dofs[i])
+    start, stop, top_stop, bottom_start, middle = _window_extent(lo, hi, length, m, kd)
+    if middle:
+        return start, np.zeros(0), True
+    size = stop - start
+    w = np.zeros(size)
+    for i in range(dofs.shape[0]):
+        w[dofs[i] - start] += weights[i]
+    z = np.zeros(size)
+    kw = f_top.shape[1]
+    if top_stop > lo:  # then lo == start
+        rows = top_stop - start
+        work = np.zeros(kw + rows)
+        chain(f_top[start:top_stop], d_top[start:top_stop], w[:rows].copy(), work, np.empty(rows), False)
+        z[:rows] = work[kw:]
+    if bottom_start <= hi:  # then hi == stop - 1
+        rows = stop - bottom_start
+        first = n - stop
+        out = np.empty(rows)
+        chain(f_bot[first:first + rows], d_bot[first:first + rows], w[bottom_start - start:].copy(),
+              np.zeros(kw + rows), out, True)
+        z[bottom_start - start:] = out
+    return start, z, False
+
+
+@nb.njit(cache=True, nogil=True)
 def slack_clamps(u, messenger, top, offset, k, slack, out):  # pragma: no cover - compiled
     """``out = offset + k (u[messenger] - u[top]) < 0`` (slack clamps); returns whether it differs from
     ``slack``."""
@@ -281,6 +324,99 @@ def nearest_pairs(ends, strip_a, strip_b, found, element, s_out, r_out, normal, 
         if best >= 0:
             s_out[j], r_out[j], gap[j] = bs, br, best_g
             normal[j, 0], normal[j, 1], normal[j, 2] = bnx, bny, bnz
+
+
+@nb.njit(cache=True, nogil=True)
+def _displaced_ends(cand, wire_static, wire_dofs, u):  # pragma: no cover - compiled
+    """The candidate wire elements' end positions displaced by ``u``, (k, 2, 3) (m)."""
+    ends = np.empty((cand.shape[0], 2, 3))
+    for i in range(cand.shape[0]):
+        e = cand[i]
+        for a in range(2):
+            for c in range(3):
+                d = wire_dofs[e, a, c]
+                ends[i, a, c] = wire_static[e, a, c] + (u[d] if d >= 0 else 0.0)
+    return ends
+
+
+@nb.njit(cache=True, nogil=True)
+def _on_line(cand, wire_line, w, several):  # pragma: no cover - compiled
+    """Positions in ``cand`` of the elements of OCL ``w`` (all of them unless ``several``), increasing."""
+    keep = np.empty(cand.shape[0], np.bool_)
+    for i in range(cand.shape[0]):
+        keep[i] = not several or wire_line[cand[i]] == w
+    return np.flatnonzero(keep)
+
+
+@nb.njit(cache=True, nogil=True)
+def _nearest_per_part(found, gap, element_part, n_parts):  # pragma: no cover - compiled
+    """Per panhead part, the crossing with the smallest gap (the first of equal ones), the parts in the order of
+    their first crossing: ``(count, panhead elements)``."""
+    chosen = np.full(n_parts, -1, np.int64)
+    order = np.empty(n_parts, np.int64)
+    count = 0
+    for j in range(found.shape[0]):
+        if not found[j]:
+            continue
+        kind = element_part[j]
+        held = chosen[kind]
+        if held < 0:
+            order[count] = kind
+            count += 1
+            chosen[kind] = j
+        elif gap[j] < gap[held]:
+            chosen[kind] = j
+    return count, chosen[order[:count]]
+
+
+@nb.njit(cache=True, nogil=True)
+def panhead_pairs(nodes, elements, element_part, cand, wire_static, wire_dofs, wire_line, u, lift,
+                  several):  # pragma: no cover - compiled
+    """``ContactSearch.pairs`` after the candidates, in one call, operation for operation as the Python search.
+
+    The candidate elements' displaced ends; per OCL in increasing order (every candidate as one OCL unless
+    ``several``) the nearest crossing of each panhead element (``nearest_pairs``), a worn wire's running-surface
+    ``lift`` ((n_elements, 2) m, or (0, 2) for new wires) added to its gap, and per panhead part the crossing
+    with the smallest gap.
+
+    Returns
+    -------
+    count, and per pair found (the first ``count`` rows): OCL, part, wire element, s, panhead element, r,
+    normal (3,) and gap
+    """
+    m = elements.shape[0]
+    ends = _displaced_ends(cand, wire_static, wire_dofs, u)
+    head_a, head_b = np.empty((m, 3)), np.empty((m, 3))
+    for j in range(m):
+        head_a[j], head_b[j] = nodes[elements[j, 0]], nodes[elements[j, 1]]
+    n_lines = 1 + (wire_line[cand].max() if several else 0)
+    n_parts = element_part.max() + 1
+    most = n_lines * n_parts
+    o_line, o_part, o_elem, o_pan = (np.empty(most, np.int64), np.empty(most, np.int64), np.empty(most, np.int64),
+                                     np.empty(most, np.int64))
+    o_s, o_r, o_gap, o_normal = np.empty(most), np.empty(most), np.empty(most), np.empty((most, 3))
+    found, element = np.empty(m, np.bool_), np.empty(m, np.int64)
+    s, r, normal, gap = np.zeros(m), np.zeros(m), np.zeros((m, 3)), np.zeros(m)
+    count = 0
+    for w in range(n_lines):
+        sel = _on_line(cand, wire_line, w, several)
+        if sel.shape[0] == 0:
+            continue
+        nearest_pairs(ends[sel], head_a, head_b, found, element, s, r, normal, gap)
+        if lift.shape[0] > 0:
+            for j in range(m):
+                if found[j]:
+                    e = cand[sel[element[j]]]
+                    gap[j] = gap[j] + ((1.0 - s[j]) * lift[e, 0] + s[j] * lift[e, 1])
+        n_chosen, chosen = _nearest_per_part(found, gap, element_part, n_parts)
+        for o in range(n_chosen):
+            j = chosen[o]
+            o_line[count], o_part[count], o_pan[count] = w, element_part[j], j
+            o_elem[count] = cand[sel[element[j]]]
+            o_s[count], o_r[count], o_gap[count] = s[j], r[j], gap[j]
+            o_normal[count] = normal[j]
+            count += 1
+    return count, o_line, o_part, o_elem, o_s, o_pan, o_r, o_normal, o_gap
 
 
 @nb.njit(cache=True, nogil=True)

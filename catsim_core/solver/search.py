@@ -68,6 +68,18 @@ class ContactSearch:
         self._elements = [np.asarray(p.model.elements, int).reshape(-1, 2) for p in system.pantographs]
         self._element_part = [[int(k) for k in p.model.element_part] for p in system.pantographs]
         self._several_lines = len(system.line.line_names) > 1
+        self._compiled = None
+        if kernels.kind == "compiled":
+            from catsim_core.solver import _compiled
+
+            line = system.line
+            lift = line.wire_surface_lift_m
+            # the compiled search's arrays: its arithmetic is the Python search's (see _compiled.panhead_pairs)
+            self._compiled = (_compiled.panhead_pairs, [np.asarray(k, np.int64) for k in self._element_part],
+                              np.ascontiguousarray(line.wire_static_m, float),
+                              np.ascontiguousarray(line.wire_dofs, np.int64),
+                              np.ascontiguousarray(line.wire_line, np.int64),
+                              np.zeros((0, 2)) if lift is None else np.ascontiguousarray(lift, float))
 
     def pairs(self, pan: int, x_p: float, u: np.ndarray, q: np.ndarray, lever: float,
               pose: Pose = NO_POSE) -> list[Pair]:
@@ -93,6 +105,8 @@ class ContactSearch:
         cand = line.wire_index.candidates(nodes[:, :2].min(axis=0), nodes[:, :2].max(axis=0))
         if len(cand) == 0:
             return []
+        if self._compiled is not None:
+            return self._pairs_compiled(pan, nodes, cand, u)
         d = line.wire_dofs[cand]
         ends = line.wire_static_m[cand] + np.where(d >= 0, u[np.maximum(d, 0)], 0.0)
         lines = line.wire_line[cand]
@@ -121,6 +135,14 @@ class ContactSearch:
                 best[(int(w), kind)] = Pair(int(w), kind, int(elems[res.element[e]]), float(res.s[e]), e,
                                             float(res.r[e]), res.normal[e], gaps[e])
         return list(best.values())
+
+    def _pairs_compiled(self, pan: int, nodes: np.ndarray, cand: np.ndarray, u: np.ndarray) -> list[Pair]:
+        """:meth:`pairs` from the candidates on, in one compiled call (the same numbers, a few times faster)."""
+        kernel, parts, static, dofs, lines, lift = self._compiled  # type: ignore[misc]
+        count, w, part, element, s, pan_element, r, normal, gap = kernel(
+            nodes, self._elements[pan], parts[pan], cand, static, dofs, lines, u, lift, self._several_lines)
+        return [Pair(int(w[k]), int(part[k]), int(element[k]), float(s[k]), int(pan_element[k]), float(r[k]),
+                     normal[k], float(gap[k])) for k in range(count)]
 
     def no_crossing_error(self, pan: int, x_p: float, u: np.ndarray, q: np.ndarray, lever: float, pose: Pose,
                           t_s: float) -> ContactSearchError:

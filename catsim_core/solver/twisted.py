@@ -87,6 +87,30 @@ def _band(matrix: sp.spmatrix, kd: int) -> np.ndarray:
     return ab
 
 
+def window_extent(lo: int, hi: int, length: int, m: int, kd: int) -> tuple[int, int, int, int, bool]:
+    """Where the window of a load on DOFs ``lo..hi`` (inclusive) lives, for a factor with its middle block at
+    ``m .. m + kd`` (plain Python, also compiled for the compiled window).
+
+    Returns
+    -------
+    start, stop : int
+        The window ``[start, stop)``.
+    top_stop : int
+        The top chain runs over ``[lo, top_stop)`` (empty if the load has no top DOF).
+    bottom_start : int
+        The bottom chain runs over ``[bottom_start, hi]`` (empty if the load has no bottom DOF).
+    middle : bool
+        Whether the middle block is part of the window.
+    """
+    b0 = m + kd
+    top_stop = (m if hi >= m else min(lo + length, m)) if lo < m else lo
+    bottom_start = (b0 if lo < b0 else max(hi + 1 - length, b0)) if hi >= b0 else hi + 1
+    middle = (lo < m and top_stop == m) or (hi >= b0 and bottom_start == b0) or (lo < b0 and hi >= m)
+    start = lo if lo < m else (m if middle else bottom_start)
+    stop = hi + 1 if hi >= b0 else (b0 if middle else top_stop)
+    return start, stop, top_stop, bottom_start, middle
+
+
 class TwistedCholesky:
     """Twisted factor ``S = F F^T`` of an SPD banded matrix (module docstring).
 
@@ -191,27 +215,8 @@ class TwistedCholesky:
 
     # ------------------------------------------------------------------------------------------ windows
     def window_extent(self, lo: int, hi: int, length: int) -> tuple[int, int, int, int, bool]:
-        """Where the window of a load on DOFs ``lo..hi`` (inclusive) lives.
-
-        Returns
-        -------
-        start, stop : int
-            The window ``[start, stop)``.
-        top_stop : int
-            The top chain runs over ``[lo, top_stop)`` (empty if the load has no top DOF).
-        bottom_start : int
-            The bottom chain runs over ``[bottom_start, hi]`` (empty if the load has no bottom DOF).
-        middle : bool
-            Whether the middle block is part of the window.
-        """
-        m, kd = self.m, self.kd
-        b0 = m + kd
-        top_stop = (m if hi >= m else min(lo + length, m)) if lo < m else lo
-        bottom_start = (b0 if lo < b0 else max(hi + 1 - length, b0)) if hi >= b0 else hi + 1
-        middle = (lo < m and top_stop == m) or (hi >= b0 and bottom_start == b0) or (lo < b0 and hi >= m)
-        start = lo if lo < m else (m if middle else bottom_start)
-        stop = hi + 1 if hi >= b0 else (b0 if middle else top_stop)
-        return start, stop, top_stop, bottom_start, middle
+        """Where the window of a load on DOFs ``lo..hi`` (inclusive) lives: :func:`window_extent` of this factor."""
+        return window_extent(lo, hi, length, self.m, self.kd)
 
     def window_capacity(self, length: int) -> int:
         """The longest window :meth:`window` gives for ``length``, for a load spanning at most kd + 1 DOFs."""
@@ -225,9 +230,18 @@ class TwistedCholesky:
         rows from the load (see the module docstring). The chains run on LAPACK, or on the compiled
         kernels with ``compiled``, the arrays of :meth:`compiled_arrays`.
         """
+        m, kd, n = self.m, self.kd, self.n
+        if compiled is not None:
+            # a load away from the middle (all but a few steps of a run) in one compiled call: the Python
+            # steps below cost as much as the chains themselves
+            from catsim_core.solver import _compiled
+
+            start, z, middle = _compiled.twisted_window(compiled[0], compiled[1], compiled[2], compiled[3], dofs,
+                                                        weights, n, m, kd, length)
+            if not middle:
+                return start, z
         lo, hi = int(dofs.min()), int(dofs.max())
         start, stop, top_stop, bottom_start, middle = self.window_extent(lo, hi, length)
-        m, kd, n = self.m, self.kd, self.n
         w = np.zeros(stop - start)
         np.add.at(w, dofs - start, weights)
         z = np.zeros(stop - start)
