@@ -25,7 +25,8 @@ from catsim_core.simulation import simulate
 from catsim_core.solver.linearized import LinearizedStepper
 from catsim_core.summary import run_figures
 
-__all__ = ["line_passes_s_per_step", "line_passes_speedup", "memory_floor", "run_benchmark", "sweep_speedup"]
+__all__ = ["line_passes_s_per_step", "line_passes_speedup", "memory_floor", "run_benchmark", "step_over_line_passes",
+           "sweep_speedup"]
 
 _REFERENCE_SPEED_KM_H = 300.0
 
@@ -63,9 +64,9 @@ def run_benchmark(
         :func:`line_passes_speedup` (the line passes against the one-sided factor on one thread, in one
         run); the figures of :func:`memory_floor` with ``step_over_memory_floor`` and
         ``line_passes_over_memory_floor`` (a step, and its line passes, as multiples of the time the bytes a
-        step must move take at the read bandwidth measured in this run); ``factor`` and ``threads`` (the
-        solver's), ``load_average_1min`` (the machine's load when it ended: a two-thread figure means little
-        on a busy machine).
+        step must move take at the read bandwidth measured in this run); the figures of
+        :func:`step_over_line_passes` (a whole step against its line passes, timed in turns); ``factor`` and ``threads`` (the solver's), ``load_average_1min`` (the machine's load when it
+        ended: a two-thread figure means little on a busy machine).
 
     Raises
     ------
@@ -90,6 +91,7 @@ def run_benchmark(
     memory = memory_floor(n_line, kd)
     peak_MB = _peak_memory_MB()  # before the comparison builds two more steppers
     compared = line_passes_speedup(scenario)
+    rest = step_over_line_passes(scenario)
     return {
         "scenario": str(path),
         **run_figures(scenario, result),
@@ -104,6 +106,7 @@ def run_benchmark(
         "step_over_memory_floor": result.wall_time_s / result.steps / memory["memory_floor_s_per_step"],
         "line_passes_over_memory_floor": None if floor is None else floor / memory["memory_floor_s_per_step"],
         **(compared or {}),
+        **(rest or {}),
         "load_average_1min": os.getloadavg()[0],
     }
 
@@ -225,6 +228,52 @@ def line_passes_speedup(scenario: Scenario, steps: int = 30, rounds: int = 40) -
             "line_passes_compared_s_per_step": min(times["compared"]),
             "line_passes_speedup": min(times["one_sided"]) / min(times["compared"]),
             "line_passes_speedup_range": [float(ratios.min()), float(ratios.max())]}
+
+
+def step_over_line_passes(scenario: Scenario, steps: int = 50, rounds: int = 30) -> dict[str, Any] | None:
+    """A whole linearized step against its line passes alone, timed in turns in one process.
+
+    A step of the passage (:meth:`LinearizedStepper.step` and its :func:`~catsim_core.solver.outputs.outputs`, as
+    :func:`~catsim_core.simulation.simulate` records them) costs its passes over the whole line plus the work
+    at the pantographs (search, windows, the condensed laws, the bookkeeping). Each of ``rounds`` rounds times
+    ``steps`` steps of the passage from its start (after 100 steps that compile and warm up), then ``steps``
+    line passes on a second state of the same stepper, so that a change of the machine's load falls on both
+    alike; the passage goes on from round to round.
+
+    Returns
+    -------
+    dict or None
+        ``step_s_per_step`` (the fastest round's), ``step_over_line_passes`` (the fastest round of steps over
+        the fastest round of line passes) and ``step_over_line_passes_range`` (the lowest and highest ratio
+        of one round); None for the nonlinear mode.
+    """
+    if scenario.solver.mode != "linearized":
+        return None
+    from catsim_core.solver.outputs import outputs
+    from catsim_core.solver.state import PantographInputs
+
+    system = build_model(scenario).system
+    stepper = LinearizedStepper(system)
+    st, passes = stepper.initial_state(), stepper.initial_state()
+    rhs = 1e-3 * stepper.s_mass * system.line.mass
+    nominal = [PantographInputs() for _ in system.pantographs]
+    for _ in range(100):
+        stepper.step(st, nominal)
+        outputs(system, st)
+    step_t, pass_t = [], []
+    for _ in range(rounds):
+        start = time.perf_counter()
+        for _ in range(steps):
+            stepper.step(st, nominal)
+            outputs(system, st)
+        step_t.append((time.perf_counter() - start) / steps)
+        start = time.perf_counter()
+        for _ in range(steps):
+            stepper.line_passes(passes, rhs)
+        pass_t.append((time.perf_counter() - start) / steps)
+    ratios = np.array(step_t) / np.array(pass_t)
+    return {"step_s_per_step": min(step_t), "step_over_line_passes": min(step_t) / min(pass_t),
+            "step_over_line_passes_range": [float(ratios.min()), float(ratios.max())]}
 
 
 def _peak_memory_MB() -> float:

@@ -431,6 +431,7 @@ def test_bench_reports_the_fastest_of_repeated_passages(monkeypatch: pytest.Monk
     monkeypatch.setattr(bench, "simulate", fake_simulate)
     monkeypatch.setattr(bench, "_line_passes", lambda scenario: (4e-4, 10, 3))
     monkeypatch.setattr(bench, "memory_floor", lambda n, kd: {"memory_floor_s_per_step": 1e-4})
+    monkeypatch.setattr(bench, "step_over_line_passes", lambda scenario: {"step_over_line_passes": 2.5})
     result = bench.run_benchmark(repeat=3)
     assert result["wall_time_s"] == 2.0 and result["real_time_factor"] == pytest.approx(2.0 / 1.0)
     assert result["real_time_factor_runs"] == pytest.approx([3.0, 2.0, 2.5]) and result["repeat"] == 3
@@ -439,6 +440,7 @@ def test_bench_reports_the_fastest_of_repeated_passages(monkeypatch: pytest.Monk
     # a step (2 ms) and its line passes as multiples of the memory floor
     assert result["step_over_memory_floor"] == pytest.approx(2e-3 / 1e-4)
     assert result["line_passes_over_memory_floor"] == pytest.approx(4e-4 / 1e-4)
+    assert result["step_over_line_passes"] == 2.5  # timed in turns by its own function
     with pytest.raises(ParameterError, match="repeat"):
         bench.run_benchmark(repeat=0)
 
@@ -488,9 +490,16 @@ def test_line_passes_solve_the_step_system_and_are_timed_for_the_linearized_mode
     assert compared["line_passes_speedup"] == pytest.approx(
         compared["line_passes_one_sided_s_per_step"] / compared["line_passes_compared_s_per_step"])
     assert 0.0 < low <= high
+    # a whole step against its line passes, in turns: the ratio of the fastest rounds, within their range
+    rest = bench.step_over_line_passes(scenario, steps=3, rounds=2)
+    assert rest is not None
+    low, high = rest["step_over_line_passes_range"]
+    assert 0.0 < low <= rest["step_over_line_passes"] * (1 + 1e-12) and rest["step_s_per_step"] > 0.0
+    assert rest["step_over_line_passes"] <= high * (1 + 1e-12)
     nonlinear = load_scenario(SCENARIO, SHORT + ["solver.mode=nonlinear"])
     assert bench.line_passes_s_per_step(nonlinear) is None
     assert bench.line_passes_speedup(nonlinear) is None
+    assert bench.step_over_line_passes(nonlinear) is None
 
 
 def test_memory_floor_is_the_bytes_of_a_step_over_the_measured_bandwidth() -> None:
