@@ -25,8 +25,8 @@ from catsim_core.simulation import simulate
 from catsim_core.solver.linearized import LinearizedStepper
 from catsim_core.summary import run_figures
 
-__all__ = ["line_passes_s_per_step", "line_passes_speedup", "memory_floor", "run_benchmark", "step_over_line_passes",
-           "sweep_speedup"]
+__all__ = ["line_passes_s_per_step", "line_passes_speedup", "memory_floor", "nonlinear_over_linearized", "run_benchmark",
+           "step_over_line_passes", "sweep_speedup"]
 
 _REFERENCE_SPEED_KM_H = 300.0
 
@@ -65,7 +65,9 @@ def run_benchmark(
         run); the figures of :func:`memory_floor` with ``step_over_memory_floor`` and
         ``line_passes_over_memory_floor`` (a step, and its line passes, as multiples of the time the bytes a
         step must move take at the read bandwidth measured in this run); the figures of
-        :func:`step_over_line_passes` (a whole step against its line passes, timed in turns); ``factor`` and ``threads`` (the solver's), ``load_average_1min`` (the machine's load when it
+        :func:`step_over_line_passes` (a whole step against its line passes, timed in turns), or for the
+        nonlinear mode those of :func:`nonlinear_over_linearized` (its step against a linearized one, in turns);
+        ``factor`` and ``threads`` (the solver's), ``load_average_1min`` (the machine's load when it
         ended: a two-thread figure means little on a busy machine).
 
     Raises
@@ -91,7 +93,8 @@ def run_benchmark(
     memory = memory_floor(n_line, kd)
     peak_MB = _peak_memory_MB()  # before the comparison builds two more steppers
     compared = line_passes_speedup(scenario)
-    rest = step_over_line_passes(scenario)
+    rest = (step_over_line_passes(scenario) if scenario.solver.mode == "linearized"
+            else nonlinear_over_linearized(scenario))
     return {
         "scenario": str(path),
         **run_figures(scenario, result),
@@ -249,18 +252,67 @@ def step_over_line_passes(scenario: Scenario, steps: int = 50, rounds: int = 30)
     """
     if scenario.solver.mode != "linearized":
         return None
+    system = build_model(scenario).system
+    stepper = LinearizedStepper(system)
+    passes = stepper.initial_state()
+    rhs = 1e-3 * stepper.s_mass * system.line.mass
+    step_t, pass_t = _in_turns(system, stepper, lambda: stepper.line_passes(passes, rhs), steps, rounds)
+    ratios = np.array(step_t) / np.array(pass_t)
+    return {"step_s_per_step": min(step_t), "step_over_line_passes": min(step_t) / min(pass_t),
+            "step_over_line_passes_range": [float(ratios.min()), float(ratios.max())]}
+
+
+def nonlinear_over_linearized(scenario: Scenario, steps: int = 20, rounds: int = 30) -> dict[str, Any] | None:
+    """A nonlinear step of the passage against a linearized one on the same line, timed in turns in one process.
+
+    Each of ``rounds`` rounds times ``steps`` steps (with their outputs) of the nonlinear stepper, then as many
+    of the linearized one, each going on along its own passage from the start (after 100 steps that compile
+    and warm up), so that a change of the machine's load falls on both alike.
+
+    Returns
+    -------
+    dict or None
+        ``nonlinear_s_per_step`` and ``linearized_s_per_step`` (the fastest round of each),
+        ``nonlinear_over_linearized`` (their ratio) and ``nonlinear_over_linearized_range`` (the lowest and
+        highest ratio of one round); None for the linearized mode.
+    """
+    if scenario.solver.mode != "nonlinear":
+        return None
+    from catsim_core.solver.nonlinear import NonlinearStepper
     from catsim_core.solver.outputs import outputs
     from catsim_core.solver.state import PantographInputs
 
     system = build_model(scenario).system
-    stepper = LinearizedStepper(system)
-    st, passes = stepper.initial_state(), stepper.initial_state()
-    rhs = 1e-3 * stepper.s_mass * system.line.mass
+    linear = LinearizedStepper(system)
+    st = linear.initial_state()
+    nominal = [PantographInputs() for _ in system.pantographs]
+
+    def linear_step() -> None:
+        linear.step(st, nominal)
+        outputs(system, st)
+
+    for _ in range(100):
+        linear_step()
+    nl_t, lin_t = _in_turns(system, NonlinearStepper(system), linear_step, steps, rounds)
+    ratios = np.array(nl_t) / np.array(lin_t)
+    return {"nonlinear_s_per_step": min(nl_t), "linearized_s_per_step": min(lin_t),
+            "nonlinear_over_linearized": min(nl_t) / min(lin_t),
+            "nonlinear_over_linearized_range": [float(ratios.min()), float(ratios.max())]}
+
+
+def _in_turns(system: Any, stepper: Any, other: Any, steps: int, rounds: int) -> tuple[list[float], list[float]]:
+    """Seconds per call of ``steps`` steps of ``stepper`` along the passage (each with its outputs, as
+    ``simulate`` records them; after 100 that compile and warm up) and of ``steps`` calls of ``other``, in
+    ``rounds`` alternating rounds: the per-round times of each."""
+    from catsim_core.solver.outputs import outputs
+    from catsim_core.solver.state import PantographInputs
+
+    st = stepper.initial_state()
     nominal = [PantographInputs() for _ in system.pantographs]
     for _ in range(100):
         stepper.step(st, nominal)
         outputs(system, st)
-    step_t, pass_t = [], []
+    step_t, other_t = [], []
     for _ in range(rounds):
         start = time.perf_counter()
         for _ in range(steps):
@@ -269,11 +321,9 @@ def step_over_line_passes(scenario: Scenario, steps: int = 50, rounds: int = 30)
         step_t.append((time.perf_counter() - start) / steps)
         start = time.perf_counter()
         for _ in range(steps):
-            stepper.line_passes(passes, rhs)
-        pass_t.append((time.perf_counter() - start) / steps)
-    ratios = np.array(step_t) / np.array(pass_t)
-    return {"step_s_per_step": min(step_t), "step_over_line_passes": min(step_t) / min(pass_t),
-            "step_over_line_passes_range": [float(ratios.min()), float(ratios.max())]}
+            other()
+        other_t.append((time.perf_counter() - start) / steps)
+    return step_t, other_t
 
 
 def _peak_memory_MB() -> float:

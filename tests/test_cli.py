@@ -500,6 +500,12 @@ def test_line_passes_solve_the_step_system_and_are_timed_for_the_linearized_mode
     assert bench.line_passes_s_per_step(nonlinear) is None
     assert bench.line_passes_speedup(nonlinear) is None
     assert bench.step_over_line_passes(nonlinear) is None
+    # the nonlinear mode against the linearized one, in turns
+    modes = bench.nonlinear_over_linearized(nonlinear, steps=2, rounds=2)
+    assert modes is not None and bench.nonlinear_over_linearized(scenario) is None
+    low, high = modes["nonlinear_over_linearized_range"]
+    assert modes["nonlinear_over_linearized"] == pytest.approx(modes["nonlinear_s_per_step"] / modes["linearized_s_per_step"])
+    assert 0.0 < low <= high
 
 
 def test_memory_floor_is_the_bytes_of_a_step_over_the_measured_bandwidth() -> None:

@@ -104,6 +104,19 @@ class CableCorrection:
         fe = n_ax[:, None] * e
         return self._scatter @ np.stack([fe, fe], axis=1).ravel()
 
+    def iterate(self, u: np.ndarray, d_prev: np.ndarray, r_pred: np.ndarray, d_out: np.ndarray,
+                rhs_out: np.ndarray) -> float:
+        """A Newton iteration's passes after its solve: ``d_out = d(u)``, the next right-hand side
+        ``rhs_out = r_pred + d_out`` and the change ``max |d_out - d_prev|`` (N), returned (NaN where ``d`` is
+        not finite). The compiled kernels make them one pass over the line; the numbers are the same."""
+        c = self.cable
+        if self.compiled:
+            return float(self._compiled.newton_update(u, self._ends_c, c.chord_static_m, c.rest_length_m, c.ea_N,
+                                                      self._k_beam, self._f_beam, d_prev, r_pred, d_out, rhs_out))
+        d_out[:] = self(u)
+        np.add(r_pred, d_out, out=rhs_out)
+        return float(np.max(np.abs(d_out - d_prev)))
+
     def __call__(self, u: np.ndarray) -> np.ndarray:
         """``d(u)`` (N), a new array."""
         c = self.cable
@@ -228,15 +241,19 @@ class NonlinearStepper:
         # correction itself extrapolated linearly from the last two steps)
         dt = self.system.dt
         d_k = self.correction(state.u + dt * state.v + (0.5 * dt * dt) * state.a)
+        rhs = r_pred + d_k
+        # a solve consumes its right-hand side (it becomes the solution's total one): two buffers take
+        # turns, the accepted solution keeping its own, and two for the correction
+        spare, d_new = np.empty_like(rhs), np.empty_like(d_k)
         residual = np.inf
         for _it in range(opts.max_newton_iterations):
             counters["newton_iterations"] = counters.get("newton_iterations", 0) + 1
-            sol = self.frozen.condensation.solve(prob, r_pred + d_k, slack, in_c, pen, counters, frozen=False, dt=dt)
-            d_new = self.correction(sol.u)
-            residual = float(np.max(np.abs(d_new - d_k)))
-            d_k = d_new
+            sol = self.frozen.condensation.solve(prob, rhs, slack, in_c, pen, counters, frozen=False, dt=dt)
+            residual = self.correction.iterate(sol.u, d_k, r_pred, d_new, spare)
+            d_k, d_new = d_new, d_k
             if residual <= opts.newton_tolerance_N:
                 return sol
+            rhs, spare = spare, rhs
             if not (np.array_equal(sol.in_contact, in_c) and np.array_equal(sol.penetrating, pen)
                     and np.array_equal(sol.slack, slack)):
                 counters["state_retries"] = counters.get("state_retries", 0) + 1
