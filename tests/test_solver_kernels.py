@@ -342,14 +342,13 @@ def test_two_sided_runs_give_the_one_sided_contact_force(threads: int, monkeypat
     path = bundled_scenario("en50318_2002")
     one = simulate(load_scenario(path, over + ["solver.factor=one_sided"]))
     middle = []
-    extent = TwistedCholesky.window_extent
+    window = TwistedCholesky.window
 
-    def spy(self, lo, hi, length):
-        found = extent(self, lo, hi, length)
-        middle.append(found[4])
-        return found
+    def spy(self, dofs, weights, length, compiled=None):
+        middle.append(self.window_extent(int(dofs.min()), int(dofs.max()), length)[4])
+        return window(self, dofs, weights, length, compiled)
 
-    monkeypatch.setattr(TwistedCholesky, "window_extent", spy)
+    monkeypatch.setattr(TwistedCholesky, "window", spy)
     two = simulate(load_scenario(path, over + ["solver.factor=two_sided", f"solver.threads={threads}"]))
     assert sum(middle) > 100, (sum(middle), len(middle))  # contact windows held the middle block
     peak = np.abs(one.history.contact_force_N).max()

@@ -232,26 +232,22 @@ def twisted_backward(fac, y):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def twisted_window(f_top, d_top, f_bot, d_bot, dofs, weights, n, m, kd, length):  # pragma: no cover - compiled
-    """``TwistedCholesky.window`` in one call for a load whose window leaves out the middle block.
+def twisted_window(fac, dofs, weights, length):  # pragma: no cover - compiled
+    """``TwistedCholesky.window`` in one call: ``(start, z)`` of the load with entries ``weights`` at ``dofs``.
 
-    The window's bounds (``twisted.window_extent``), the load ``w`` on it (entries ``weights`` at ``dofs``,
-    added in order, as ``np.add.at``), the top chain over ``[lo, top_stop)`` and the bottom chain over
-    ``[bottom_start, hi]``, each from zero before its first row: the same chains, in the same order, as
-    ``chain`` called one by one from Python.
-
-    Returns
-    -------
-    start, z, middle
-        ``z`` (``stop - start``,) from ``start``; with ``middle`` (the window holds the middle block) nothing
-        is solved (``z`` empty): the caller solves it.
+    The window's bounds (``twisted.window_extent``), the load ``w`` on it (added in order, as ``np.add.at``),
+    the top chain over ``[lo, top_stop)`` and the bottom chain over ``[bottom_start, hi]``, each from zero
+    before its first row (the same chains, in the same order, as ``chain`` called one by one), and where the
+    window holds the middle block, its rows: ``L t = w_m - X_top z_top - X_bottom z_bottom`` with the chains'
+    nearest ``kd`` values, by forward substitution (LAPACK's ``dtrsv`` in the Python path: the same to
+    rounding). ``fac`` is ``TwistedCholesky.compiled_arrays``.
     """
+    f_top, d_top, f_bot, d_bot, x_top, x_bottom, lower = fac[0], fac[1], fac[2], fac[3], fac[8], fac[9], fac[10]
+    m, n, kd = fac[14], fac[13].shape[0], x_top.shape[0]
     lo, hi = dofs[0], dofs[0]
     for i in range(dofs.shape[0]):
         lo, hi = min(lo, dofs[i]), max(hi, dofs[i])
     start, stop, top_stop, bottom_start, middle = _window_extent(lo, hi, length, m, kd)
-    if middle:
-        return start, np.zeros(0), True
     size = stop - start
     w = np.zeros(size)
     for i in range(dofs.shape[0]):
@@ -270,7 +266,18 @@ def twisted_window(f_top, d_top, f_bot, d_bot, dofs, weights, n, m, kd, length):
         chain(f_bot[first:first + rows], d_bot[first:first + rows], w[bottom_start - start:].copy(),
               np.zeros(kw + rows), out, True)
         z[bottom_start - start:] = out
-    return start, z, False
+    if middle:
+        # the top chain's last kd values, the middle block (zero yet) and the bottom chain's first kd values
+        near = np.zeros(3 * kd)
+        a, b = max(start, m - kd), min(stop, m + 2 * kd)
+        near[a - m + kd:b - m + kd] = z[a - start:b - start]
+        t = w[m - start:m + kd - start] - x_top @ near[:kd] - x_bottom @ near[2 * kd:]
+        for i in range(kd):
+            acc = t[i]
+            for j in range(i):
+                acc -= lower[i, j] * z[m - start + j]
+            z[m - start + i] = acc / lower[i, i]
+    return start, z
 
 
 @nb.njit(cache=True, nogil=True)

@@ -227,29 +227,24 @@ class TwistedCholesky:
         """``z = F^-1 w`` on its window, for ``w`` with entries ``weights`` at ``dofs``: ``(start, z)``.
 
         Exact inside the window; outside it ``z`` is zero but for the tail of a chain more than ``length``
-        rows from the load (see the module docstring). The chains run on LAPACK, or on the compiled
-        kernels with ``compiled``, the arrays of :meth:`compiled_arrays`.
+        rows from the load (see the module docstring). The chains run on LAPACK, or with ``compiled`` (the
+        arrays of :meth:`compiled_arrays`) the whole window is one call of ``_compiled.twisted_window``.
         """
-        m, kd, n = self.m, self.kd, self.n
         if compiled is not None:
-            # a load away from the middle (all but a few steps of a run) in one compiled call: the Python
-            # steps below cost as much as the chains themselves
+            # in one compiled call: the Python steps below cost more than the chains themselves
             from catsim_core.solver import _compiled
 
-            start, z, middle = _compiled.twisted_window(compiled[0], compiled[1], compiled[2], compiled[3], dofs,
-                                                        weights, n, m, kd, length)
-            if not middle:
-                return start, z
+            return _compiled.twisted_window(compiled, dofs, weights, length)
+        m, kd, n = self.m, self.kd, self.n
         lo, hi = int(dofs.min()), int(dofs.max())
         start, stop, top_stop, bottom_start, middle = self.window_extent(lo, hi, length)
         w = np.zeros(stop - start)
         np.add.at(w, dofs - start, weights)
         z = np.zeros(stop - start)
         if top_stop > lo:  # then lo == start
-            z[:top_stop - start] = self._chain(True, lo, top_stop, w[:top_stop - start], compiled)
+            z[:top_stop - start] = self._chain(True, lo, top_stop, w[:top_stop - start])
         if bottom_start <= hi:  # then hi == stop - 1
-            z[bottom_start - start:] = self._chain(False, n - 1 - hi, n - bottom_start, w[bottom_start - start:],
-                                                   compiled)
+            z[bottom_start - start:] = self._chain(False, n - 1 - hi, n - bottom_start, w[bottom_start - start:])
         if middle:
             near = np.zeros(3 * kd)  # the top chain's last kd values, the middle, the bottom chain's first kd
             a, b = max(start, m - kd), min(stop, m + 2 * kd)
@@ -258,22 +253,13 @@ class TwistedCholesky:
             z[m - start:m + kd - start] = solve_triangular(self.middle, t, lower=True)
         return start, z
 
-    def _chain(self, top: bool, first: int, stop: int, rhs: np.ndarray, compiled: tuple | None) -> np.ndarray:
+    def _chain(self, top: bool, first: int, stop: int, rhs: np.ndarray) -> np.ndarray:
         """Rows ``first:stop`` of the top chain (DOF order) or of the bottom chain (its own order, DOF
-        ``n - 1 - q``) for the right-hand side ``rhs`` in DOF order, from zero before the first row."""
-        if compiled is None:
-            band = self.upper if top else self.reverse
-            seg = rhs if top else rhs[::-1]
-            x = lapack.dtbtrs(band[:, first:stop], seg[:, None], uplo="U", trans="T")[0][:, 0]
-            return x if top else x[::-1]
-        from catsim_core.solver import _compiled
-
-        rows, dinv = (compiled[0], compiled[1]) if top else (compiled[2], compiled[3])
-        kw = rows.shape[1]
-        work = np.zeros(kw + stop - first)
-        out = np.empty(stop - first)
-        _compiled.chain(rows[first:stop], dinv[first:stop], np.ascontiguousarray(rhs), work, out, not top)
-        return work[kw:] if top else out
+        ``n - 1 - q``) for the right-hand side ``rhs`` in DOF order, from zero before the first row (LAPACK)."""
+        band = self.upper if top else self.reverse
+        seg = rhs if top else rhs[::-1]
+        x = lapack.dtbtrs(band[:, first:stop], seg[:, None], uplo="U", trans="T")[0][:, 0]
+        return x if top else x[::-1]
 
     # ------------------------------------------------------------------------------------------ compiled
     def compiled_arrays(self, threads: int) -> tuple:
