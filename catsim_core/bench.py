@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, Literal
@@ -23,6 +24,8 @@ from catsim_core.params import ParameterError
 from catsim_core.scenario import Scenario, bundled_scenario, load_scenario
 from catsim_core.simulation import simulate
 from catsim_core.solver.linearized import LinearizedStepper
+from catsim_core.solver.stepping import Stepper
+from catsim_core.solver.system import System
 from catsim_core.summary import run_figures
 
 __all__ = ["line_passes_s_per_step", "line_passes_speedup", "memory_floor", "nonlinear_over_linearized", "run_benchmark",
@@ -300,7 +303,8 @@ def nonlinear_over_linearized(scenario: Scenario, steps: int = 20, rounds: int =
             "nonlinear_over_linearized_range": [float(ratios.min()), float(ratios.max())]}
 
 
-def _in_turns(system: Any, stepper: Any, other: Any, steps: int, rounds: int) -> tuple[list[float], list[float]]:
+def _in_turns(system: System, stepper: Stepper, other: Callable[[], None], steps: int,
+              rounds: int) -> tuple[list[float], list[float]]:
     """Seconds per call of ``steps`` steps of ``stepper`` along the passage (each with its outputs, as
     ``simulate`` records them; after 100 that compile and warm up) and of ``steps`` calls of ``other``, in
     ``rounds`` alternating rounds: the per-round times of each."""
