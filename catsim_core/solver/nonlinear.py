@@ -107,8 +107,9 @@ class CableCorrection:
     def iterate(self, u: np.ndarray, d_prev: np.ndarray, r_pred: np.ndarray, d_out: np.ndarray,
                 rhs_out: np.ndarray) -> float:
         """A Newton iteration's passes after its solve: ``d_out = d(u)``, the next right-hand side
-        ``rhs_out = r_pred + d_out`` and the change ``max |d_out - d_prev|`` (N), returned (NaN where ``d`` is
-        not finite). The compiled kernels make them one pass over the line; the numbers are the same."""
+        ``rhs_out = r_pred + d_out`` and the change ``max |d_out - d_prev|`` (N), returned (NaN if any entry of
+        ``d`` is NaN, as ``np.max`` gives). The compiled kernels make them one pass over the line; the numbers
+        are the same."""
         c = self.cable
         if self.compiled:
             return float(self._compiled.newton_update(u, self._ends_c, c.chord_static_m, c.rest_length_m, c.ea_N,
