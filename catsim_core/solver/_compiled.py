@@ -198,14 +198,22 @@ def twisted_forward(fac, rhs):  # pragma: no cover - compiled
     for j in range(kw):
         w_rev[j] = 0.0  # nothing before the bottom chain's first row (the backward pass leaves u_M here)
     _chains(f_top, d_top, rhs[:m], ybig[:kw + m], f_bot, d_bot, rhs[m + kd:], w_rev, y[m + kd:], threads)
-    for a in range(kd):
-        t = rhs[m + a]
-        for c in range(kd):
-            t -= x_top[a, c] * y[m - kd + c] + x_bot[a, c] * y[m + kd + c]
-        for c in range(a):
-            t -= lm[a, c] * y[m + c]
-        y[m + a] = t / lm[a, a]
+    _middle_rows(x_top, x_bot, lm, rhs[m:m + kd], y[m - kd:m], y[m + kd:m + 2 * kd], y[m:m + kd])
     return y
+
+
+@nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
+def _middle_rows(x_top, x_bot, lm, r, y_top, y_bot, out):  # pragma: no cover - compiled
+    """The middle block's rows of ``F^-1``: ``out = L_M^-1 (r - X_T y_top - X_B y_bot)`` by forward substitution,
+    with the top chain's last ``kd`` values ``y_top`` and the bottom chain's first ``kd`` values ``y_bot``."""
+    kd = lm.shape[0]
+    for a in range(kd):
+        t = r[a]
+        for c in range(kd):
+            t -= x_top[a, c] * y_top[c] + x_bot[a, c] * y_bot[c]
+        for c in range(a):
+            t -= lm[a, c] * out[c]
+        out[a] = t / lm[a, a]
 
 
 @nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
@@ -238,9 +246,8 @@ def twisted_window(fac, dofs, weights, length):  # pragma: no cover - compiled
     The window's bounds (``twisted.window_extent``), the load ``w`` on it (added in order, as ``np.add.at``),
     the top chain over ``[lo, top_stop)`` and the bottom chain over ``[bottom_start, hi]``, each from zero
     before its first row (the same chains, in the same order, as ``chain`` called one by one), and where the
-    window holds the middle block, its rows: ``L t = w_m - X_top z_top - X_bottom z_bottom`` with the chains'
-    nearest ``kd`` values, by forward substitution (LAPACK's ``dtrsv`` in the Python path: the same to
-    rounding). ``fac`` is ``TwistedCholesky.compiled_arrays``.
+    window holds the middle block, its rows as ``twisted_forward`` solves them (``_middle_rows``; LAPACK's
+    ``dtrsv`` in the Python path: the same to rounding). ``fac`` is ``TwistedCholesky.compiled_arrays``.
     """
     f_top, d_top, f_bot, d_bot, x_top, x_bottom, lower = fac[0], fac[1], fac[2], fac[3], fac[8], fac[9], fac[10]
     m, n, kd = fac[14], fac[13].shape[0], x_top.shape[0]
@@ -267,16 +274,13 @@ def twisted_window(fac, dofs, weights, length):  # pragma: no cover - compiled
               np.zeros(kw + rows), out, True)
         z[bottom_start - start:] = out
     if middle:
-        # the top chain's last kd values, the middle block (zero yet) and the bottom chain's first kd values
+        # the top chain's last kd values, the middle block (zero yet) and the bottom chain's first kd values,
+        # zero where they fall outside the window
         near = np.zeros(3 * kd)
         a, b = max(start, m - kd), min(stop, m + 2 * kd)
         near[a - m + kd:b - m + kd] = z[a - start:b - start]
-        t = w[m - start:m + kd - start] - x_top @ near[:kd] - x_bottom @ near[2 * kd:]
-        for i in range(kd):
-            acc = t[i]
-            for j in range(i):
-                acc -= lower[i, j] * z[m - start + j]
-            z[m - start + i] = acc / lower[i, i]
+        _middle_rows(x_top, x_bottom, lower, w[m - start:m + kd - start], near[:kd], near[2 * kd:],
+                     z[m - start:m + kd - start])
     return start, z
 
 

@@ -393,6 +393,8 @@ def _warm_up(compiled, two_sided: bool) -> None:
     e3 = np.zeros((1, 3))
     compiled.nearest_pairs(np.zeros((1, 2, 3)), e3, e3, no.copy(), idx.copy(), z[:1].copy(), z[:1].copy(), e3.copy(),
                            z[:1].copy())
+    compiled.panhead_pairs(np.zeros((2, 3)), np.array([[0, 1]]), idx, idx, np.zeros((1, 2, 3)),
+                           np.full((1, 2, 3), -1, np.int64), idx, z, np.zeros((0, 2)), False)
     compiled.remove_clamp_forces(z.copy(), z, idx, idx, z[:1])
     compiled.newmark_update_predict(z, z, z, 0.0, 1.0, *(np.zeros(2) for _ in range(5)), *(0.0,) * 10, np.zeros(2))
     i1, f1, b1 = np.zeros(1, np.int64), np.ones(1), np.zeros(1, bool)
@@ -404,7 +406,7 @@ def _warm_up(compiled, two_sided: bool) -> None:
         band[0, 1:], band[1] = -1.0, 4.0
         fac = TwistedCholesky(s, lapack.dpbtrf(band, lower=0)[0]).compiled_arrays(1)
         compiled.twisted_backward(fac, compiled.twisted_forward(fac, np.ones(14)).copy())
-        compiled.chain(fac[0], fac[1], np.ones(len(fac[1])), np.zeros(len(fac[1]) + 4), np.zeros(len(fac[1])), True)
+        compiled.twisted_window(fac, np.array([0, 1]), np.ones(2), 4)
         compiled.newmark_update_predict_threaded(z, z, z, 0.0, 1.0, *(np.zeros(2) for _ in range(5)), *(0.0,) * 10,
                                                  np.zeros(2))
         rhs = np.zeros(14)

@@ -94,7 +94,9 @@ class CableCorrection:
             from catsim_core.solver import _compiled  # only with numba installed
 
             self._compiled = _compiled
-            self(np.zeros(n))  # compile it now, not in the first step (see kernels)
+            zero = np.zeros(n)
+            self(zero)  # compile it now, not in the first step (see kernels)
+            self.iterate(zero, zero, zero, np.empty(n), np.empty(n))
 
     def cable_force(self, u: np.ndarray) -> np.ndarray:
         """Forces of the exact cable action of all beams on the free DOFs at ``u_s + u`` (N)."""
