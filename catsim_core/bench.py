@@ -92,12 +92,13 @@ def run_benchmark(
     results = [simulate(scenario) for _ in range(repeat)]
     result = min(results, key=lambda r: r.wall_time_s)
     simulated_s = result.steps * scenario.solver.time_step_s
-    floor, n_line, kd = _line_passes(scenario)
+    system = build_model(scenario).system  # one model for the timings below (3 km: 5 s of set-up each)
+    floor, n_line, kd = _line_passes(scenario, system=system)
     memory = memory_floor(n_line, kd)
     peak_MB = _peak_memory_MB()  # before the comparison builds two more steppers
-    compared = line_passes_speedup(scenario)
-    rest = (step_over_line_passes(scenario) if scenario.solver.mode == "linearized"
-            else nonlinear_over_linearized(scenario))
+    compared = line_passes_speedup(scenario, system=system)
+    rest = (step_over_line_passes(scenario, system=system) if scenario.solver.mode == "linearized"
+            else nonlinear_over_linearized(scenario, system=system))
     return {
         "scenario": str(path),
         **run_figures(scenario, result),
@@ -180,9 +181,10 @@ def line_passes_s_per_step(scenario: Scenario, steps: int = 200, blocks: int = 5
     return _line_passes(scenario, steps, blocks)[0]
 
 
-def _line_passes(scenario: Scenario, steps: int = 200, blocks: int = 5) -> tuple[float | None, int, int]:
+def _line_passes(scenario: Scenario, steps: int = 200, blocks: int = 5,
+                 system: System | None = None) -> tuple[float | None, int, int]:
     """:func:`line_passes_s_per_step`, the line's DOFs and the half-bandwidth of its effective matrix."""
-    stepper = LinearizedStepper(build_model(scenario).system)
+    stepper = LinearizedStepper(system or build_model(scenario).system)
     if scenario.solver.mode != "linearized":
         return None, stepper.n, stepper.kd
     st = stepper.initial_state()
@@ -197,12 +199,14 @@ def _line_passes(scenario: Scenario, steps: int = 200, blocks: int = 5) -> tuple
     return best, stepper.n, stepper.kd
 
 
-def line_passes_speedup(scenario: Scenario, steps: int = 30, rounds: int = 40) -> dict[str, Any] | None:
+def line_passes_speedup(scenario: Scenario, steps: int = 30, rounds: int = 40,
+                        system: System | None = None) -> dict[str, Any] | None:
     """The line passes of the scenario's solver against today's kernels, timed in turns in one process.
 
     The reference is the same kernels with the one-sided factor on one thread (``solver.factor = "one_sided"``,
     ``solver.threads = 1``). Each of ``rounds`` rounds times ``steps`` repetitions of each, one after the
-    other and in turns first, so that a change of the machine's load falls on both alike.
+    other and in turns first (:func:`_in_turns`), so that a change of the machine's load falls on both alike.
+    ``system``: the scenario's, if already built.
 
     Returns
     -------
@@ -213,38 +217,28 @@ def line_passes_speedup(scenario: Scenario, steps: int = 30, rounds: int = 40) -
     """
     if scenario.solver.mode != "linearized":
         return None
-    system = build_model(scenario).system
+    system = system or build_model(scenario).system
     reference = replace(system, options=replace(system.options, factor="one_sided", threads=1))
-    timed = {}
-    for key, sysm in (("compared", system), ("one_sided", reference)):
-        stepper = LinearizedStepper(sysm)
-        timed[key] = (stepper, stepper.initial_state(), 1e-3 * stepper.s_mass * sysm.line.mass)
-    times: dict[str, list[float]] = {key: [] for key in timed}
-    for r in range(rounds):
-        # the order alternates: timed against itself in 7 rounds, the one-sided factor came out 1.1 times
-        # faster when always second
-        for key in (("compared", "one_sided") if r % 2 == 0 else ("one_sided", "compared")):
-            stepper, st, rhs = timed[key]
-            start = time.perf_counter()
-            for _ in range(steps):
-                stepper.line_passes(st, rhs)
-            times[key].append((time.perf_counter() - start) / steps)
-    ratios = np.array(times["one_sided"]) / np.array(times["compared"])
-    return {"line_passes_one_sided_s_per_step": min(times["one_sided"]),
-            "line_passes_compared_s_per_step": min(times["compared"]),
-            "line_passes_speedup": min(times["one_sided"]) / min(times["compared"]),
+    compared, one_sided = (_line_passes_call(LinearizedStepper(sysm)) for sysm in (system, reference))
+    compared_t, one_sided_t = _in_turns(compared, one_sided, steps, rounds)
+    ratios = np.array(one_sided_t) / np.array(compared_t)
+    return {"line_passes_one_sided_s_per_step": min(one_sided_t),
+            "line_passes_compared_s_per_step": min(compared_t),
+            "line_passes_speedup": min(one_sided_t) / min(compared_t),
             "line_passes_speedup_range": [float(ratios.min()), float(ratios.max())]}
 
 
-def step_over_line_passes(scenario: Scenario, steps: int = 50, rounds: int = 30) -> dict[str, Any] | None:
+def step_over_line_passes(scenario: Scenario, steps: int = 50, rounds: int = 30,
+                          system: System | None = None) -> dict[str, Any] | None:
     """A whole linearized step against its line passes alone, timed in turns in one process.
 
     A step of the passage (:meth:`LinearizedStepper.step` and its :func:`~catsim_core.solver.outputs.outputs`, as
     :func:`~catsim_core.simulation.simulate` records them) costs its passes over the whole line plus the work
     at the pantographs (search, windows, the condensed laws, the bookkeeping). Each of ``rounds`` rounds times
-    ``steps`` steps of the passage from its start (after 100 steps that compile and warm up), then ``steps``
-    line passes on a second state of the same stepper, so that a change of the machine's load falls on both
-    alike; the passage goes on from round to round.
+    ``steps`` steps of the passage from its start (after 100 steps that compile and warm up) and ``steps``
+    line passes on a second state of the same stepper, in turns first (:func:`_in_turns`), so that a change of
+    the machine's load falls on both alike; the passage goes on from round to round. ``system``: the
+    scenario's, if already built.
 
     Returns
     -------
@@ -255,22 +249,22 @@ def step_over_line_passes(scenario: Scenario, steps: int = 50, rounds: int = 30)
     """
     if scenario.solver.mode != "linearized":
         return None
-    system = build_model(scenario).system
+    system = system or build_model(scenario).system
     stepper = LinearizedStepper(system)
-    passes = stepper.initial_state()
-    rhs = 1e-3 * stepper.s_mass * system.line.mass
-    step_t, pass_t = _in_turns(system, stepper, lambda: stepper.line_passes(passes, rhs), steps, rounds)
+    step_t, pass_t = _in_turns(_passage_step(system, stepper), _line_passes_call(stepper), steps, rounds)
     ratios = np.array(step_t) / np.array(pass_t)
     return {"step_s_per_step": min(step_t), "step_over_line_passes": min(step_t) / min(pass_t),
             "step_over_line_passes_range": [float(ratios.min()), float(ratios.max())]}
 
 
-def nonlinear_over_linearized(scenario: Scenario, steps: int = 20, rounds: int = 30) -> dict[str, Any] | None:
+def nonlinear_over_linearized(scenario: Scenario, steps: int = 20, rounds: int = 30,
+                              system: System | None = None) -> dict[str, Any] | None:
     """A nonlinear step of the passage against a linearized one on the same line, timed in turns in one process.
 
-    Each of ``rounds`` rounds times ``steps`` steps (with their outputs) of the nonlinear stepper, then as many
-    of the linearized one, each going on along its own passage from the start (after 100 steps that compile
-    and warm up), so that a change of the machine's load falls on both alike.
+    Each of ``rounds`` rounds times ``steps`` steps (with their outputs) of the nonlinear stepper and as many
+    of the linearized one, in turns first (:func:`_in_turns`), each going on along its own passage from the
+    start (after 100 steps that compile and warm up), so that a change of the machine's load falls on both
+    alike. ``system``: the scenario's, if already built.
 
     Returns
     -------
@@ -282,52 +276,58 @@ def nonlinear_over_linearized(scenario: Scenario, steps: int = 20, rounds: int =
     if scenario.solver.mode != "nonlinear":
         return None
     from catsim_core.solver.nonlinear import NonlinearStepper
-    from catsim_core.solver.outputs import outputs
-    from catsim_core.solver.state import PantographInputs
 
-    system = build_model(scenario).system
-    linear = LinearizedStepper(system)
-    st = linear.initial_state()
-    nominal = [PantographInputs() for _ in system.pantographs]
-
-    def linear_step() -> None:
-        linear.step(st, nominal)
-        outputs(system, st)
-
-    for _ in range(100):
-        linear_step()
-    nl_t, lin_t = _in_turns(system, NonlinearStepper(system), linear_step, steps, rounds)
+    system = system or build_model(scenario).system
+    nl_t, lin_t = _in_turns(_passage_step(system, NonlinearStepper(system)),
+                            _passage_step(system, LinearizedStepper(system)), steps, rounds)
     ratios = np.array(nl_t) / np.array(lin_t)
     return {"nonlinear_s_per_step": min(nl_t), "linearized_s_per_step": min(lin_t),
             "nonlinear_over_linearized": min(nl_t) / min(lin_t),
             "nonlinear_over_linearized_range": [float(ratios.min()), float(ratios.max())]}
 
 
-def _in_turns(system: System, stepper: Stepper, other: Callable[[], None], steps: int,
-              rounds: int) -> tuple[list[float], list[float]]:
-    """Seconds per call of ``steps`` steps of ``stepper`` along the passage (each with its outputs, as
-    ``simulate`` records them; after 100 that compile and warm up) and of ``steps`` calls of ``other``, in
-    ``rounds`` alternating rounds: the per-round times of each."""
+def _line_passes_call(stepper: LinearizedStepper) -> Callable[[], None]:
+    """One repetition of ``stepper``'s line passes on a state of its own (:meth:`LinearizedStepper.line_passes`)."""
+    st = stepper.initial_state()
+    # a right-hand side of the size of the step's (the arithmetic does not depend on the values)
+    rhs = 1e-3 * stepper.s_mass * stepper.system.line.mass
+    return lambda: stepper.line_passes(st, rhs)
+
+
+def _passage_step(system: System, stepper: Stepper) -> Callable[[], None]:
+    """The next step of ``stepper``'s passage with its outputs, as ``simulate`` records them, after 100 steps
+    that compile and warm up."""
     from catsim_core.solver.outputs import outputs
     from catsim_core.solver.state import PantographInputs
 
     st = stepper.initial_state()
     nominal = [PantographInputs() for _ in system.pantographs]
-    for _ in range(100):
+
+    def step() -> None:
         stepper.step(st, nominal)
         outputs(system, st)
-    step_t, other_t = [], []
-    for _ in range(rounds):
-        start = time.perf_counter()
-        for _ in range(steps):
-            stepper.step(st, nominal)
-            outputs(system, st)
-        step_t.append((time.perf_counter() - start) / steps)
-        start = time.perf_counter()
-        for _ in range(steps):
-            other()
-        other_t.append((time.perf_counter() - start) / steps)
-    return step_t, other_t
+
+    for _ in range(100):
+        step()
+    return step
+
+
+def _in_turns(first: Callable[[], None], second: Callable[[], None], steps: int,
+              rounds: int) -> tuple[list[float], list[float]]:
+    """Seconds per call of ``first`` and of ``second`` in each of ``rounds`` rounds of ``steps`` calls each.
+
+    The order alternates from round to round: timed against itself in 7 rounds, the one-sided factor came out
+    1.1 times faster when always second.
+    """
+    times: tuple[list[float], list[float]] = ([], [])
+    for r in range(rounds):
+        for k in ((0, 1) if r % 2 == 0 else (1, 0)):
+            call = (first, second)[k]
+            start = time.perf_counter()
+            for _ in range(steps):
+                call()
+            times[k].append((time.perf_counter() - start) / steps)
+    return times
 
 
 def _peak_memory_MB() -> float:

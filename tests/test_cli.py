@@ -429,9 +429,9 @@ def test_bench_reports_the_fastest_of_repeated_passages(monkeypatch: pytest.Monk
         return SimpleNamespace(steps=1000, n_dof=10, wall_time_s=next(walls), setup_time_s=0.1)
 
     monkeypatch.setattr(bench, "simulate", fake_simulate)
-    monkeypatch.setattr(bench, "_line_passes", lambda scenario: (4e-4, 10, 3))
+    monkeypatch.setattr(bench, "_line_passes", lambda scenario, **kw: (4e-4, 10, 3))
     monkeypatch.setattr(bench, "memory_floor", lambda n, kd: {"memory_floor_s_per_step": 1e-4})
-    monkeypatch.setattr(bench, "step_over_line_passes", lambda scenario: {"step_over_line_passes": 2.5})
+    monkeypatch.setattr(bench, "step_over_line_passes", lambda scenario, **kw: {"step_over_line_passes": 2.5})
     result = bench.run_benchmark(repeat=3)
     assert result["wall_time_s"] == 2.0 and result["real_time_factor"] == pytest.approx(2.0 / 1.0)
     assert result["real_time_factor_runs"] == pytest.approx([3.0, 2.0, 2.5]) and result["repeat"] == 3
