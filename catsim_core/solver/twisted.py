@@ -191,9 +191,13 @@ class TwistedCholesky:
         y[:m] = lapack.dtbtrs(self.upper[:, :m], rhs[:m, None], uplo="U", trans="T")[0][:, 0]
         y[m + kd:] = lapack.dtbtrs(self.reverse[:, :nb], rhs[:m + kd - 1:-1, None], uplo="U",
                                    trans="T")[0][::-1, 0]
-        t = rhs[m:m + kd] - self.x_top @ y[m - kd:m] - self.x_bottom @ y[m + kd:m + 2 * kd]
-        y[m:m + kd] = solve_triangular(self.middle, t, lower=True)
+        y[m:m + kd] = self._middle_rows(rhs[m:m + kd], y[m - kd:m], y[m + kd:m + 2 * kd])
         return y
+
+    def _middle_rows(self, r: np.ndarray, y_top: np.ndarray, y_bottom: np.ndarray) -> np.ndarray:
+        """The middle block's rows of ``F^-1``: ``L_M^-1 (r - X_T y_top - X_B y_bottom)``, (kd,), with the top
+        chain's last and the bottom chain's first ``kd`` values (``_compiled._middle_rows`` compiled)."""
+        return solve_triangular(self.middle, r - self.x_top @ y_top - self.x_bottom @ y_bottom, lower=True)
 
     def backward(self, y: np.ndarray) -> np.ndarray:
         """``u = F^-T y``, (n,), on LAPACK."""
@@ -249,8 +253,7 @@ class TwistedCholesky:
             near = np.zeros(3 * kd)  # the top chain's last kd values, the middle, the bottom chain's first kd
             a, b = max(start, m - kd), min(stop, m + 2 * kd)
             near[a - m + kd:b - m + kd] = z[a - start:b - start]
-            t = w[m - start:m + kd - start] - self.x_top @ near[:kd] - self.x_bottom @ near[2 * kd:]
-            z[m - start:m + kd - start] = solve_triangular(self.middle, t, lower=True)
+            z[m - start:m + kd - start] = self._middle_rows(w[m - start:m + kd - start], near[:kd], near[2 * kd:])
         return start, z
 
     def _chain(self, top: bool, first: int, stop: int, rhs: np.ndarray) -> np.ndarray:
