@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import os
 import sys
 import time
@@ -139,6 +140,8 @@ def _format_value(value: Any, unit: str = "") -> str:
     if value is None:
         return "n/a"
     if isinstance(value, float):
+        if math.isnan(value):
+            return "n/a"
         return f"{value:.2f}" if unit == "%" else f"{value:.1f}" if unit in ("N", "mm") else f"{value:.4g}"
     if isinstance(value, list):
         return " ".join(_format_value(v, unit) for v in value)
@@ -333,6 +336,8 @@ def _print_run(scenario: Scenario, result: SimulationResult) -> None:
         rows = [("quantity", "value", "unit")]
         rows += [(label, _format_value(values[key], unit), unit) for key, (label, unit) in _QUANTITIES.items()]
         print(_table(rows, right=(False, True, False)))
+        if math.isnan(stats.max_uplift_at_support_mm):
+            print("  no support (steady arm) lies in the window, so there is no uplift at a support")
         zones = stats.support_zones
         if zones is not None:
             print(f"  raw force in the {zones.before_m:g} m before the supports: std {zones.raw_std_N:.1f} N (inside "

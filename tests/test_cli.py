@@ -184,6 +184,17 @@ def test_run_prints_statistics_and_progress(short_run: dict[str, Any]) -> None:
     assert "\r" in stderr and stderr.endswith("\n")  # CATSIM_PROGRESS=1 draws the bar
 
 
+def test_a_window_without_a_support_says_so_instead_of_printing_nan(tmp_path: Path) -> None:
+    # the EN 50318 supports stand every 60 m: a window from 65 to 100 m holds none
+    window = [o for o in SHORT if not o.startswith("output.statistics_start_m")] + ["output.statistics_start_m=65"]
+    code, stdout, _ = _main(["run", SCENARIO, "--out", str(tmp_path), *_sets(window), "--no-plots"])
+    assert code == 0
+    assert "nan" not in stdout
+    assert "no support (steady arm) lies in the window" in stdout
+    (stats,) = json.loads((tmp_path / "summary.json").read_text())["statistics"]
+    assert stats["max_uplift_at_support_mm"] is None
+
+
 def test_run_no_plots_and_speed_warning(tmp_path: Path) -> None:
     code, _, stderr = _main(["run", SCENARIO, "--out", str(tmp_path), *_sets(SHORT),
                              "--set", "operation.speed_km_h=320", "--no-plots"])
