@@ -266,7 +266,7 @@ def _run_plan(scenario: Scenario) -> RunPlan:
 def _solver_options(scenario: Scenario) -> SolverOptions:
     sv = scenario.solver
     return SolverOptions(mode=sv.mode, kernels=sv.kernels, influence_tolerance=sv.influence_tolerance,
-                         newton_tolerance_N=sv.newton_tolerance_N, max_newton_iterations=sv.max_newton_iterations,
+                         newton_tolerance_m=sv.newton_tolerance_m, max_newton_iterations=sv.max_newton_iterations,
                          factor=sv.factor, threads=sv.threads)
 
 

@@ -569,8 +569,11 @@ class SolverParams:
     element_length_m: float = param(0.25, unit="m", min=0.02, max=5.0, doc="maximum wire element length")
     newmark_beta: float = param(0.25, unit="-", min=0.0, min_exclusive=True, max=0.5, doc="Newmark beta")
     newmark_gamma: float = param(0.5, unit="-", min=0.5, max=1.0, doc="Newmark gamma (>= 0.5 for stability)")
-    newton_tolerance_N: float = param(1.0e-2, unit="N", min=0.0, min_exclusive=True, max=10.0,
-                                      doc="largest out-of-balance nodal force at which Newton-Raphson stops")
+    newton_tolerance_m: float = param(
+        2.0e-9, unit="m", min=0.0, min_exclusive=True, max=1.0e-3,
+        doc="Newton-Raphson stops when the out-of-balance force the last solve left, divided at every DOF by "
+            "that DOF's diagonal of the iteration matrix (the displacement it would give the DOF alone), is at "
+            "most this")
     max_newton_iterations: int = param(20, unit="-", min=1, max=200, doc="Newton-Raphson iteration cap")
     influence_tolerance: float = param(1.0e-10, unit="-", min=0.0, min_exclusive=True, max=1e-4,
                                        doc="relative size below which influence-column entries are dropped")

@@ -741,7 +741,7 @@ def test_standing_train_presses_its_static_uplift(fmu, scenario):
     out = in_fresh_process(child_standing_train, fmu, scenario)
     force = out[:, OUTPUTS.index("pan1.contact_force")]
     assert force[0] == pytest.approx(120.0, rel=1e-9)
-    # the static state is solved to solver.newton_tolerance_N = 0.01 N; what is left of it rings on in the
+    # the static state is solved to an out-of-balance force of 1e-4 N (solver/statics.py); what is left rings on in the
     # line's lightly damped modes (0.018 N at most over 2 s, measured)
     np.testing.assert_allclose(force, 120.0, rtol=0.0, atol=5 * 1e-2)
     np.testing.assert_array_equal(out[:, OUTPUTS.index("pan1.position")], 30.0)

@@ -88,6 +88,31 @@ def test_nonlinear_steps_count_violations_and_substeps() -> None:
     assert result.counters["newton_iterations"] >= result.steps
 
 
+def _contact_forces(overrides: list[str], steps: int) -> tuple[np.ndarray, float]:
+    """The contact force of ``steps`` nonlinear steps of the EN 50318 stretch, and the solves per step."""
+    model = build_model(load_scenario(bundled_scenario("en50318_2002"), SHORT + ["solver.mode=nonlinear",
+                                                                                 *overrides]))
+    stepper = NonlinearStepper(model.system)
+    st = stepper.initial_state()
+    forces = []
+    for _ in range(steps):
+        stepper.step(st, [PantographInputs()])
+        forces.append(outputs(model.system, st).contact_force_N[0])
+    return np.array(forces), st.counters["newton_iterations"] / steps
+
+
+def test_the_weighted_convergence_test_pins_the_contact_force_with_fewer_solves() -> None:
+    """The default test (out-of-balance over the iteration matrix's diagonal at most 2e-9 m) against iterating
+    to 1e-15 m, about 1e-9 N on the contact wire: the contact force within 0.02 N (measured over whole EN
+    passages: 0.0004-0.010 N), in fewer solves."""
+    default, solves = _contact_forces([], 400)
+    tight, tight_solves = _contact_forces(["solver.newton_tolerance_m=1e-15", "solver.max_newton_iterations=40"],
+                                          400)
+    assert np.max(np.abs(default - tight)) <= 0.02
+    assert default.max() > 100.0  # in contact, over a stretch with droppers and a support
+    assert solves < tight_solves - 2
+
+
 def test_a_cut_step_is_two_steps_of_half_the_step() -> None:
     """A step cut in halves gives, bit for bit, the state of two steps of a stepper built with dt / 2 from the
     same state on its finer grid; the state is back on the step's grid after it."""
@@ -122,7 +147,7 @@ def test_a_step_that_never_converges_is_cut_to_a_sixteenth_then_refused() -> Non
     the step is cut down to dt / 16 and then refused with the error, and the state is left as it was."""
     model = build_model(load_scenario(bundled_scenario("en50318_2002"),
                                       SHORT + ["solver.mode=nonlinear", "solver.max_newton_iterations=1",
-                                               "solver.newton_tolerance_N=1e-12"]))
+                                               "solver.newton_tolerance_m=1e-20"]))
     stepper = NonlinearStepper(model.system)
     st = stepper.initial_state()
     before = st.copy()

@@ -149,6 +149,32 @@ def test_compiled_cable_correction_equals_the_sparse_one() -> None:
 
 
 @needs_numba
+def test_a_newton_iterations_passes_are_the_numpy_expressions() -> None:
+    """``iterate``: d(u), the next right-hand side r + d(u) and the weighted change max |d(u) - d_prev| w,
+    compiled as numpy computes them; NaN in d gives NaN."""
+    from catsim_core.model import build_model
+    from catsim_core.solver.nonlinear import CableCorrection
+
+    model = build_model(load_scenario(bundled_scenario("en50318_2002"), ["solver.mode=nonlinear"]))
+    assert model.line.cable is not None
+    rng = np.random.default_rng(5)
+    u, d_prev, r_pred = (s * rng.standard_normal(model.n) for s in (1e-3, 1.0, 10.0))
+    weight = rng.uniform(1e-8, 1e-6, model.n)
+    results = []
+    for compiled in (False, True):
+        corr = CableCorrection(model.line.cable, model.n, compiled=compiled)
+        d_out, rhs_out = np.empty(model.n), np.empty(model.n)
+        change = corr.iterate(u, d_prev, r_pred, weight, d_out, rhs_out)
+        np.testing.assert_array_equal(rhs_out, r_pred + d_out)
+        assert change == np.max(np.abs(d_out - d_prev) * weight)
+        bad = u.copy()
+        bad[model.line.cable.ends.max()] = np.nan  # a translation of a beam's end
+        assert np.isnan(corr.iterate(bad, d_prev, r_pred, weight, d_out, rhs_out))
+        results.append(change)
+    assert results[1] == pytest.approx(results[0], rel=1e-9)
+
+
+@needs_numba
 def test_compiled_kernels_are_cached_per_user_wherever_the_sources_sit(tmp_path):
     # an FMU extracts catsim_core into a new folder at every instantiation, with new file times: a kernel
     # compiled from one copy must be loaded, not compiled again, by another copy of the same sources

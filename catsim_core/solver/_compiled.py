@@ -563,16 +563,17 @@ def cable_correction(u, ends, chord_static, rest_length, ea, k_static, f_static,
 
 
 @nb.njit(cache=True, nogil=True)
-def newton_update(u, ends, chord_static, rest_length, ea, k_static, f_static, d_prev, r_pred, d_out,
+def newton_update(u, ends, chord_static, rest_length, ea, k_static, f_static, d_prev, r_pred, weight, d_out,
                   rhs_out):  # pragma: no cover - compiled
     """One Newton iteration's passes after its solve, in one call: ``d_out = d(u)`` (``cable_correction``), the
-    change ``max |d_out - d_prev|`` it returns (NaN if any entry is not a number, as ``np.max`` gives) and the
-    next iteration's right-hand side ``rhs_out = r_pred + d_out``: the numbers of the numpy expressions."""
+    weighted change ``max |d_out - d_prev| * weight`` it returns (NaN if any entry is not a number, as
+    ``np.max`` gives) and the next iteration's right-hand side ``rhs_out = r_pred + d_out``: the numbers of the
+    numpy expressions."""
     cable_correction(u, ends, chord_static, rest_length, ea, k_static, f_static, d_out)
     change = 0.0
     bad = False
     for i in range(d_out.shape[0]):
-        x = abs(d_out[i] - d_prev[i])
+        x = abs(d_out[i] - d_prev[i]) * weight[i]
         bad = bad or np.isnan(x)
         change = max(change, x)
         rhs_out[i] = r_pred[i] + d_out[i]

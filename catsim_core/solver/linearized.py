@@ -73,6 +73,8 @@ class LinearizedStepper:
     pantographs : PantographOperators
     s_mass, s_stiff : float
         ``S = s_stiff K_s + K_c + s_mass M``.
+    s_diagonal : ndarray (n,)
+        The diagonal of ``S`` (N/m on translations, N m on rotations).
     kd : int
         Half-bandwidth of ``S``.
     """
@@ -91,6 +93,7 @@ class LinearizedStepper:
             self.s_mass = nm.c0 + nm.c1 * a0
             self.s_stiff = 1.0 + nm.c1 * a1
             s = self.s_stiff * line.k_struct + self.k_clamp + sp.diags(self.s_mass * line.mass)
+            self.s_diagonal = s.diagonal()  # (n,) the effective matrix's diagonal (N/m, N m)
             factor = BandedCholesky(s)
             self.kd = factor.bandwidth
             opts = system.options

@@ -23,16 +23,26 @@ checked against the laws (:func:`catsim_core.solver.consistency.law_violation`):
 The iteration matrix is the effective stiffness at the static state, ``S = K_0 + c1 C + c0 M``, already
 factorised for the linearized mode (modified Newton). At dt = 1 ms, ``S`` is dominated by ``c0 M`` and the
 change of the tangent during a passage (uplift of a few cm on tensioned wires) is a small part of it, so
-the iterations contract fast: on the EN 50318 line at 300 km/h the change of ``d`` falls from about 15 N in
-the first iteration to 0.06, 0.02 and 1e-4 N (4.5 solves per step on average). The contact and
-slack-dropper terms enter each iteration exactly, through the same condensation as the linearized mode.
+the iterations contract fast. The contact and slack-dropper terms enter each iteration exactly, through the
+same condensation as the linearized mode.
 
 Iteration ``k`` solves ``S u^{k+1} = r_n + d(u^k) + B nu`` with the linear predictor ``r_n`` and the
 nonlinear correction ``d(u) = K_0 u + f_elements(u_s + u) + f_external``, which is zero for a linear
 structure. Bending, torsion and springs are linear, so only the cable action remains in it:
 ``d(u) = K_c0 u + f_cable(u_s + u) - f_cable(u_s)`` with the cable tangent ``K_c0`` at the static state.
-Convergence: the iteration changes ``d`` by at most ``solver.newton_tolerance_N`` at every DOF
-(``|d(u^{k+1}) - d(u^k)|_inf``, the out-of-balance force the last solve left).
+
+Convergence: the out-of-balance force the last solve left, ``r = d(u^{k+1}) - d(u^k)``, divided at every DOF
+by that DOF's diagonal of ``S`` (the displacement it would give the DOF alone, a Jacobi estimate of what the
+next iteration would change) is at most ``solver.newton_tolerance_m`` (default 2e-9 m). A force alone is the
+wrong measure here: the error of the fixed tangent is the rotation of stiff bars (a 0.25 m contact-wire
+element has EA / l = 5.6e7 N/m along it against about 1.9e6 N/m across), so a change of the vertical forces
+leaves axial out-of-balance forces of half its size that move the wire by less than a nanometre, and the
+next iteration turns them into vertical ones a hundred times smaller. Measured on EN 50318 at 300 km/h, the
+largest change of ``d`` over four iterations went 24, 0.08, 0.03 and 2e-4 N (median over 1,100 steps), the
+third almost all axial. A force tolerance of 0.01 N took 3.9 solves a step for that; the weighted test at
+2e-9 m takes 3.2 and gives the contact force within 0.010 N of a run iterated to 1e-7 N (the 0.01 N test:
+0.008 N). At 250 km/h: 3.0 solves and 0.0004 N (0.01 N: 3.5 solves and 0.015 N); on the paper's Table 1
+case 3.0 solves and 0.012 N (0.01 N: 3.2 solves and 0.24 N).
 
 :class:`NonlinearStepper` composes the linearized mode's frozen pieces (its predictor, contact search,
 condensation, exact solve, and update) in its Newton loop; it does not subclass it.
@@ -96,7 +106,7 @@ class CableCorrection:
             self._compiled = _compiled
             zero = np.zeros(n)
             self(zero)  # compile it now, not in the first step (see kernels)
-            self.iterate(zero, zero, zero, np.empty(n), np.empty(n))
+            self.iterate(zero, zero, zero, zero, np.empty(n), np.empty(n))
 
     def cable_force(self, u: np.ndarray) -> np.ndarray:
         """Forces of the exact cable action of all beams on the free DOFs at ``u_s + u`` (N)."""
@@ -106,19 +116,20 @@ class CableCorrection:
         fe = n_ax[:, None] * e
         return self._scatter @ np.stack([fe, fe], axis=1).ravel()
 
-    def iterate(self, u: np.ndarray, d_prev: np.ndarray, r_pred: np.ndarray, d_out: np.ndarray,
-                rhs_out: np.ndarray) -> float:
+    def iterate(self, u: np.ndarray, d_prev: np.ndarray, r_pred: np.ndarray, weight: np.ndarray,
+                d_out: np.ndarray, rhs_out: np.ndarray) -> float:
         """A Newton iteration's passes after its solve: ``d_out = d(u)``, the next right-hand side
-        ``rhs_out = r_pred + d_out`` and the change ``max |d_out - d_prev|`` (N), returned (NaN if any entry of
-        ``d`` is NaN, as ``np.max`` gives). The compiled kernels make them one pass over the line; the numbers
-        are the same."""
+        ``rhs_out = r_pred + d_out`` and the weighted change ``max |d_out - d_prev| * weight``, returned (NaN
+        if any entry of ``d`` is NaN, as ``np.max`` gives). The compiled kernels make them one pass over the
+        line; the numbers are the same."""
         c = self.cable
         if self.compiled:
             return float(self._compiled.newton_update(u, self._ends_c, c.chord_static_m, c.rest_length_m, c.ea_N,
-                                                      self._k_beam, self._f_beam, d_prev, r_pred, d_out, rhs_out))
+                                                      self._k_beam, self._f_beam, d_prev, r_pred, weight, d_out,
+                                                      rhs_out))
         d_out[:] = self(u)
         np.add(r_pred, d_out, out=rhs_out)
-        return float(np.max(np.abs(d_out - d_prev)))
+        return float(np.max(np.abs(d_out - d_prev) * weight))
 
     def __call__(self, u: np.ndarray) -> np.ndarray:
         """``d(u)`` (N), a new array."""
@@ -152,6 +163,8 @@ class NonlinearStepper:
                              "model with solver.mode = 'nonlinear'")
         self.system = system
         self.frozen = LinearizedStepper(system)
+        # the convergence test's weights: the displacement an out-of-balance force gives its DOF alone
+        self._compliance = 1.0 / self.frozen.s_diagonal
         self.blas = self.frozen.blas
         self.kernels = self.frozen.kernels
         self.min_dt_s = system.dt / 2**self.SUBSTEP_LEVELS if min_dt_s is None else min_dt_s
@@ -252,9 +265,9 @@ class NonlinearStepper:
         for _it in range(opts.max_newton_iterations):
             counters["newton_iterations"] = counters.get("newton_iterations", 0) + 1
             sol = self.frozen.condensation.solve(prob, rhs, slack, in_c, pen, counters, frozen=False, dt=dt)
-            residual = self.correction.iterate(sol.u, d_k, r_pred, d_new, spare)
+            residual = self.correction.iterate(sol.u, d_k, r_pred, self._compliance, d_new, spare)
             d_k, d_new = d_new, d_k
-            if residual <= opts.newton_tolerance_N:
+            if residual <= opts.newton_tolerance_m:
                 return sol
             rhs, spare = spare, rhs
             if not (np.array_equal(sol.in_contact, in_c) and np.array_equal(sol.penetrating, pen)
@@ -263,7 +276,8 @@ class NonlinearStepper:
             slack, in_c, pen = sol.slack.copy(), sol.in_contact, sol.penetrating
         raise NewtonConvergenceError(
             f"Newton-Raphson did not converge in {opts.max_newton_iterations} iterations at step {prob.step} "
-            f"(t = {prob.step * dt:.6f} s, dt = {dt:.6g} s); out-of-balance force {residual:.3g} N")
+            f"(t = {prob.step * dt:.6f} s, dt = {dt:.6g} s): the out-of-balance force over the iteration matrix's "
+            f"diagonal is {residual:.3g} m, against solver.newton_tolerance_m = {opts.newton_tolerance_m:.3g} m")
 
 
 def _restore(state: State, saved: State) -> None:

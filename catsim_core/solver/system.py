@@ -312,15 +312,16 @@ class SolverOptions:
         Banded factor of the effective matrix (:class:`catsim_core.solver.twisted.TwistedCholesky`).
     threads : int
         Threads of the line-wide sweeps (2: the two-sided factor's chains on two cores).
-    newton_tolerance_N : float
-        Out-of-balance force at which the nonlinear mode's iterations stop (N).
+    newton_tolerance_m : float
+        The nonlinear mode's iterations stop when the out-of-balance force divided by the iteration matrix's
+        diagonal is at most this at every DOF (m).
     max_newton_iterations : int
     """
 
     mode: Literal["linearized", "nonlinear"]
     kernels: Literal["auto", "compiled", "numpy"]
     influence_tolerance: float
-    newton_tolerance_N: float
+    newton_tolerance_m: float
     max_newton_iterations: int
     factor: Literal["one_sided", "two_sided"] = "one_sided"
     threads: int = 1
