@@ -27,7 +27,7 @@ import csv
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -189,7 +189,7 @@ def plot_contact_force(result: CoSimResult, path: Path) -> Path:
 
 
 def benchmark(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST,
-              stop_time_s: float | None = None, repeat: int = 1) -> dict[str, float]:
+              stop_time_s: float | None = None, repeat: int = 1) -> dict[str, Any]:
     """Wall time of the three-FMU co-simulation and of the direct catsim_core run of the same scenario.
 
     The direct run is given the co-simulation's base motion and lift (:func:`replay_inputs`), so both compute
@@ -198,9 +198,11 @@ def benchmark(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST,
     the first to the last doStep (with the transfers and the recording), the core the stepping loop of
     :func:`catsim_core.simulation.simulate` (with its recording). Each runs in a fresh interpreter, so the
     FMU loads its own packed catsim_core and neither run warms the other's caches. With ``repeat`` > 1 the
-    two alternate ``repeat`` times and the shortest time of each counts (the least disturbed by other
-    processes). The processor times are reported as well: on a shared machine the wall times of two runs
-    made one after the other also differ by what the other processes took.
+    two run in ``repeat`` rounds, one of each per round, the order swapped from round to round; the shortest
+    time of each counts (the least disturbed by other processes), and each round's own overhead gives the
+    median and the range over the rounds: two runs made one after the other share the machine's load of the
+    moment, which on a shared machine moves a single run by 15 % or more. The processor times are reported as
+    well.
 
     Returns
     -------
@@ -209,7 +211,8 @@ def benchmark(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST,
         ``direct_steps``, ``ratio`` (co-simulation over direct wall time), ``overhead_percent`` and
         ``overhead_us_per_step``: the co-simulation's extra wall time per communication step, which stays
         meaningful whatever the core's own speed; ``cpu_overhead_percent``, ``cpu_overhead_us_per_step``:
-        the same in processor time.
+        the same in processor time; ``overhead_percent_median`` and ``overhead_percent_range`` (lowest and
+        highest) of the rounds' own wall-time overheads.
 
     Notes
     -----
@@ -221,14 +224,18 @@ def benchmark(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST,
 
     ctx = multiprocessing.get_context("spawn")
     cosim, direct = [], []
-    for _ in range(max(1, repeat)):
-        with ProcessPoolExecutor(1, mp_context=ctx, max_tasks_per_child=1) as pool:
-            *timing, inputs = pool.submit(_cosim_wall_time, scenario, fmu_dir, stop_time_s).result()
-            cosim.append(tuple(timing))
-        with ProcessPoolExecutor(1, mp_context=ctx, max_tasks_per_child=1) as pool:
-            # the same scenario: the car body's base motion and the tunnel's lift replayed as the core's inputs
-            direct.append(pool.submit(_direct_wall_time, scenario, stop_time_s, inputs).result())
-    out: dict[str, float] = {"steps": cosim[0][2], "direct_steps": direct[0][2]}
+    inputs = None
+    for r in range(max(1, repeat)):
+        # the direct run needs the co-simulation's inputs: the first round runs the co-simulation first
+        for kind in (("cosim", "direct") if r % 2 == 0 else ("direct", "cosim")):
+            with ProcessPoolExecutor(1, mp_context=ctx, max_tasks_per_child=1) as pool:
+                if kind == "cosim":
+                    *timing, inputs = pool.submit(_cosim_wall_time, scenario, fmu_dir, stop_time_s).result()
+                    cosim.append(tuple(timing))
+                else:
+                    # the same scenario: the car body's base motion and the tunnel's lift as the core's inputs
+                    direct.append(pool.submit(_direct_wall_time, scenario, stop_time_s, inputs).result())
+    out: dict[str, Any] = {"steps": cosim[0][2], "direct_steps": direct[0][2]}
     for kind, k in (("wall", 0), ("cpu", 1)):
         co, di = min(r[k] for r in cosim), min(r[k] for r in direct)
         per_step_us = 1e6 * (co / out["steps"] - di / out["direct_steps"])
@@ -236,6 +243,9 @@ def benchmark(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST,
         out.update({f"cosim_{kind}_s": co, f"direct_{kind}_s": di, f"{prefix}overhead_us_per_step": per_step_us,
                     f"{prefix}overhead_percent": 100.0 * per_step_us / (1e6 * di / out["direct_steps"])})
     out["ratio"] = out["cosim_wall_s"] / out["direct_wall_s"]
+    rounds = [100.0 * ((c[0] / out["steps"]) / (d[0] / out["direct_steps"]) - 1.0) for c, d in zip(cosim, direct)]
+    out["overhead_percent_median"] = float(np.median(rounds))
+    out["overhead_percent_range"] = [min(rounds), max(rounds)]
     return out
 
 
@@ -319,7 +329,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _print_benchmark(b: dict[str, float], repeat: int) -> None:
+def _print_benchmark(b: dict[str, Any], repeat: int) -> None:
     for name, run_ in (("three-FMU co-simulation", "cosim"), ("direct catsim_core run", "direct")):
         n = b["steps" if run_ == "cosim" else "direct_steps"]
         wall, cpu = b[f"{run_}_wall_s"], b[f"{run_}_cpu_s"]
@@ -329,6 +339,10 @@ def _print_benchmark(b: dict[str, float], repeat: int) -> None:
     print(f"co-simulation overhead:   {b['overhead_percent']:+7.2f} % ({b['overhead_us_per_step']:+.1f} us per "
           f"communication step); processor time {b['cpu_overhead_percent']:+.2f} % "
           f"({b['cpu_overhead_us_per_step']:+.1f} us){shortest}")
+    if repeat > 1:
+        lo, hi = b["overhead_percent_range"]
+        print(f"overhead of each round:   median {b['overhead_percent_median']:+.2f} % over {repeat} rounds "
+              f"(range {lo:+.2f} to {hi:+.2f} %; the order of the two runs swapped every round)")
 
 
 if __name__ == "__main__":

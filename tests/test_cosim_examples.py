@@ -82,6 +82,49 @@ def test_benchmark_prints_both_runs_and_the_overhead_per_step(dist, scenario, ca
                      r"processor time [-+]\d+\.\d\d % \([-+]\d+\.\d us\)", out)
 
 
+def test_benchmark_rounds_take_turns_and_give_the_median_overhead(dist, scenario, monkeypatch, capsys):
+    """``--repeat 3``: the rounds swap the order of the two runs, and each round's own overhead gives the
+    median and the range (here from fake timings, so the figures are known)."""
+    sys.path.insert(0, str(ROOT))
+    from co_sim_examples import run_cosim
+
+    order, cosim_s, direct_s = [], iter([1.10, 1.30, 1.00]), iter([1.00, 1.00, 0.80])
+
+    class _Done:
+        def __init__(self, value):
+            self.value = value
+
+        def result(self):
+            return self.value
+
+    class _Pool:
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def submit(self, fn, *args):
+            order.append(fn.__name__)
+            if fn is run_cosim._cosim_wall_time:
+                return _Done((next(cosim_s), 0.5, 100, {}))
+            return _Done((next(direct_s), 0.5, 100))
+
+    monkeypatch.setattr("concurrent.futures.ProcessPoolExecutor", _Pool)
+    b = run_cosim.benchmark(scenario, fmu_dir=dist, repeat=3)
+    assert order == ["_cosim_wall_time", "_direct_wall_time", "_direct_wall_time", "_cosim_wall_time",
+                     "_cosim_wall_time", "_direct_wall_time"]
+    rounds = [100 * (1.10 / 1.00 - 1), 100 * (1.30 / 1.00 - 1), 100 * (1.00 / 0.80 - 1)]  # +10, +30, +25 %
+    assert b["overhead_percent_median"] == pytest.approx(sorted(rounds)[1])
+    assert b["overhead_percent_range"] == pytest.approx([min(rounds), max(rounds)])
+    assert b["overhead_percent"] == pytest.approx(100 * (1.00 / 0.80 - 1))  # the shortest of each: 1.00, 0.80
+    run_cosim._print_benchmark(b, 3)
+    assert "median +25.00 % over 3 rounds (range +10.00 to +30.00 %" in capsys.readouterr().out
+
+
 def child_loaded_binaries(dist):
     sys.path.insert(0, str(ROOT))
     from co_sim_examples.host.fmu import Slave
