@@ -283,6 +283,19 @@ def _coerce_float(value: Any, key: str, meta: Mapping[str, Any], source: str | N
     return float(value)
 
 
+def _unknown_key_text(cls: type, path: str, name: str, names: list[str], source: str | None) -> str:
+    """The message for a key ``name`` that ``cls`` does not have: what replaced it (``cls.REPLACED_KEYS``, a
+    mapping of old keys to an explanation), or the nearest key, and the allowed keys."""
+    replaced: Mapping[str, str] = getattr(cls, "REPLACED_KEYS", {})
+    if name in replaced:
+        text = f"{_join(path, name)} is no longer a key: {replaced[name]}"
+    else:
+        close = difflib.get_close_matches(name, names, n=1)
+        text = f"unknown key {_join(path, name)}" + (f" (did you mean {close[0]}?)" if close else "")
+    text += f"; allowed keys in {path or 'the top level'}: {', '.join(names)}"
+    return text + (f" [in {source}]" if source else "")
+
+
 def load_dataclass(cls: type[T], table: Mapping[str, Any], *, path: str = "", source: str | None = None) -> T:
     """Build a parameter dataclass from a TOML table, validating keys, types and ranges.
 
@@ -314,11 +327,8 @@ def load_dataclass(cls: type[T], table: Mapping[str, Any], *, path: str = "", so
     names = [f.name for f in fields]
     for name in table:
         if name not in names:
-            close = difflib.get_close_matches(name, names, n=1)
-            text = f"unknown key {_join(path, name)}" + (f" (did you mean {close[0]}?)" if close else "")
-            text += f"; allowed keys in {path or 'the top level'}: {', '.join(names)}"
-            text += f" [in {source}]" if source else ""
-            raise ParameterError(text, key=_join(path, name), value=table[name], source=source)
+            raise ParameterError(_unknown_key_text(cls, path, name, names, source), key=_join(path, name),
+                                 value=table[name], source=source)
     kwargs = {}
     for f in fields:
         key = _join(path, f.name)

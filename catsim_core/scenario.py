@@ -23,7 +23,7 @@ import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 from catsim_core import wires
 from catsim_core.accelerators import compiled_available
@@ -586,6 +586,13 @@ class SolverParams:
             "ends towards a middle block (two_sided: two independent chains per sweep)")
     threads: int = param(1, unit="-", min=1, max=2,
                          doc="threads of the line-wide sweeps: 2 runs the two-sided factor's chains on two cores")
+
+    #: keys of earlier versions, with what took their place (the loader's message for a file that has one)
+    REPLACED_KEYS: ClassVar[Mapping[str, str]] = {
+        "newton_tolerance_N": "the Newton iterations stop on the out-of-balance force divided by the iteration "
+                              "matrix's diagonal, solver.newton_tolerance_m (m, default 2e-9; 0.01 N on a "
+                              "contact-wire DOF is about 5e-9 m)",
+    }
 
     def check(self) -> None:
         if self.threads == 2 and self.factor != "two_sided":

@@ -88,6 +88,17 @@ def test_unknown_key_names_path_source_allowed_keys_and_suggestion():
     assert "tension_N, mass_per_length_kg_m" in msg and "[in scenarios/x.toml]" in msg
 
 
+def test_a_replaced_key_says_what_took_its_place():
+    from catsim_core.scenario import bundled_scenario, load_scenario
+
+    with pytest.raises(ParameterError) as info:
+        load_scenario(bundled_scenario("en50318_2002"), ["solver.newton_tolerance_N=0.01"])
+    assert info.value.key == "solver.newton_tolerance_N"
+    assert str(info.value).startswith("solver.newton_tolerance_N is no longer a key: the Newton iterations stop on "
+                                      "the out-of-balance force divided by the iteration matrix's diagonal, "
+                                      "solver.newton_tolerance_m (m, default 2e-9")
+
+
 def test_unknown_key_without_close_match_has_no_suggestion():
     table = line_table() | {"zzz": 1}
     assert "did you mean" not in str(load_error(table))
