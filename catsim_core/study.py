@@ -512,8 +512,10 @@ def _run_on_dask(todo: list[Case], finished, *, workers: int | None, scheduler: 
             client = stack.enter_context(Client(scheduler, timeout="30s"))
         else:
             n = workers or os.cpu_count() or 1
+            # ":0": the scheduler's web server on a free port. With None, distributed (2026.11) still serves
+            # it on its default :8787 and warns "Port 8787 is already in use" when another cluster holds it
             cluster = stack.enter_context(LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                                       dashboard_address=None))
+                                                       dashboard_address=":0"))
             client = stack.enter_context(Client(cluster))
         futures = {client.submit(task, case, keep_timeseries, key=f"catsim-case-{case.case_id}",
                                  retries=retries, pure=False): case for case in todo}

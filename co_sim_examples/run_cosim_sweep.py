@@ -55,8 +55,9 @@ def sweep(speeds_km_h, *, fmu_dir: str | Path = DIST, scenario: str | Path | Non
     if scheduler:
         client, cluster = Client(scheduler, timeout="30s"), None
     else:
+        # ":0": a free port for the scheduler's web server (None still asks for 8787, see catsim_core.study)
         cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+                               dashboard_address=":0")
         client = Client(cluster)
     try:
         futures = [client.submit(cosim_case, float(v), str(fmu_dir), None if scenario is None else str(scenario),

@@ -114,6 +114,31 @@ def test_an_invalid_combination_fails_alone(tmp_path):
     assert [c["status"] for k, c in statuses.items() if k != (85.0, 88.0)] == ["done"] * 3
 
 
+def test_a_study_beside_another_cluster_takes_a_free_port_without_a_warning(tmp_path):
+    """Another cluster (here: a socket) holds dask's default web port 8787: the study's LocalCluster serves on
+    a free port and says nothing (distributed warned "Port 8787 is already in use" with dashboard_address=None)."""
+    import socket
+    import warnings
+
+    holder = socket.socket()
+    try:
+        holder.bind(("", 8787))
+    except OSError:
+        holder.close()
+        pytest.skip("port 8787 is taken by something this test cannot stand in for")
+    holder.listen()
+    _short(tmp_path)
+    (tmp_path / "study.toml").write_text('scenario = "short.toml"\n[grid]\n"operation.end_m" = [90.0]\n')
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            report = run_study(load_study(tmp_path / "study.toml"), tmp_path / "out", workers=1)
+    finally:
+        holder.close()
+    assert [c["status"] for c in report["cases"]] == ["done"]
+    assert not [w for w in caught if "8787" in str(w.message)]
+
+
 def test_kept_timeseries_are_catsim_runs_thinned_by_the_cases_sample_every(tmp_path):
     """--keep-timeseries writes what catsim run writes for the same case: every ``output.sample_every``-th step."""
     _short(tmp_path, end_m=60.0)
