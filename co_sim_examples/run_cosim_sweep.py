@@ -46,8 +46,8 @@ def sweep(speeds_km_h, *, fmu_dir: str | Path = DIST, scenario: str | Path | Non
     Notes
     -----
     Expected figures: the default sweep, ``sweep([200, 250, 300])`` (bundled EN 50318 line, whole passages),
-    gives mean contact forces of 128.136, 133.149 and 137.723 N, standard deviations of 27.7538, 29.2160 and
-    35.3182 N, and 0.556, 0.347 and 0.556 % contact loss (``python co_sim_examples/run_cosim_sweep.py``,
+    gives mean contact forces of 128.134, 133.144 and 137.710 N, standard deviations of 27.7973, 29.1926 and
+    35.4716 N, and 0.000, 0.000 and 0.278 % contact loss (``python co_sim_examples/run_cosim_sweep.py``,
     measured; the 300 km/h case is :func:`co_sim_examples.run_cosim.run`'s default case).
     """
     from dask.distributed import Client, LocalCluster

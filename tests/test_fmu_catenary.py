@@ -605,6 +605,11 @@ def child_value_references(fmu, scenario):
          "force_after": s.fmu.getReal([force])[0],
          "errors": [m for st, _c, m in s.logs if st == 3]}
     s.free()
+    clean = _slave(fmu, "clean")  # the same first step on an instance that saw no misuse
+    clean.initialize(parameters={"scenario": str(scenario)})
+    clean.fmu.doStep(0.0, 1e-3)
+    r["force_clean"] = clean.fmu.getReal([clean.vr["pan1.contact_force"]])[0]
+    clean.free()
     return r
 
 
@@ -616,7 +621,8 @@ def test_bad_value_references_are_logged_and_the_instance_stays_usable(fmu, scen
     assert r["get_unknown"][0] == 0 and math.isnan(r["get_unknown"][1][0])
     assert r["set_output"][0] == 0 and r["set_unknown"][0] == 0
     assert r["bool_of_real"] == (0, [False])
-    assert r["step_after"][0] == 0 and r["force_after"] == pytest.approx(120.0, rel=0.05)
+    assert r["step_after"][0] == 0 and r["force_after"] == pytest.approx(r["force_clean"], rel=1e-12)
+    assert 100.0 < r["force_after"] < 160.0  # the static 120 N and the start of the passage
     errors = "\n".join(r["errors"])
     assert "fmi2GetReal: value reference 999 is no variable of this FMU" in errors
     assert "value reference 6 is the Real output 'pan1.contact_force': an output cannot be set" in errors \

@@ -312,7 +312,8 @@ def test_initial_contact_force_is_the_static_uplift_and_penetration_f_over_alpha
 def test_initial_gap_is_the_geometric_gap_between_strip_and_deflected_wire(en50318: Initial) -> None:
     """Rebuild the contact geometry of the initial state by hand: the contact wire's static positions
     plus ``u0``, the collector strip across the track at the head's height. The strip must then sit
-    ``F0 / alpha`` inside the wire, right under the pantograph. (A search made with the strip at the
+    ``F0 (1 / alpha + h / (6 T))`` inside the wire (the penalty spring and the in-element kink's mean), right
+    under the pantograph. (A search made with the strip at the
     still-unset head height, 5.25 m below the wire, slides the pair along the sloping wire by
     ``h tan(slope)``: 8.7 mm and 1.1 % of penetration here.)"""
     model, state, out = en50318
@@ -327,7 +328,10 @@ def test_initial_gap_is_the_geometric_gap_between_strip_and_deflected_wire(en503
     pairs = find_contact_pairs(wire[near[:-1]], wire[near[1:]], np.array([x_p, -half, z_head]),
                                np.array([x_p, half, z_head]))
     assert pairs
-    assert pairs[0].gap_m == pytest.approx(-F0 / alpha, rel=1e-3)
+    # inside the wire by F0 (1 / alpha + h / (6 T)): the penalty spring and the in-element kink's mean
+    (element,) = [p.element for p in state.pairs.values()]
+    h, tension = model.line.wire_lengths_m[element], model.line.wire_tension_N[element]
+    assert pairs[0].gap_m == pytest.approx(-F0 * (1.0 / alpha + h / (6.0 * tension)), rel=1e-3)
     # and the contact point the state reports lies under the pantograph
     assert out.contact_point_m[0, 0] == pytest.approx(x_p, abs=1e-3)
 
@@ -347,3 +351,46 @@ def test_initial_uplift_is_the_static_response_to_the_uplift_force(en50318: Init
     nonlinear = static_equilibrium(structure, model.ops, load_N=load, u0=model.static.u)
     uplift = nonlinear.u[uz] - model.static.u[uz]
     assert state.u[model.contact_dofs[station, 2]] == pytest.approx(uplift, rel=1e-2)
+
+
+def test_the_in_element_kink_is_the_strings_kink_averaged_over_the_element() -> None:
+    """A taut string of length h and tension T kinks by s (1 - s) h / T under a unit force at s h; the contact
+    takes its mean over the element, h / (6 T), at every s."""
+    model = build_model(load_scenario(bundled_scenario("en50318_2002"), ["line.n_spans=3", "operation.start_m=30",
+                                                                         "operation.end_m=120",
+                                                                         "output.statistics_start_m=50",
+                                                                         "output.statistics_end_m=100"]))
+    line = model.system.line
+    h, tension = line.wire_lengths_m[7], line.wire_tension_N[7]
+    def kink(s: float) -> float:
+        return s * (1.0 - s) * h / tension
+
+    mean = (kink(0.0) + 4.0 * kink(0.5) + kink(1.0)) / 6.0  # Simpson's rule, exact for a parabola
+    for at in (0.0, 0.3, 1.0):
+        assert line.contact_local_compliance(7, at) == pytest.approx(mean, rel=1e-15)
+        assert line.contact_local_compliance(7, at) == pytest.approx(h / (6.0 * tension), rel=1e-15)
+
+
+@pytest.mark.parametrize("pointwise", [False, True])
+def test_no_chatter_before_a_support_at_half_a_millisecond(monkeypatch, pointwise: bool) -> None:
+    """EN 50318 at 250 km/h with dt = 0.5 ms over a support: with the kink's mean the strip stays on the wire
+    and the raw force before the support is no rougher than in the span. With the kink pointwise (the state
+    before) the damper-held contact meets the bare node masses, the force spikes at the nodes and the strip
+    leaves the wire there (measured over 240-360 m: 683-720 N at the element ends, 8.7 % loss before the
+    supports)."""
+    from catsim_core.simulation import simulate
+    from catsim_core.solver.system import LineSystem
+
+    if pointwise:
+        monkeypatch.setattr(LineSystem, "contact_local_compliance",
+                            lambda self, e, s: s * (1.0 - s) * self.wire_lengths_m[e] / self.wire_tension_N[e])
+    result = simulate(load_scenario(bundled_scenario("en50318_2002"), [
+        "operation.speed_km_h=250", "solver.time_step_s=0.0005", "operation.start_m=200", "operation.end_m=305",
+        "output.statistics_start_m=230", "output.statistics_end_m=300"]))
+    (stats,) = result.statistics
+    zones = stats.support_zones
+    assert zones is not None
+    if pointwise:
+        assert zones.contact_loss_percent > 1.0 and zones.raw_std_N > 1.5 * zones.inside_raw_std_N
+    else:
+        assert zones.contact_loss_percent == 0.0 and zones.raw_std_N <= 1.5 * zones.inside_raw_std_N

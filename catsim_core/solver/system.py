@@ -174,14 +174,26 @@ class LineSystem:
         return dofs[keep], w[keep]
 
     def contact_local_compliance(self, element: int, s: float) -> float:
-        """Deflection inside an element per unit point force at ``s`` relative to its chord (m/N).
+        """Deflection inside an element per unit point force relative to its chord (m/N): ``h / (6 T)``, the
+        same at every ``s``.
 
         A taut string of length ``h`` and tension ``T`` under a point force at ``s h`` kinks by
-        ``s (1 - s) h / T``: the part of the wire's response that nodal values cannot show. Adding it to the
-        contact compliance removes the element-passing ripple (a force fluctuation at V / h) that the chord
-        interpolation alone would give.
+        ``s (1 - s) h / T``: the part of the wire's response that nodal values cannot show. Added to the
+        contact compliance, it removes the element-passing ripple (a force fluctuation at V / h) that the
+        chord interpolation alone would give. It is added as its mean over the element, ``h / (6 T)``, not
+        pointwise: pointwise it vanishes at the nodes, where the contact then meets a node's mass through
+        nothing but the penalty law, whose damper holds strip and wire together in a step (``beta / dt`` =
+        1e7 N/m against ``alpha`` = 5e4 N/m): there the step's force is the step's approach divided by a
+        compliance ten times smaller than mid-element, and near the supports the force spiked at every node
+        (EN 50318 at 250 km/h, h = 0.25 m, dt = 0.5 ms: 683-720 N at the element ends against 250-256 N
+        between), lost contact, and did not converge as the step was halved. With the mean the contact's
+        series compliance, and with it the pair's local frequency (about ``sqrt(6) c dt / h`` radians a step
+        for the wave speed ``c``), is the same all along the element. The static point compliance is then off
+        by at most ``h / (6 T)`` (at a node; ``h / (12 T)`` the other way at mid-element), 2e-6 m/N for a
+        0.25 m element at 20 kN against elasticities of about 5e-4 m/N, and the difference goes as ``h``.
+        ``s`` is accepted for the place of the point and does not enter.
         """
-        return s * (1.0 - s) * self.wire_lengths_m[element] / self.wire_tension_N[element]
+        return self.wire_lengths_m[element] / (6.0 * self.wire_tension_N[element])
 
     def surface_lift_m(self, element: int | np.ndarray, s: float | np.ndarray) -> float | np.ndarray:
         """Height of the running surface above the wire line at ``s`` on ``element`` (m): a worn wire's flat,
