@@ -193,8 +193,10 @@ def _cluster(folder: Path, n_workers: int = 2):
     exe = Path(sys.executable).parent / "dask"
     file = folder / "scheduler.json"
     env = {**os.environ, "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "2"}
+    # --no-dashboard still serves the scheduler's web pages, on :8787 unless told: a free port instead
     scheduler = subprocess.Popen([str(exe), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                                  "--scheduler-file", str(file)], env=env, stdout=subprocess.DEVNULL,
+                                  "--dashboard-address", ":0", "--scheduler-file", str(file)], env=env,
+                                 stdout=subprocess.DEVNULL,
                                  stderr=subprocess.DEVNULL)
     workers = None
     try:
