@@ -42,7 +42,9 @@ largest change of ``d`` over four iterations went 24, 0.08, 0.03 and 2e-4 N (med
 third almost all axial. A force tolerance of 0.01 N took 3.9 solves a step for that; the weighted test at
 2e-9 m takes 3.2 and gives the contact force within 0.010 N of a run iterated to 1e-7 N (the 0.01 N test:
 0.008 N). At 250 km/h: 3.0 solves and 0.0004 N (0.01 N: 3.5 solves and 0.015 N); on the paper's Table 1
-case 3.0 solves and 0.012 N (0.01 N: 3.2 solves and 0.24 N).
+case 3.0 solves and 0.012 N (0.01 N: 3.2 solves and 0.24 N). These figures predate the in-element kink's
+element mean (:meth:`~catsim_core.solver.system.LineSystem.contact_local_compliance`); with it the three
+passages take 3.16, 3.00 and 3.00 solves a step.
 
 :class:`NonlinearStepper` composes the linearized mode's frozen pieces (its predictor, contact search,
 condensation, exact solve, and update) in its Newton loop; it does not subclass it.

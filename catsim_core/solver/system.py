@@ -184,7 +184,7 @@ class LineSystem:
         pointwise: pointwise it vanishes at the nodes, where the contact then meets a node's mass through
         nothing but the penalty law, whose damper holds strip and wire together in a step (``beta / dt`` =
         1e7 N/m against ``alpha`` = 5e4 N/m): there the step's force is the step's approach divided by a
-        compliance ten times smaller than mid-element, and near the supports the force spiked at every node
+        compliance about fourteen times smaller than mid-element (2.4e-7 against 3.3e-6 m/N at dt = 0.5 ms), and near the supports the force spiked at every node
         (EN 50318 at 250 km/h, h = 0.25 m, dt = 0.5 ms: 683-720 N at the element ends against 250-256 N
         between), lost contact, and did not converge as the step was halved. With the mean the contact's
         series compliance, and with it the pair's local frequency (about ``sqrt(6) c dt / h`` radians a step
