@@ -36,6 +36,7 @@ from catsim_core.scenario import Scenario
 from catsim_core.solver.newmark import NewmarkConstants
 from catsim_core.solver.statics import StaticSolution, static_equilibrium
 from catsim_core.solver.system import CableSystem, LineSystem, PantographSystem, RunPlan, SolverOptions, System
+from catsim_core.wire_shape import WireShape, joint_neighbours, static_bends
 
 
 @dataclass(frozen=True)
@@ -188,7 +189,13 @@ def _line_system(scenario: Scenario, network: Network, ops: BeamOperators, stati
     clamp_k = st.springs.stiffness_N_m[clamps, 2].copy()
     all_beams = np.concatenate([ln.contact_beams for ln in network.lines])
     wire_dofs = reduced[DOF_PER_NODE * st.beams.nodes[all_beams][:, :, None] + np.arange(3)]
-    wire_static = (st.positions_m + static.u.reshape(-1, DOF_PER_NODE)[:, :3])[st.beams.nodes[all_beams]]
+    wire_nodes = st.beams.nodes[all_beams]
+    wire_static = (st.positions_m + static.u.reshape(-1, DOF_PER_NODE)[:, :3])[wire_nodes]
+    shape = None
+    if scenario.solver.contact_interpolation == "hermite":
+        shape = WireShape(node_dofs=reduced[DOF_PER_NODE * wire_nodes[:, :, None] + np.arange(DOF_PER_NODE)].reshape(-1, 12),
+                          axis=ops.frames[all_beams, 0], length_m=ops.length_m[all_beams],
+                          bend_m=static_bends(wire_nodes, wire_static))
     cn = ocl.contact_nodes
     return LineSystem(
         mass=lumped_mass_diagonal(st, ops)[free],
@@ -208,6 +215,8 @@ def _line_system(scenario: Scenario, network: Network, ops: BeamOperators, stati
         wire_tension_N=beam_axial_forces(st, static.u)[all_beams],
         wire_index=WireIndex(wire_static, pad_m=0.3),
         wire_surface_lift_m=_surface_lift(network),
+        wire_neighbours=joint_neighbours(wire_nodes),
+        wire_shape=shape,
         support_uz=reduced[DOF_PER_NODE * cn[ocl.support_station] + 2],
         probe_dofs=contact_dofs[len(contact_dofs) // 2],
         cable=_cable_system(st, ops, static, free, reduced) if scenario.solver.mode == "nonlinear" else None,
@@ -267,7 +276,7 @@ def _solver_options(scenario: Scenario) -> SolverOptions:
     sv = scenario.solver
     return SolverOptions(mode=sv.mode, kernels=sv.kernels, influence_tolerance=sv.influence_tolerance,
                          newton_tolerance_m=sv.newton_tolerance_m, max_newton_iterations=sv.max_newton_iterations,
-                         factor=sv.factor, threads=sv.threads)
+                         factor=sv.factor, threads=sv.threads, contact_rate=sv.contact_rate)
 
 
 def _constant_frame(track: Alignment) -> np.ndarray | None:

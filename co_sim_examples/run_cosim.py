@@ -107,9 +107,9 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed
     -----
     Expected figures: the default case, ``run()`` (EN 50318 line at 300 km/h, car body and tunnel from
     30 m to 570 m: 6480 steps of 1 ms), gives over the window 240-360 m (20 Hz low-pass) a mean contact
-    force of 137.710 N, a standard deviation of 35.4716 N, statistical maximum 244.125 N and minimum
-    31.2952 N, actual maximum 239.873 N and minimum 66.5759 N, and 0.277778 % contact loss, from 1440
-    samples (``python co_sim_examples/run_cosim.py``, measured).
+    force of 137.695 N, a standard deviation of 34.3621 N, statistical maximum 240.781 N and minimum
+    34.6087 N, actual maximum 223.996 N and minimum 62.8454 N, and no contact loss, from 1440 samples
+    (``python co_sim_examples/run_cosim.py``, measured).
     """
     facts = scenario_facts(scenario)
     speed = facts.speed_m_s if speed_m_s is None else float(speed_m_s)

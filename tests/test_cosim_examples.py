@@ -234,9 +234,10 @@ def test_default_cosimulation_gives_the_figures_run_states(dist):
     at 300 km/h with the car body and the tunnel, the whole passage (about 30 s)."""
     steps, s = in_fresh_process(child_default_figures, dist)
     assert steps == 6480 and s["n_samples"] == 1440
-    for key, value in (("mean_N", 137.710), ("std_N", 35.4716), ("stat_max_N", 244.125), ("stat_min_N", 31.2952),
-                       ("max_N", 239.873), ("min_N", 66.5759), ("contact_loss_percent", 0.277778)):
+    for key, value in (("mean_N", 137.695), ("std_N", 34.3621), ("stat_max_N", 240.781), ("stat_min_N", 34.6087),
+                       ("max_N", 223.996), ("min_N", 62.8454)):
         assert s[key] == pytest.approx(value, rel=5e-6), key  # the six digits printed
+    assert s["contact_loss_percent"] == 0.0
 
 
 def child_state_round_trip(fmu, parameters, inputs, n_before, n_after):

@@ -16,18 +16,14 @@ pytestmark = pytest.mark.slow
 
 # (mode, speed_km_h, quantity) -> measured value and why it fails; see the closing note of issue 2.
 KNOWN_OUT_OF_RANGE: dict[tuple[str, float, str], str] = {
-    ("linearized", 250.0, "max_uplift_at_support_mm"): "42.0 mm < 48 mm",
-    ("linearized", 300.0, "std_N"): "40.6 N > 40 N",
-    ("linearized", 300.0, "stat_max_N"): "240.0 N > 230 N",
-    ("linearized", 300.0, "max_N"): "246.5 N > 225 N",
-    ("linearized", 300.0, "max_uplift_at_support_mm"): "46.7 mm < 55 mm",
-    ("linearized", 300.0, "contact_loss_percent"): "0.83 % (losses near supports; 2.15 % with the pointwise kink)",
-    ("nonlinear", 250.0, "max_uplift_at_support_mm"): "42.0 mm < 48 mm",
-    ("nonlinear", 300.0, "std_N"): "40.5 N > 40 N",
-    ("nonlinear", 300.0, "stat_max_N"): "239.7 N > 230 N",
-    ("nonlinear", 300.0, "max_N"): "246.0 N > 225 N",
-    ("nonlinear", 300.0, "max_uplift_at_support_mm"): "46.8 mm < 55 mm",
-    ("nonlinear", 300.0, "contact_loss_percent"): "0.83 % (linearized 0.83 %)",
+    ("linearized", 250.0, "max_uplift_at_support_mm"): "42.7 mm < 48 mm",
+    ("linearized", 300.0, "stat_max_N"): "234.3 N > 230 N",
+    ("linearized", 300.0, "max_N"): "227.6 N > 225 N",
+    ("linearized", 300.0, "max_uplift_at_support_mm"): "46.4 mm < 55 mm",
+    ("nonlinear", 250.0, "max_uplift_at_support_mm"): "42.6 mm < 48 mm",
+    ("nonlinear", 300.0, "stat_max_N"): "234.3 N > 230 N",
+    ("nonlinear", 300.0, "max_N"): "227.3 N > 225 N",
+    ("nonlinear", 300.0, "max_uplift_at_support_mm"): "46.5 mm < 55 mm",
 }
 
 _reports: dict[str, dict] = {}
@@ -74,9 +70,10 @@ def test_case_discretisation_is_the_specified_one(speed: float) -> None:
 @pytest.mark.parametrize("speed", [250.0, 300.0])
 def test_modes_agree(speed: float) -> None:
     """Issue 2: mean within 1 %, standard deviation and maximum uplift within 5 %; issue 12: the contact loss
-    within 0.2 percentage points (measured 0.00 and 0.00 % at 250 km/h, 0.83 and 0.83 % at 300 km/h; with the
-    pointwise in-element kink 0.46 and 0.46 %, 2.15 and 2.29 %; 0.46 against 2.72 % and 2.15 against 6.25 %
-    while the nonlinear mode accepted steps that broke the law)."""
+    within 0.2 percentage points (measured 0.00 and 0.00 % at both speeds; with the chords and the damper's
+    rate at a wire point 0.00 and 0.00 %, 0.83 and 0.83 %; with the pointwise in-element kink 0.46 and 0.46 %,
+    2.15 and 2.29 %; 0.46 against 2.72 % and 2.15 against 6.25 % while the nonlinear mode accepted steps that
+    broke the law)."""
     lin = _case("linearized", speed)["quantities"]
     nl = _case("nonlinear", speed)["quantities"]
 

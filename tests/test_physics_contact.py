@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 import pytest
+from fmu_support import short_scenario_text
 from oracles import penalty_force
 
 from catsim_core.contact import find_contact_pairs, nearest_contact_pairs
@@ -374,10 +375,10 @@ def test_the_in_element_kink_is_the_strings_kink_averaged_over_the_element() -> 
 @pytest.mark.parametrize("pointwise", [False, True])
 def test_no_chatter_before_a_support_at_half_a_millisecond(monkeypatch, pointwise: bool) -> None:
     """EN 50318 at 250 km/h with dt = 0.5 ms over a support: with the kink's mean the strip stays on the wire
-    and the raw force before the support is no rougher than in the span. With the kink pointwise (the state
-    before) the damper-held contact meets the bare node masses, the force spikes at the nodes and the strip
-    leaves the wire there (measured over 240-360 m: 683-720 N at the element ends, 8.7 % loss before the
-    supports)."""
+    and the raw force before the support is no rougher than in the span. With the kink pointwise the
+    damper-held contact meets the bare node masses, the force spikes at the nodes and the strip leaves the
+    wire (on the chords with the rate at a wire point, measured over 240-360 m: 683-720 N at the element
+    ends, 8.7 % loss before the supports; on the beam's cubic with the rate along the path, 25 % here)."""
     from catsim_core.simulation import simulate
     from catsim_core.solver.system import LineSystem
 
@@ -391,6 +392,42 @@ def test_no_chatter_before_a_support_at_half_a_millisecond(monkeypatch, pointwis
     zones = stats.support_zones
     assert zones is not None
     if pointwise:
-        assert zones.contact_loss_percent > 1.0 and zones.raw_std_N > 1.5 * zones.inside_raw_std_N
+        assert zones.contact_loss_percent > 1.0
     else:
         assert zones.contact_loss_percent == 0.0 and zones.raw_std_N <= 1.5 * zones.inside_raw_std_N
+
+
+def _en_std_N(dt_s: float, *overrides: str) -> float:
+    from catsim_core.simulation import simulate
+
+    result = simulate(load_scenario(bundled_scenario("en50318_2002"), [
+        "operation.speed_km_h=250", f"solver.time_step_s={dt_s}", "operation.start_m=200", "operation.end_m=305",
+        "output.statistics_start_m=230", "output.statistics_end_m=300", *overrides]))
+    return result.statistics[0].contact_force.std_N
+
+
+def test_the_damper_rate_along_the_path_converges_in_the_time_step() -> None:
+    """Halving dt on EN 50318 at 250 km/h: with the damper's rate along the contact's path the filtered
+    standard deviation moves by under 0.75 % (measured 28.59 -> 28.44 N, 28.44 N at 0.25 ms); with the rate
+    at a fixed wire point on chords (the scheme before) by more than 1.5 % (29.89 -> 29.30 N, 29.02 N at
+    0.25 ms: first order in dt, towards the path rate's value)."""
+    path = [_en_std_N(dt) for dt in (1e-3, 5e-4)]
+    before = [_en_std_N(dt, "solver.contact_interpolation=chord", "solver.contact_rate=wire_point")
+              for dt in (1e-3, 5e-4)]
+    assert abs(path[1] - path[0]) <= 0.0075 * path[1]
+    assert abs(before[1] - before[0]) >= 0.015 * before[1]
+    assert before[0] > path[0]
+
+
+@pytest.mark.parametrize(("interpolation", "smooth"), [("hermite", True), ("chord", False)])
+def test_the_path_rate_on_a_coarse_mesh_needs_the_smooth_wire(tmp_path, interpolation: str, smooth: bool) -> None:
+    """0.5 m elements at 300 km/h (the FMU tests' short line): on the beam's cubic the strip stays on the wire;
+    on chords, whose displacement bends at every node under the contact force, the rate along the path jumps
+    there and the strip chatters (measured: 0.00 against 2.85 % contact loss)."""
+    from catsim_core.simulation import simulate
+
+    path = tmp_path / "short.toml"
+    path.write_text(short_scenario_text(40.0, 75.0))
+    result = simulate(load_scenario(path, [f"solver.contact_interpolation={interpolation}", "operation.end_m=80"]))
+    loss = result.statistics[0].contact_force.contact_loss_percent
+    assert (loss == 0.0) if smooth else (loss > 1.0)

@@ -213,13 +213,24 @@ class LinearizedStepper:
         local = np.array([line.contact_local_compliance(c.element, c.s) for c in contacts])
         base = np.empty(n_c)
         rate_const = np.empty(n_c)
+        along_path = sysm.options.contact_rate == "path"
         for k, c in enumerate(contacts):
             i = c.pan
             base[k] = -c.gap_m + c.a @ (q_star[i] - state.q[i]) + c.weights @ state.u[c.dofs]
-            # Penetration rate: the change over the step caused by the motion of the two bodies,
-            # (x_r(n+1) - x_r(n)) / dt with x_r(n) taken at the new contact point (the wire kinked by the
-            # previous force), so sliding along the discretised wire does not count as approach.
-            previous = -c.gap_m - moved[k] - state.pairs.get(c.key, _NO_PAIR).force_N * local[k]
+            last = state.pairs.get(c.key)
+            if along_path and last is not None:
+                # Penetration rate along the contact's path: (delta(n+1) - delta(n)) / dt with each at its own
+                # contact point, the relative normal velocity of strip and wire, the strip's sliding along the
+                # wire's slope included; the sliding is taken on the smooth wire through the nodes (the
+                # difference of line.sliding_offset_m between the two points, at the step's start).
+                u = state.u
+                previous = (-last.gap_m + float(c.normal @ line.sliding_offset_m(c.element, c.s, u))
+                            - float(last.normal @ line.sliding_offset_m(last.element, last.s, u)))
+            else:
+                # At a fixed point of the wire: (x_r(n+1) - x_r(n)) / dt with x_r(n) taken at the new contact
+                # point (the wire kinked by the previous force), so sliding along the wire does not count.
+                # Its error is first order in dt (README, "Convergence in element length and time step").
+                previous = -c.gap_m - moved[k] - (0.0 if last is None else last.force_N) * local[k]
             rate_const[k] = -previous / dt
         ops = self.pantographs
         n_st = len(ops.stop_pan)

@@ -2,8 +2,11 @@
 
 Every contact-wire element near a panhead (plan index) is tried against every panhead contact element
 (collector strips and horns); of the crossings of one OCL's wire with one part the nearest is kept
-(Koyama et al. 2021, section 3.1). When no wire crosses a panhead, :func:`no_crossing_error` tells a
-dewirement (a wire beside the panhead) from a pantograph that has left the modelled lines.
+(Koyama et al. 2021, section 3.1). Crossings are found on the elements' chords; with the wire's cubic
+(``solver.contact_interpolation = "hermite"``, :mod:`catsim_core.wire_shape`) a pair's gap is then taken to
+the cubic, which lies off its chord by a fraction of a millimetre. When no wire crosses a panhead,
+:func:`no_crossing_error` tells a dewirement (a wire beside the panhead) from a pantograph that has left the
+modelled lines.
 """
 
 from __future__ import annotations
@@ -134,15 +137,25 @@ class ContactSearch:
             for kind, e in chosen.items():
                 best[(int(w), kind)] = Pair(int(w), kind, int(elems[res.element[e]]), float(res.s[e]), e,
                                             float(res.r[e]), res.normal[e], gaps[e])
-        return list(best.values())
+        return self._on_cubic(list(best.values()), u)
+
+    def _on_cubic(self, pairs: list[Pair], u: np.ndarray) -> list[Pair]:
+        """The pairs with their gaps taken to the wire's cubic when the line has one (the crossings are found
+        on the chords; the cubic lies off its chord by a fraction of a millimetre, zero at the nodes)."""
+        shape = self.system.line.wire_shape
+        if shape is None:
+            return pairs
+        for p in pairs:
+            p.gap_m += float(p.normal @ shape.offset_m(p.element, p.s, u))
+        return pairs
 
     def _pairs_compiled(self, pan: int, nodes: np.ndarray, cand: np.ndarray, u: np.ndarray) -> list[Pair]:
         """:meth:`pairs` from the candidates on, in one compiled call (the same numbers, a few times faster)."""
         kernel, parts, static, dofs, lines, lift = self._compiled  # type: ignore[misc]
         count, w, part, element, s, pan_element, r, normal, gap = kernel(
             nodes, self._elements[pan], parts[pan], cand, static, dofs, lines, u, lift, self._several_lines)
-        return [Pair(int(w[k]), int(part[k]), int(element[k]), float(s[k]), int(pan_element[k]), float(r[k]),
-                     normal[k], float(gap[k])) for k in range(count)]
+        return self._on_cubic([Pair(int(w[k]), int(part[k]), int(element[k]), float(s[k]), int(pan_element[k]),
+                                    float(r[k]), normal[k], float(gap[k])) for k in range(count)], u)
 
     def no_crossing_error(self, pan: int, x_p: float, u: np.ndarray, q: np.ndarray, lever: float, pose: Pose,
                           t_s: float) -> ContactSearchError:

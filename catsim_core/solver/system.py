@@ -22,6 +22,7 @@ from catsim_core.alignment import Alignment
 from catsim_core.contact import WireIndex
 from catsim_core.pantograph import STRIP, PantographModel
 from catsim_core.solver.newmark import NewmarkConstants
+from catsim_core.wire_shape import WireShape, smooth_offset
 
 
 @dataclass(frozen=True)
@@ -90,6 +91,12 @@ class LineSystem:
     wire_surface_lift_m : ndarray (n_e, 2) or None
         Height of the running surface above the wire line at both ends of every contact-wire element (m): the
         depth of a worn wire's flat, added to the contact gap; None for new wires.
+    wire_neighbours : ndarray (n_e, 2) int or None
+        Per element, the element before its node a and the one after its node b on the same wire (-1: none;
+        :func:`catsim_core.wire_shape.joint_neighbours`): the smooth wire of the damper's rate.
+    wire_shape : WireShape or None
+        The contact wires' cubic (``solver.contact_interpolation = "hermite"``,
+        :mod:`catsim_core.wire_shape`); None: the contact point moves with the elements' chords.
     """
 
     mass: np.ndarray
@@ -112,6 +119,8 @@ class LineSystem:
     probe_dofs: np.ndarray
     cable: CableSystem | None = None
     wire_surface_lift_m: np.ndarray | None = None
+    wire_neighbours: np.ndarray | None = None
+    wire_shape: WireShape | None = None
 
     @property
     def n(self) -> int:
@@ -157,8 +166,10 @@ class LineSystem:
     def contact_element_vector(self, element: int, s: float, normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reduced DOFs and weights of a unit force along ``normal`` at ``s`` on a contact wire element.
 
-        The contact point moves with the element's chord (linear interpolation of the nodal translations),
-        the shape function of the cable action that carries the contact force; the kink the force makes
+        With ``wire_shape`` (``solver.contact_interpolation = "hermite"``, the default) the contact point
+        moves with the beam's cubic: forces and moments on both nodes (:mod:`catsim_core.wire_shape`).
+        Without it, with the element's chord (linear interpolation of the nodal translations), the shape
+        function of the cable action that carries the contact force. Either way the kink the force makes
         inside the element is added by :meth:`contact_local_compliance`.
 
         Returns
@@ -168,6 +179,8 @@ class LineSystem:
             Nodal forces per unit contact force (N/N); also the weights with which the nodal displacements
             make up the point's displacement along ``normal``.
         """
+        if self.wire_shape is not None:
+            return self.wire_shape.unit_load(element, s, normal)
         w = np.concatenate([(1.0 - s) * normal, s * normal])
         dofs = self.wire_dofs[element].ravel()
         keep = dofs >= 0
@@ -203,13 +216,40 @@ class LineSystem:
         lift = self.wire_surface_lift_m[element]
         return (1.0 - s) * lift[..., 0] + s * lift[..., 1]
 
+    def sliding_offset_m(self, element: int, s: float, u: np.ndarray) -> np.ndarray:
+        """The smooth wire through the displaced nodes (:func:`catsim_core.wire_shape.smooth_offset`) minus the
+        wire the contact law uses (its chord, or its cubic with ``wire_shape``) at ``s`` (m), (3,).
+
+        The contact damper's rate along the contact's path takes the strip's sliding along the wire from the
+        smooth wire: the chords' corners at every node, and the bend a contact force makes inside its element
+        on the beam's cubic (which sits still on the element while the force moves), would otherwise make the
+        rate jump at every node or ripple along every element.
+        """
+        if self.wire_neighbours is None:
+            return np.zeros(3)
+        left, right = self.wire_neighbours[element].tolist()
+        idx = [element if left < 0 else left, element, element if right < 0 else right]
+        d = self.wire_dofs[idx]
+        ends = self.wire_static_m[idx] + u[np.maximum(d, 0)] * (d >= 0)
+        if left < 0:
+            ends[0] = np.nan
+        if right < 0:
+            ends[2] = np.nan
+        out = smooth_offset(s, ends, self.wire_lengths_m[idx])
+        if self.wire_shape is not None:
+            out -= self.wire_shape.offset_m(element, s, u)
+        return out
+
     def wire_point_m(self, element: int, s: float, u: np.ndarray) -> np.ndarray:
-        """Position of the point at ``s`` on a contact-wire element's running surface (its chord, raised by a
-        worn wire's flat, :meth:`surface_lift_m`), displaced by ``u`` (m), (3,)."""
+        """Position of the point at ``s`` on a contact-wire element's running surface (its chord, or its cubic
+        with ``wire_shape``, raised by a worn wire's flat, :meth:`surface_lift_m`), displaced by ``u`` (m),
+        (3,)."""
         d = self.wire_dofs[element]
         disp = np.where(d >= 0, u[np.maximum(d, 0)], 0.0)
         x = self.wire_static_m[element] + disp
         point = (1.0 - s) * x[0] + s * x[1]
+        if self.wire_shape is not None:
+            point += self.wire_shape.offset_m(element, s, u)
         point[2] += self.surface_lift_m(element, s)
         return point
 
@@ -328,6 +368,8 @@ class SolverOptions:
         The nonlinear mode's iterations stop when the out-of-balance force divided by the iteration matrix's
         diagonal is at most this at every DOF (m).
     max_newton_iterations : int
+    contact_rate : {"path", "wire_point"}
+        The contact damper's penetration rate: along the contact's path, or at a fixed point of the wire.
     """
 
     mode: Literal["linearized", "nonlinear"]
@@ -337,6 +379,7 @@ class SolverOptions:
     max_newton_iterations: int
     factor: Literal["one_sided", "two_sided"] = "one_sided"
     threads: int = 1
+    contact_rate: Literal["path", "wire_point"] = "path"
 
 
 @dataclass(frozen=True)
