@@ -46,8 +46,8 @@ def sweep(speeds_km_h, *, fmu_dir: str | Path = DIST, scenario: str | Path | Non
     Notes
     -----
     Expected figures: the default sweep, ``sweep([200, 250, 300])`` (bundled EN 50318 line, whole passages),
-    gives mean contact forces of 128.134, 133.144 and 137.710 N, standard deviations of 27.7973, 29.1926 and
-    35.4716 N, and 0.000, 0.000 and 0.278 % contact loss (``python co_sim_examples/run_cosim_sweep.py``,
+    gives mean contact forces of 128.157, 133.154 and 137.695 N, standard deviations of 27.711, 28.2921 and
+    34.3621 N, and no contact loss (``python co_sim_examples/run_cosim_sweep.py``,
     measured; the 300 km/h case is :func:`co_sim_examples.run_cosim.run`'s default case).
     """
     from dask.distributed import Client, LocalCluster
