@@ -59,14 +59,6 @@ __all__ = ["WireShape", "hermite_offsets", "joint_neighbours", "offset_from_chor
            "static_bends", "unit_load"]
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a x b`` of two 3-vectors (np.cross costs about 80 us a call, this about 3 us; it runs per contact
-    pair several times a step)."""
-    a0, a1, a2 = a.tolist()
-    b0, b1, b2 = b.tolist()
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-
-
 def hermite_offsets(s: float) -> tuple[float, float, float]:
     """The cubic's offsets from the chord at ``s``: ``(H10, H11, phi)`` (dimensionless, see the module)."""
     r = 1.0 - s
@@ -95,14 +87,15 @@ def unit_load(s: float, normal: np.ndarray, axis: np.ndarray, length_m: float) -
         weights with which the nodal DOFs make up the point's displacement along ``normal``.
     """
     h10, h11, phi = hermite_offsets(s)
-    across = normal - (normal @ axis) * axis
-    moment = _cross(axis, normal) * length_m  # n . (theta x e) = theta . (e x n)
-    out = np.empty(12)
-    out[0:3] = (1.0 - s) * normal + phi * across
-    out[3:6] = h10 * moment
-    out[6:9] = s * normal - phi * across
-    out[9:12] = h11 * moment
-    return out
+    n0, n1, n2 = normal.tolist()
+    e0, e1, e2 = axis.tolist()
+    along = n0 * e0 + n1 * e1 + n2 * e2
+    a0, a1, a2 = n0 - along * e0, n1 - along * e1, n2 - along * e2  # the normal's part across the element
+    # n . (theta x e) = theta . (e x n): the moments' weights
+    m0, m1, m2 = (length_m * (e1 * n2 - e2 * n1), length_m * (e2 * n0 - e0 * n2), length_m * (e0 * n1 - e1 * n0))
+    r = 1.0 - s
+    return np.array([r * n0 + phi * a0, r * n1 + phi * a1, r * n2 + phi * a2, h10 * m0, h10 * m1, h10 * m2,
+                     s * n0 - phi * a0, s * n1 - phi * a1, s * n2 - phi * a2, h11 * m0, h11 * m1, h11 * m2])
 
 
 def offset_from_chord(s: float, bend_m: np.ndarray, axis: np.ndarray, length_m: float,

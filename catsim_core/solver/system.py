@@ -227,18 +227,26 @@ class LineSystem:
         """
         if self.wire_neighbours is None:
             return np.zeros(3)
-        left, right = self.wire_neighbours[element].tolist()
-        idx = [element if left < 0 else left, element, element if right < 0 else right]
-        d = self.wire_dofs[idx]
-        ends = self.wire_static_m[idx] + u[np.maximum(d, 0)] * (d >= 0)
-        if left < 0:
-            ends[0] = np.nan
-        if right < 0:
-            ends[2] = np.nan
-        out = smooth_offset(s, ends, self.wire_lengths_m[idx])
+        dofs, static, lengths = self._sliding_tables
+        d = dofs[element]
+        out = smooth_offset(s, static[element] + u[np.maximum(d, 0)] * (d >= 0), lengths[element])
         if self.wire_shape is not None:
             out -= self.wire_shape.offset_m(element, s, u)
         return out
+
+    @cached_property
+    def _sliding_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per element, for :meth:`sliding_offset_m`: the translation DOFs (n_e, 3, 2, 3) and static end
+        positions (n_e, 3, 2, 3; NaN where there is no neighbour) of the element before, the element and the
+        element after, and their lengths (n_e, 3)."""
+        assert self.wire_neighbours is not None
+        n_e = len(self.wire_lengths_m)
+        idx = np.stack([self.wire_neighbours[:, 0], np.arange(n_e), self.wire_neighbours[:, 1]], axis=1)
+        missing = idx < 0
+        idx = np.where(missing, np.arange(n_e)[:, None], idx)
+        static = self.wire_static_m[idx].copy()
+        static[missing] = np.nan
+        return self.wire_dofs[idx], static, self.wire_lengths_m[idx]
 
     def wire_point_m(self, element: int, s: float, u: np.ndarray) -> np.ndarray:
         """Position of the point at ``s`` on a contact-wire element's running surface (its chord, or its cubic
