@@ -193,8 +193,8 @@ def _line_system(scenario: Scenario, network: Network, ops: BeamOperators, stati
     wire_static = (st.positions_m + static.u.reshape(-1, DOF_PER_NODE)[:, :3])[wire_nodes]
     shape = None
     if scenario.solver.contact_interpolation == "hermite":
-        shape = WireShape(node_dofs=reduced[DOF_PER_NODE * wire_nodes[:, :, None] + np.arange(DOF_PER_NODE)].reshape(-1, 12),
-                          axis=ops.frames[all_beams, 0], length_m=ops.length_m[all_beams],
+        node_dofs = reduced[DOF_PER_NODE * wire_nodes[:, :, None] + np.arange(DOF_PER_NODE)].reshape(-1, 12)
+        shape = WireShape(node_dofs=node_dofs, axis=ops.frames[all_beams, 0], length_m=ops.length_m[all_beams],
                           bend_m=static_bends(wire_nodes, wire_static))
     cn = ocl.contact_nodes
     return LineSystem(
