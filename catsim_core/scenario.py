@@ -588,13 +588,13 @@ class SolverParams:
                          doc="threads of the line-wide sweeps: 2 runs the two-sided factor's chains on two cores")
     contact_interpolation: Literal["hermite", "chord"] = param(
         "hermite", choices=("hermite", "chord"),
-        doc="the wire the contact law and its load use: the elements' chords, or the beams' cubic (Hermite) "
-            "interpolation, smooth across nodes, with forces and moments on both nodes (catsim_core/wire_shape.py)")
+        doc="the wire the contact law and its load use: the beams' cubic (Hermite) interpolation, smooth across "
+            "nodes, with forces and moments on both nodes (catsim_core/wire_shape.py); or the elements' chords")
     contact_rate: Literal["path", "wire_point"] = param(
         "path", choices=("path", "wire_point"),
         doc="the penetration rate in the contact damper: its change along the contact's path, the strip's "
             "sliding along a smooth wire through the nodes included; or its change at a fixed point of the wire "
-            "(the scheme before, whose error is first order in the time step)")
+            "(the scheme before, whose figures change with the time step at first order)")
 
     #: keys of earlier versions, with what took their place (the loader's message for a file that has one)
     REPLACED_KEYS: ClassVar[Mapping[str, str]] = {

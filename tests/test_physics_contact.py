@@ -372,27 +372,32 @@ def test_the_in_element_kink_is_the_strings_kink_averaged_over_the_element() -> 
         assert line.contact_local_compliance(7, at) == pytest.approx(h / (6.0 * tension), rel=1e-15)
 
 
-@pytest.mark.parametrize("pointwise", [False, True])
-def test_no_chatter_before_a_support_at_half_a_millisecond(monkeypatch, pointwise: bool) -> None:
-    """EN 50318 at 250 km/h with dt = 0.5 ms over a support: with the kink's mean the strip stays on the wire
-    and the raw force before the support is no rougher than in the span. With the kink pointwise the
-    damper-held contact meets the bare node masses, the force spikes at the nodes and the strip leaves the
-    wire (on the chords with the rate at a wire point, measured over 240-360 m: 683-720 N at the element
-    ends, 8.7 % loss before the supports; on the beam's cubic with the rate along the path, 25 % here)."""
+@pytest.mark.parametrize(("pointwise", "scheme"), [(False, ()), (True, ()), (False, ("chord", "wire_point")),
+                                                   (True, ("chord", "wire_point"))])
+def test_no_chatter_before_a_support_at_half_a_millisecond(monkeypatch, pointwise: bool,
+                                                           scheme: tuple[str, ...]) -> None:
+    """EN 50318 at 250 km/h with dt = 0.5 ms over a support: the strip stays on the wire and the raw force
+    before the support is no rougher than in the span, except with the scheme before (chords, the damper's
+    rate at a wire point) and the kink added pointwise: there the damper-held contact meets the bare node
+    masses, the force spikes at the nodes and the strip leaves the wire (measured over 240-360 m: 683-720 N at
+    the element ends, 8.7 % loss before the supports). The kink's element mean removed that; on the beam's
+    cubic with the rate along the path the pointwise kink stays on the wire too (the kink's change along the
+    path is not counted as approach, as the wire-point rate does not count it either)."""
     from catsim_core.simulation import simulate
     from catsim_core.solver.system import LineSystem
 
     if pointwise:
         monkeypatch.setattr(LineSystem, "contact_local_compliance",
                             lambda self, e, s: s * (1.0 - s) * self.wire_lengths_m[e] / self.wire_tension_N[e])
+    chosen = [f"solver.contact_interpolation={scheme[0]}", f"solver.contact_rate={scheme[1]}"] if scheme else []
     result = simulate(load_scenario(bundled_scenario("en50318_2002"), [
         "operation.speed_km_h=250", "solver.time_step_s=0.0005", "operation.start_m=200", "operation.end_m=305",
-        "output.statistics_start_m=230", "output.statistics_end_m=300"]))
+        "output.statistics_start_m=230", "output.statistics_end_m=300", *chosen]))
     (stats,) = result.statistics
     zones = stats.support_zones
     assert zones is not None
-    if pointwise:
-        assert zones.contact_loss_percent > 1.0
+    if pointwise and scheme:
+        assert zones.contact_loss_percent > 1.0 and zones.raw_std_N > 1.5 * zones.inside_raw_std_N
     else:
         assert zones.contact_loss_percent == 0.0 and zones.raw_std_N <= 1.5 * zones.inside_raw_std_N
 
@@ -420,7 +425,7 @@ def test_the_damper_rate_along_the_path_converges_in_the_time_step() -> None:
 
 
 @pytest.mark.parametrize(("interpolation", "smooth"), [("hermite", True), ("chord", False)])
-def test_the_path_rate_on_a_coarse_mesh_needs_the_smooth_wire(tmp_path, interpolation: str, smooth: bool) -> None:
+def test_the_path_rate_on_a_coarse_mesh_needs_the_cubic(tmp_path, interpolation: str, smooth: bool) -> None:
     """0.5 m elements at 300 km/h (the FMU tests' short line): on the beam's cubic the strip stays on the wire;
     on chords, whose displacement bends at every node under the contact force, the rate along the path jumps
     there and the strip chatters (measured: 0.00 against 2.85 % contact loss)."""

@@ -181,3 +181,30 @@ def test_smooth_offset_is_the_static_shapes_rule_for_any_positions() -> None:
     no_left[0] = np.nan
     h10, h11, _ = hermite_offsets(0.4)
     np.testing.assert_allclose(smooth_offset(0.4, no_left, lengths[[0, 0, 1]]), h11 * bend[0, 1], atol=1e-15)
+
+
+def test_the_sliding_wire_is_the_contact_wire_at_rest_and_under_a_rigid_translation(en_model) -> None:
+    """``sliding_offset_m`` (the smooth wire of the damper's rate less the cubic) is zero at the static state,
+    where both take the static tangents by the same rule, and stays zero when every wire DOF moves by one
+    translation (chords and tangents unchanged, no rotations): a slide term then counts only the bends the
+    motion makes. Checked on every contact-wire element, ends and steady arms included."""
+    line = en_model.system.line
+    zero = np.zeros(line.n)
+    shift = np.zeros(line.n)
+    translations = line.wire_dofs[line.wire_dofs >= 0]
+    dof_axis = np.zeros(line.n, int)
+    for k in range(3):
+        dof_axis[line.wire_dofs[:, :, k][line.wire_dofs[:, :, k] >= 0]] = k
+    shift[translations] = np.array([0.01, -0.02, 0.03])[dof_axis[translations]]
+    near = line.wire_neighbours
+    worst, checked = 0.0, 0
+    for e in range(len(line.wire_lengths_m)):
+        # an element next to a fixed node (a wire's anchored end) is not moved rigidly by the shift
+        rigid = all(line.wire_dofs[k].min() >= 0 for k in (e, *near[e]) if k >= 0)
+        for s in (0.0, 0.3, 0.8):
+            worst = max(worst, float(np.abs(line.sliding_offset_m(e, s, zero)).max()))
+            if rigid:
+                worst = max(worst, float(np.abs(line.sliding_offset_m(e, s, shift)).max()))
+                checked += 1
+    assert worst < 1e-12
+    assert checked > 0.9 * 3 * len(line.wire_lengths_m)

@@ -165,9 +165,13 @@ class LinearizedStepper:
                 levers[i] -= change
                 if abs(change) < 1e-12:
                     break
+            # each pair where the final lever puts it: the damper's rate along the path starts from its gap
+            final = {(p.line, p.part): p for p in touching(i, u0, levers[i])}
             for p in shares[i]:
-                pairs[(i, p.line, p.part)] = PairState(True, False, f_share, -f_share / alpha, p.element, p.s,
-                                                       p.normal, line.contact_local_compliance(p.element, p.s))
+                p = final.get((p.line, p.part), p)
+                local = line.contact_local_compliance(p.element, p.s)
+                pairs[(i, p.line, p.part)] = PairState(True, False, f_share, p.gap_m + f_share * local, p.element,
+                                                       p.s, p.normal, local)
         return State(
             step=0, u=u0, v=np.zeros(self.n), a=np.zeros(self.n),
             ks_u=line.k_struct @ u0, ks_v=np.zeros(self.n), ks_a=np.zeros(self.n),
@@ -223,13 +227,18 @@ class LinearizedStepper:
                 # contact point, the relative normal velocity of strip and wire, the strip's sliding along the
                 # wire's slope included; the sliding is taken on the smooth wire through the nodes (the
                 # difference of line.sliding_offset_m between the two points, at the step's start).
+                # The kink's element mean and a worn wire's flat are not shape the strip slides over: the
+                # last penetration is taken with this element's mean and this point's flat, as at a wire point.
                 u = state.u
                 previous = (-last.gap_m + float(c.normal @ line.sliding_offset_m(c.element, c.s, u))
-                            - float(last.normal @ line.sliding_offset_m(last.element, last.s, u)))
+                            - float(last.normal @ line.sliding_offset_m(last.element, last.s, u))
+                            - last.force_N * (local[k] - last.local_m_N)
+                            - float(line.surface_lift_m(c.element, c.s) - line.surface_lift_m(last.element, last.s)))
             else:
                 # At a fixed point of the wire: (x_r(n+1) - x_r(n)) / dt with x_r(n) taken at the new contact
                 # point (the wire kinked by the previous force), so sliding along the wire does not count.
-                # Its error is first order in dt (README, "Convergence in element length and time step").
+                # Its figures change with dt at first order (README, "Convergence in element length and time
+                # step").
                 previous = -c.gap_m - moved[k] - (0.0 if last is None else last.force_N) * local[k]
             rate_const[k] = -previous / dt
         ops = self.pantographs

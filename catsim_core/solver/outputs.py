@@ -69,8 +69,9 @@ def outputs(system: System, state: State) -> Outputs:
 
     Per pantograph, the pairs are taken in the order the step solved them: forces and flags add up, the
     gap is the smallest, and the reported contact point is the one with the largest force (else the
-    nearest); per OCL the height is that of the nearest pair. A contact point lies on the wire's chord
-    plus the kink the pair's force makes inside the element.
+    nearest); per OCL the height is that of the nearest pair. A contact point lies on the wire (its cubic, or
+    its chord with ``solver.contact_interpolation = "chord"``) plus the kink the pair's force makes inside the
+    element.
     """
     line = system.line
     n_p, n_l = len(system.pantographs), len(line.line_names)

@@ -73,7 +73,8 @@ class PairState:
     normal : ndarray (3,)
         Unit contact normal, strip to wire, global axes.
     local_m_N : float
-        The wire's deflection inside the element per unit force relative to its chord (m/N).
+        The wire's deflection inside the element per unit force that nodal values cannot show, the element
+        mean of a taut string's kink (m/N; ``LineSystem.contact_local_compliance``).
     """
 
     in_contact: bool
