@@ -45,7 +45,7 @@ from catsim_core.solver.panhead import PanheadKinematics
 from catsim_core.solver.pantographs import PantographOperators
 from catsim_core.solver.search import ContactSearch, Pair
 from catsim_core.solver.state import NO_POSE, PairState, PantographInputs, State
-from catsim_core.solver.system import System
+from catsim_core.solver.system import LineSystem, System
 
 _REACH_M = 0.05
 """Pairs whose gap exceeds this at the start of a step cannot close within it (relative speeds stay far below
@@ -221,25 +221,8 @@ class LinearizedStepper:
         for k, c in enumerate(contacts):
             i = c.pan
             base[k] = -c.gap_m + c.a @ (q_star[i] - state.q[i]) + c.weights @ state.u[c.dofs]
-            last = state.pairs.get(c.key)
-            if along_path and last is not None:
-                # Penetration rate along the contact's path: (delta(n+1) - delta(n)) / dt with each at its own
-                # contact point, the relative normal velocity of strip and wire, the strip's sliding along the
-                # wire's slope included; the sliding is taken on the smooth wire through the nodes (the
-                # difference of line.sliding_offset_m between the two points, at the step's start).
-                # The kink's element mean and a worn wire's flat are not shape the strip slides over: the
-                # last penetration is taken with this element's mean and this point's flat, as at a wire point.
-                u = state.u
-                previous = (-last.gap_m + float(c.normal @ line.sliding_offset_m(c.element, c.s, u))
-                            - float(last.normal @ line.sliding_offset_m(last.element, last.s, u))
-                            - last.force_N * (local[k] - last.local_m_N)
-                            - float(line.surface_lift_m(c.element, c.s) - line.surface_lift_m(last.element, last.s)))
-            else:
-                # At a fixed point of the wire: (x_r(n+1) - x_r(n)) / dt with x_r(n) taken at the new contact
-                # point (the wire kinked by the previous force), so sliding along the wire does not count.
-                # Its figures change with dt at first order (README, "Convergence in element length and time
-                # step").
-                previous = -c.gap_m - moved[k] - (0.0 if last is None else last.force_N) * local[k]
+            previous = _last_penetration(line, c, state.pairs.get(c.key), float(moved[k]), float(local[k]),
+                                         state.u, along_path)
             rate_const[k] = -previous / dt
         ops = self.pantographs
         n_st = len(ops.stop_pan)
@@ -358,3 +341,28 @@ class LinearizedStepper:
                 (state.u, state.v, state.a, state.ks_u, state.ks_v, state.ks_a), self._newmark,
                 self.system.plan.newmark.c5 != 0.0, self.predictor_coefficients, out=state.rhs)
             state.predictor_ready = False
+
+
+def _last_penetration(line: LineSystem, c: Contact, last: PairState | None, moved_m: float, local_m_N: float,
+                      u: np.ndarray, along_path: bool) -> float:
+    """The penetration a contact's damper rate starts from, ``delta(n)`` in ``(delta(n+1) - delta(n)) / dt``
+    (m), for the contact ``c`` of the coming step and its pair's state ``last`` (None: a new pair).
+
+    Along the contact's path (``solver.contact_rate = "path"``): ``delta(n)`` at the last step's own contact
+    point, so the rate is the relative normal velocity of strip and wire with the strip's sliding along the
+    wire's slope in it; the sliding is taken on the smooth wire through the nodes (the difference of
+    :meth:`LineSystem.sliding_offset_m` between the two points, at the step's start, ``u``). The kink's
+    element mean and a worn wire's flat are not shape the strip slides over: the last penetration is taken
+    with this element's mean and this point's flat, as at a wire point.
+
+    At a fixed point of the wire (``"wire_point"``, and for a new pair): ``x_r(n)`` taken at the new contact
+    point (the wire kinked by the previous force), so sliding along the wire does not count; ``moved_m`` is how
+    far the base's change of pose moved the panhead point along the normal. Its figures change with dt at
+    first order (README, "Convergence in element length and time step").
+    """
+    if along_path and last is not None:
+        return (-last.gap_m + float(c.normal @ line.sliding_offset_m(c.element, c.s, u))
+                - float(last.normal @ line.sliding_offset_m(last.element, last.s, u))
+                - last.force_N * (local_m_N - last.local_m_N)
+                - float(line.surface_lift_m(c.element, c.s) - line.surface_lift_m(last.element, last.s)))
+    return -c.gap_m - moved_m - (0.0 if last is None else last.force_N) * local_m_N
