@@ -288,6 +288,9 @@ def replay_inputs(channels: dict[str, np.ndarray]):
 def _direct_wall_time(scenario, stop_time_s, channels=None) -> tuple[float, float, int]:
     from catsim_core.scenario import load_scenario
     from catsim_core.simulation import simulate
+    from catsim_core.solver.kernel_cache import use_user_cache
+
+    use_user_cache()  # as the FMU does: the kernels of the per-user cache, not numba's default one
 
     path = Path(scenario) if scenario else BUNDLED
     overrides = []

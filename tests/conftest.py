@@ -13,6 +13,28 @@ from fmu_support import build_fmus, short_scenario_text
 from catsim_core.accelerators import compiled_available
 
 
+def pytest_configure(config) -> None:
+    """Every test process keeps catsim's compiled kernels in the per-user cache stamped by the sources' hash
+    (:func:`catsim_core.solver.kernel_cache.use_user_cache`, as the command line, the FMU and the sweep
+    workers do), and the first process, before pytest-xdist starts its workers, compiles them into it.
+
+    With numba's default cache next to the sources, the workers compiled the same kernels into one
+    ``__pycache__`` at once, and a process that then loaded them crashed now and then (a segmentation
+    fault; the last seen: ``run_cosim.py --benchmark``'s direct run in the suite on a fresh clone, as a
+    BrokenProcessPool). Compiled once before the workers exist, the cache is only read while they run.
+    """
+    from catsim_core.solver.kernel_cache import use_user_cache
+
+    use_user_cache()
+    if hasattr(config, "workerinput") or not compiled_available():
+        return
+    from catsim_core.solver import _compiled
+    from catsim_core.solver.kernels import _warm_up
+
+    for two_sided in (False, True):
+        _warm_up(_compiled, two_sided)
+
+
 @pytest.fixture(scope="session")
 def dist(tmp_path_factory) -> Path:
     """The three FMUs, built once per session from the current sources (never a possibly stale dist/)."""
