@@ -204,15 +204,9 @@ def static_bends(nodes: np.ndarray, positions_m: np.ndarray) -> np.ndarray:
     chord = positions_m[:, 1] - positions_m[:, 0]
     length = np.linalg.norm(chord, axis=1)
     bend = np.zeros((len(nodes), 2, 3))
-    n_nodes = int(nodes.max()) + 1 if len(nodes) else 0
-    starts = np.bincount(nodes[:, 0], minlength=n_nodes)
-    ends = np.bincount(nodes[:, 1], minlength=n_nodes)
-    first = np.full(n_nodes, -1)
-    first[nodes[:, 0]] = np.arange(len(nodes))
-    last = np.full(n_nodes, -1)
-    last[nodes[:, 1]] = np.arange(len(nodes))
-    joint = np.flatnonzero((starts == 1) & (ends == 1))
-    left, right = last[joint], first[joint]
+    after = joint_neighbours(nodes)[:, 1]
+    left = np.flatnonzero(after >= 0)  # every joint once: the element ending there and the one starting there
+    right = after[left]
     h_l, h_r = length[left][:, None], length[right][:, None]
     tangent = (h_r * chord[left] / h_l + h_l * chord[right] / h_r) / (h_l + h_r)
     bend[left, 1] = h_l * tangent - chord[left]
