@@ -34,6 +34,24 @@ def _log(_env, _name, status, _category, message):
     print(f"log {STATUS[status] if 0 <= status < len(STATUS) else status} {text}", flush=True)
 
 
+_BLOCKS: dict[int, ctypes.Array] = {}
+"""The blocks handed out by ``_allocate``, kept alive until ``_free``: a buffer that nothing refers to is freed
+by Python at once, and the FMU would write into freed memory (the host crashed at exit, 'free(): corrupted
+unsorted chunks', once in a dozen runs)."""
+
+
+def _allocate(n, size):
+    block = ctypes.create_string_buffer(max(1, n * size))  # zeroed, as fmi2CallbackAllocateMemory must be
+    address = ctypes.addressof(block)
+    _BLOCKS[address] = block
+    return address
+
+
+def _free(address):
+    if address:
+        _BLOCKS.pop(address, None)
+
+
 def main(argv):
     fmu, steps = argv[1], int(argv[2]) if len(argv) > 2 else 0
     folder = pathlib.Path(tempfile.mkdtemp(prefix="ctypes_host_"))
@@ -55,8 +73,7 @@ def main(argv):
     lib.fmi2Terminate.argtypes = [c_void_p]
     lib.fmi2FreeInstance.argtypes = [c_void_p]
     lib.fmi2FreeInstance.restype = None
-    callbacks = Callbacks(LOGGER(_log), ALLOCATE(lambda n, size: ctypes.cast(
-        ctypes.create_string_buffer(n * size), c_void_p).value), FREE(lambda p: None), STEP_FINISHED(0), None)
+    callbacks = Callbacks(LOGGER(_log), ALLOCATE(_allocate), FREE(_free), STEP_FINISHED(0), None)
     resources = (folder / "resources").as_uri().encode()
     component = lib.fmi2Instantiate(b"host", 1, guid.encode(), resources, ctypes.byref(callbacks), 0, 1)
     if not component:
