@@ -36,7 +36,7 @@ from catsim_core.scenario import Scenario
 from catsim_core.solver.newmark import NewmarkConstants
 from catsim_core.solver.statics import StaticSolution, static_equilibrium
 from catsim_core.solver.system import CableSystem, LineSystem, PantographSystem, RunPlan, SolverOptions, System
-from catsim_core.wire_shape import WireShape, joint_neighbours, static_bends
+from catsim_core.wire_shape import WireShape, beam_bends, joint_neighbours, rest_rotations, static_bends
 
 
 @dataclass(frozen=True)
@@ -195,7 +195,7 @@ def _line_system(scenario: Scenario, network: Network, ops: BeamOperators, stati
     if scenario.solver.contact_interpolation == "hermite":
         node_dofs = reduced[DOF_PER_NODE * wire_nodes[:, :, None] + np.arange(DOF_PER_NODE)].reshape(-1, 12)
         shape = WireShape(node_dofs=node_dofs, axis=ops.frames[all_beams, 0], length_m=ops.length_m[all_beams],
-                          bend_m=static_bends(wire_nodes, wire_static))
+                          bend_m=_contact_wire_bends(scenario, network, ops, static))
     cn = ocl.contact_nodes
     return LineSystem(
         mass=lumped_mass_diagonal(st, ops)[free],
@@ -221,6 +221,24 @@ def _line_system(scenario: Scenario, network: Network, ops: BeamOperators, stati
         probe_dofs=contact_dofs[len(contact_dofs) // 2],
         cable=_cable_system(st, ops, static, free, reduced) if scenario.solver.mode == "nonlinear" else None,
     )
+
+
+def _contact_wire_bends(scenario: Scenario, network: Network, ops: BeamOperators,
+                        static: StaticSolution) -> np.ndarray:
+    """The static contact wires' end derivatives minus their static chords (m), (n_e, 2, 3), line by line: the
+    beams' own cubic for a straight wire (:func:`beam_bends`), the joints' common tangent on the static
+    polyline for one whose bending-free shape is the installed one (:func:`static_bends`)."""
+    st = network.structure
+    out = []
+    for params, ln in zip(scenario.ocls, network.lines):
+        nodes = st.beams.nodes[ln.contact_beams]
+        if params.contact_wire_rest_shape == "straight":
+            disp = static.u.reshape(-1, DOF_PER_NODE)[nodes].reshape(-1, 12)
+            out.append(beam_bends(rest_rotations(nodes, st.positions_m[nodes]), ops.frames[ln.contact_beams, 0],
+                                  ops.length_m[ln.contact_beams], disp))
+        else:
+            out.append(static_bends(nodes, st.positions_m[nodes] + static.u.reshape(-1, DOF_PER_NODE)[nodes, :3]))
+    return np.concatenate(out)
 
 
 def _surface_lift(network: Network) -> np.ndarray | None:

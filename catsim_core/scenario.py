@@ -318,6 +318,10 @@ class LineParams:
                                                                            "wire (clamps); none: none")
     worn_wire: WornWireParams | None = param(None, doc="residual height of a worn contact wire along the line "
                                                        "(catsim wear's wear.csv); none: a new wire")
+    contact_wire_rest_shape: Literal["straight", "installed"] = param(
+        "straight", doc="the contact wire's shape free of bending: straight, as it comes off the drum (the static "
+                        "state rounds its corners at steady arms and droppers over sqrt(EI / T)), or the "
+                        "installed polyline, corners included")
     termination_start: Literal["fixed", "compensated"] = param("fixed", doc="termination at the first support")
     termination_end: Literal["fixed", "compensated"] = param("fixed", doc="termination at the last support")
     damping_ratio: float = param(0.0, unit="-", min=0.0, max=0.2, doc="structural (Rayleigh) damping ratio")

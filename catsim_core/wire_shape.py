@@ -17,11 +17,18 @@ interpolated with cubic Hermite functions:
   unit force along the normal ``n`` at ``s`` therefore loads both nodes with forces *and moments*
   (:func:`unit_load`); the same weights make up the point's displacement along ``n`` (virtual work), so
   contact and structure see one shape.
-* **Static shape**: the nodes' static positions ``X`` with, at every node that joins two contact-wire
-  elements, one tangent for both (the derivative of the parabola through the node and its two
-  neighbours). The static chords meet at corners: at a steady arm the slope changes by about 0.01 rad. A
-  real wire rounds such a corner off over about ``sqrt(EI / T)`` (0.1 m for a 20 kN contact wire); the
-  common tangent rounds it over the two elements beside the node, which is as fine as the mesh can show.
+* **Static shape**: the beams' own static cubic (:func:`beam_bends`). A contact wire comes off the drum
+  straight (``line.contact_wire_rest_shape = "straight"``, the default), so in the design polyline, whose
+  chords meet at corners (about 0.01 rad at a steady arm), every element is bent by the rotations from its
+  chord to the wire's tangent at its ends (:func:`rest_rotations`; at a joint the derivative of the parabola
+  through the node and its two neighbours). That bending is a load on the installed line
+  (:func:`straightening_load`), and the static solve rounds the corners over ``sqrt(EI / T)`` (0.1 m for a
+  20 kN contact wire) as far as the mesh resolves it: the static state's nodal rotations are the wire's
+  tangents. With ``"installed"`` the polyline itself is free of bending and the static shape takes, at every
+  node that joins two contact-wire elements, the parabola's tangent on the static polyline
+  (:func:`static_bends`): the corner is then rounded over the two elements beside the node, so its curvature
+  doubles when the mesh is halved, and the contact damper answers it (EN 50318's raw maximum after a steady
+  arm grew by 20 % from 0.25 to 0.125 m, by 3.6 % with the straight wire; see the README's convergence table).
 
 Both parts are a chord (on which the contact search runs) plus an offset that vanishes at the nodes
 (:func:`offset_from_chord`), so the search finds the element and ``s`` on chords and the gap is corrected by
@@ -55,8 +62,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["WireShape", "hermite_offsets", "joint_neighbours", "offset_from_chord", "smooth_offset",
-           "static_bends", "unit_load"]
+from catsim_core.fem import beam
+
+__all__ = ["WireShape", "beam_bends", "hermite_offsets", "joint_neighbours", "offset_from_chord", "rest_rotations",
+           "smooth_offset", "static_bends", "straightening_load", "unit_load"]
 
 
 def hermite_offsets(s: float) -> tuple[float, float, float]:
@@ -214,6 +223,91 @@ def static_bends(nodes: np.ndarray, positions_m: np.ndarray) -> np.ndarray:
     return bend
 
 
+def rest_rotations(nodes: np.ndarray, positions_m: np.ndarray) -> np.ndarray:
+    """Per element, the rotation from its chord to the wire's tangent at both ends in the design state, (n_e, 2, 3)
+    (rad, global components): ``e x t`` with ``e`` the chord's direction and ``t`` :func:`static_bends`'s joint
+    tangent; zero at a wire's end or where wires branch.
+
+    A straight wire (``line.contact_wire_rest_shape = "straight"``) carries in the design state the bending of
+    these end rotations: :func:`straightening_load`.
+
+    Parameters
+    ----------
+    nodes : ndarray (n_e, 2) int
+    positions_m : ndarray (n_e, 2, 3)
+        Design positions of both ends (m).
+    """
+    chord = positions_m[:, 1] - positions_m[:, 0]
+    e = chord / np.linalg.norm(chord, axis=1)[:, None]
+    bend = static_bends(nodes, positions_m)
+    length = np.linalg.norm(chord, axis=1)[:, None, None]
+    # the chord's own part of the tangent (e x e) drops out; what is left is the bend across the element
+    return np.cross(e[:, None, :], bend) / length
+
+
+def straightening_load(nodes: np.ndarray, positions_m: np.ndarray, dofs: np.ndarray, ei_2_Nm2: np.ndarray,
+                       ei_3_Nm2: np.ndarray, gj_Nm2: np.ndarray, n_dof: int) -> np.ndarray:
+    """The nodal load that makes a wire's bending-free shape straight instead of its design polyline, (n_dof,)
+    (N, N m).
+
+    The beams' bending is linear in the displacement from the design state, in which every element is straight
+    along its chord (:mod:`catsim_core.fem.beam`): by itself, that makes the design polyline, corners included,
+    free of bending. A wire comes off the drum straight, so in the design state each element is bent by the
+    rotations from its chord to the wire's tangent at its ends (:func:`rest_rotations`), and its bending
+    forces are ``-K_b (u + d)`` with ``d`` those rotations: the constant part ``-K_b d``, summed over the
+    elements, is this load. It sums to no net force or moment (each element's is in equilibrium by itself);
+    under it the static solve rounds the corners at steady arms and droppers over about ``sqrt(EI / T)``, as
+    far as the mesh resolves it. Which common tangent a joint takes does not matter: the joint's rotation
+    takes up the difference.
+
+    Parameters
+    ----------
+    nodes : ndarray (n_e, 2) int
+        The wire's elements, from node a to node b.
+    positions_m : ndarray (n_e, 2, 3)
+        Design positions of both ends (m).
+    dofs : ndarray (n_e, 12) int
+        Global DOFs of the elements' ends.
+    ei_2_Nm2, ei_3_Nm2, gj_Nm2 : ndarray (n_e,)
+        Bending and torsional stiffness (N m^2).
+    n_dof : int
+    """
+    length, frames = beam.element_frames(positions_m[:, 0], positions_m[:, 1])
+    k = beam.to_global(beam.bending_torsion_stiffness_local(length, ei_2_Nm2, ei_3_Nm2, gj_Nm2), frames)
+    d = np.zeros((len(nodes), 12))
+    rot = rest_rotations(nodes, positions_m)
+    d[:, 3:6], d[:, 9:12] = rot[:, 0], rot[:, 1]
+    out = np.zeros(n_dof)
+    np.add.at(out, dofs.ravel(), -np.einsum("nij,nj->ni", k, d).ravel())
+    return out
+
+
+def beam_bends(rotations: np.ndarray, axis: np.ndarray, length_m: np.ndarray, disp: np.ndarray) -> np.ndarray:
+    """The beams' own static shape as :func:`static_bends` gives it, for a straight wire: end derivatives minus
+    the static chord, (n_e, 2, 3) (m).
+
+    With the design tangent's rotation ``d`` (:func:`rest_rotations`) and the static displacement's nodal
+    rotation ``theta`` and translations ``u``, the beam's cubic has at each end the derivative (with respect to
+    ``s``) of the chord plus ``h (d + theta) x e - (I - e e^T)(u_b - u_a)`` (:func:`offset_from_chord`'s
+    displacement part, differentiated at ``s = 0`` and ``s = 1``).
+
+    Parameters
+    ----------
+    rotations : ndarray (n_e, 2, 3)
+        :func:`rest_rotations` (rad).
+    axis : ndarray (n_e, 3)
+        The elements' reference axes (unit).
+    length_m : ndarray (n_e,)
+        Their reference lengths (m).
+    disp : ndarray (n_e, 12)
+        The static displacement of their nodal DOFs (m, rad).
+    """
+    du = disp[:, 6:9] - disp[:, 0:3]
+    across = du - np.sum(du * axis, axis=1)[:, None] * axis
+    theta = rotations + np.stack([disp[:, 3:6], disp[:, 9:12]], axis=1)
+    return length_m[:, None, None] * np.cross(theta, axis[:, None, :]) - across[:, None, :]
+
+
 @dataclass(frozen=True)
 class WireShape:
     """The contact wires' cubic, per contact-wire element (the order of ``LineSystem.wire_dofs``).
@@ -249,3 +343,12 @@ class WireShape:
         d = self.node_dofs[element]
         disp = np.where(d >= 0, u[np.maximum(d, 0)], 0.0)
         return offset_from_chord(s, self.bend_m[element], self.axis[element], float(self.length_m[element]), disp)
+
+    def displacement_offset_m(self, element: int, s: float, u: np.ndarray) -> np.ndarray:
+        """:meth:`offset_m` less its static part: the displacement's own cubic offset from its chord (m), (3,)."""
+        d = self.node_dofs[element]
+        disp = np.where(d >= 0, u[np.maximum(d, 0)], 0.0)
+        return offset_from_chord(s, _NO_BEND, self.axis[element], float(self.length_m[element]), disp)
+
+
+_NO_BEND = np.zeros((2, 3))

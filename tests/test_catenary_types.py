@@ -64,6 +64,18 @@ def compound():
     return scenario, build_model(scenario)
 
 
+def _installed(path):
+    """The scenario and its model with the design polyline free of bending: its static state is then the
+    form-finding's (a straight contact wire's rounding of the corners is tests/test_physics_rest_shape.py's)."""
+    scenario = load_scenario(path, ['line.contact_wire_rest_shape="installed"'])
+    return scenario, build_model(scenario)
+
+
+@pytest.fixture(scope="module")
+def stitched_installed():
+    return _installed(STITCHED)
+
+
 # ------------------------------------------------------------------------------------------------------
 # Form-finding
 # ------------------------------------------------------------------------------------------------------
@@ -79,11 +91,12 @@ def test_the_force_density_solve_of_one_wire_is_the_discrete_string() -> None:
     assert z_net == pytest.approx(z, abs=1e-12)
 
 
-def test_both_designs_are_in_balance_and_keep_the_contact_wire_at_its_design_heights(stitched, compound) -> None:
+def test_both_designs_are_in_balance_and_keep_the_contact_wire_at_its_design_heights(stitched_installed) -> None:
     """The static state under gravity is the design: the compound exactly (to the solver's tolerance, so no
     displacement at all), the stitched line within 3 um (at a stitch wire's clamps the messenger bends in
     plan, and the vector sum of the inner messenger's and the stitch wire's pulls falls short of the outer
     messenger's by H_in H_s (1 - cos d_theta) / H_m, 0.05 N)."""
+    stitched, compound = stitched_installed, _installed(COMPOUND)
     for (scenario, model), bound in ((stitched, 3e-6), (compound, 0.0)):
         u = model.static.u.reshape(-1, DOF_PER_NODE)[:, :3]
         assert np.abs(u).max() <= bound, scenario.main_line.name
@@ -100,11 +113,11 @@ def test_both_designs_are_in_balance_and_keep_the_contact_wire_at_its_design_hei
         en.design_contact_height_m[en.dropper_station], abs=1e-12)
 
 
-def test_the_stitch_wire_hangs_between_its_clamps_and_the_messenger_carries_the_difference(stitched) -> None:
+def test_the_stitch_wire_hangs_between_its_clamps_and_the_messenger_carries_the_difference(stitched_installed) -> None:
     """At the support the stitch wire is (P (L_s / 2 - a) + w_s L_s^2 / 8) / H_s = 126 mm below its clamps;
     its clamps pull together, so the messenger carries 16 - 2.8 = 13.2 kN between them; and free at the
     support it runs about straight in plan from clamp to clamp, off the messenger's zigzag."""
-    scenario, model = stitched
+    scenario, model = stitched_installed
     line, ocl, st = scenario.line, model.ocl, model.network.structure
     sw = line.stitch_wire
     assert sw is not None

@@ -17,8 +17,10 @@ from catsim_core.scenario import bundled_scenario, load_scenario
 from catsim_core.static_state import evaluate_static_state
 
 SHORT = ["line.n_spans=4", "operation.start_m=30.0", "operation.end_m=40.0", "output.statistics_start_m=30.0",
-         "output.statistics_end_m=40.0"]
-"""The EN 50318 line cut to 4 spans (240 m) and a 10 m run: the tests need its static state only."""
+         "output.statistics_end_m=40.0", 'line.contact_wire_rest_shape="installed"']
+"""The EN 50318 line cut to 4 spans (240 m) and a 10 m run: the tests need its static state only, and take it
+with the design polyline free of bending, so that it is the form-finding's (a straight wire rounds the corners
+by 0.1-0.3 mm: tests/test_physics_rest_shape.py)."""
 HEADER = "x_m,contact_wire_height_m,stagger_m,messenger_height_m"
 
 
@@ -199,9 +201,9 @@ def test_a_mass_on_the_contact_wire_is_in_the_model_and_the_design_stays_in_bala
     """[[line.contact_wire_masses]]: 2.5 kg at 333.25 m is a station with 2.5 kg more on its contact wire node, and
     form-finding carries its weight: the static wire stays on its design heights (within 0.01 mm)."""
     sc = load_scenario(bundled_scenario("en50318_2002"),
-                       ["line.contact_wire_masses=[{x_m = 333.25, mass_kg = 2.5}]"])
+                       ["line.contact_wire_masses=[{x_m = 333.25, mass_kg = 2.5}]", SHORT[-1]])
     model = build_model(sc)
-    plain = build_model(load_scenario(bundled_scenario("en50318_2002")))
+    plain = build_model(load_scenario(bundled_scenario("en50318_2002"), [SHORT[-1]]))
     k = int(np.argmin(np.abs(model.contact_x_m - 333.25)))
     assert model.contact_x_m[k] == pytest.approx(333.25)
     node = model.ocl.contact_nodes[k]

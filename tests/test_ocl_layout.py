@@ -112,7 +112,9 @@ def test_supports_hold_the_zigzag_pull_of_each_wire_and_carry_the_whole_weight(e
 
 
 def test_a_compensated_end_is_pulled_by_a_balance_weight_of_the_wire_s_end_pull(en50318) -> None:
-    scenario = load_scenario(bundled_scenario("en50318_2002"), ['line.termination_start="compensated"'])
+    # the design polyline free of bending: a straight wire's load (its bending in the design) is on the end node too
+    scenario = load_scenario(bundled_scenario("en50318_2002"), ['line.termination_start="compensated"',
+                                                                'line.contact_wire_rest_shape="installed"'])
     line = scenario.line
     ocl = layout.build_line(line, scenario.environment, scenario.solver.element_length_m)
     st = ocl.structure

@@ -37,7 +37,9 @@ CENTRAL_SPAN = 4  # the fifth of ten spans, inside the EN 50318 evaluation windo
 
 @pytest.fixture(scope="module")
 def line() -> Line:
-    scenario = load_scenario(bundled_scenario("en50318_2002"))
+    # the design polyline free of bending, so that the design is the static state (a straight contact wire's
+    # rounding of the corners is tests/test_physics_rest_shape.py's)
+    scenario = load_scenario(bundled_scenario("en50318_2002"), ['line.contact_wire_rest_shape="installed"'])
     ocl = build_line(scenario.line, scenario.environment, scenario.solver.element_length_m)
     # default tolerance 1e-4 N: the round-off floor of the residual on a 600 m line is about 2e-5 N
     # (positions near x = 600 m carry 1e-13 m of rounding, times EA / L0 = 5.6e7 N/m)

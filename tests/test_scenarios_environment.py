@@ -142,8 +142,11 @@ def test_cross_wind_blows_the_contact_wire_off_between_the_two_wires_own_q_l2_ov
     y_m = np.array(_wire(state, "messenger").summary()["lateral_displacement_at_midspans_m"])
     assert np.all(lower - 1e-3 <= y_c) and np.all(y_c <= y_m) and np.all(y_m <= upper + 1e-3)
     summary = _wire(state, "contact_wire").summary()
-    assert summary["lateral_displacement_max_m"] == pytest.approx(y_c.max())
-    assert summary["lateral_displacement_max_at_m"] in summary["midspan_x_m"]
+    # the largest blow-off is at a mid-span, or (a straight wire rounding the droppers' corners in plan by
+    # micrometres) within an element of one
+    assert summary["lateral_displacement_max_m"] == pytest.approx(y_c.max(), abs=1e-5)
+    assert np.min(np.abs(np.array(summary["midspan_x_m"]) - summary["lateral_displacement_max_at_m"])) <= (
+        sc.solver.element_length_m + 1e-9)
     # the stagger 0.2 m plus the blow-off near the supports stays inside the 0.6 m half width
     (check,) = state.working_width
     assert check.excursions == () and np.nanmax(np.abs(check.lateral_offset_m)) < 0.25

@@ -14,13 +14,18 @@ from catsim_core.static_state import WorkingWidthWarning, evaluate_static_state,
 EN = bundled_scenario("en50318_2002")
 
 
+INSTALLED = 'line.contact_wire_rest_shape="installed"'
+"""The design polyline free of bending: the static state is then the form-finding's to the solver's tolerance
+(a straight wire's rounding of the corners, 0.1-0.3 mm, is tests/test_physics_rest_shape.py's)."""
+
+
 def _state(path=EN, overrides=()):
     scenario = load_scenario(path, list(overrides))
     return evaluate_static_state(scenario, build_model(scenario))
 
 
 def test_without_temperature_change_or_wind_the_static_state_is_the_design() -> None:
-    state = _state()
+    state = _state(overrides=[INSTALLED])
     assert [(w.wire, w.installation_tension_N) for w in state.wires] == [("contact_wire", 20000.0),
                                                                          ("messenger", 16000.0)]
     for w in state.wires:
@@ -34,7 +39,7 @@ def test_without_temperature_change_or_wind_the_static_state_is_the_design() -> 
 
 def test_en50318_line_keeps_the_wire_inside_the_working_width_and_does_not_warn() -> None:
     """Stagger +/-0.2 m against the 0.6 m half width of the 1.2 m collector strip."""
-    state = _state()
+    state = _state(overrides=[INSTALLED])
     (check,) = state.working_width
     assert check.allowed_half_width_m == 0.6
     assert np.nanmax(np.abs(check.lateral_offset_m)) == pytest.approx(0.2, abs=1e-9)
@@ -49,7 +54,7 @@ def test_a_stagger_beyond_the_working_width_warns_at_every_support_of_the_run() 
     """+/-0.7 m at the supports: the wire is outside the 0.6 m half width around each support the
     pantograph passes (the run is 30 to 570 m, so the supports at 60 .. 540 m), by 0.1 m at most."""
     stagger = [0.7 * (-1) ** k for k in range(11)]
-    state = _state(overrides=[f"line.stagger_at_supports_m={stagger}"])
+    state = _state(overrides=[f"line.stagger_at_supports_m={stagger}", INSTALLED])
     (check,) = state.working_width
     e = check.excursions
     assert [x.position_m for x in e] == pytest.approx(60.0 * np.arange(1, 10), abs=1e-6)

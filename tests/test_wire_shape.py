@@ -86,10 +86,15 @@ def en_model():
         return build_model(load_scenario(bundled_scenario("en50318_2002")))
 
 
-def test_static_wire_is_smooth_across_a_steady_arm(en_model) -> None:
-    """At a support the static chords meet at a corner (the steady arm holds about 200 N of a 20 kN wire,
-    a slope change of about 0.01 rad); the wire the panhead slides on has one slope there."""
-    line = en_model.system.line
+@pytest.mark.parametrize("rest_shape", ["straight", "installed"])
+def test_static_wire_is_smooth_across_a_steady_arm(en_model, rest_shape: str) -> None:
+    """At a support the design chords meet at a corner (the steady arm holds about 200 N of a 20 kN wire,
+    a slope change of about 0.01 rad); the wire the panhead slides on has one slope there. A wire straight
+    when free of bending rounds the corner in the static state: the static chords beside the steady arm
+    then turn by less (0.0066 rad at 0.25 m); with the installed polyline free of bending they keep it."""
+    model = en_model if rest_shape == "straight" else build_model(
+        load_scenario(bundled_scenario("en50318_2002"), [f'line.contact_wire_rest_shape="{rest_shape}"']))
+    line = model.system.line
     x_sup = 300.0
     ends = line.wire_static_m
     left = int(np.flatnonzero(np.isclose(ends[:, 1, 0], x_sup))[0])
@@ -102,8 +107,17 @@ def test_static_wire_is_smooth_across_a_steady_arm(en_model) -> None:
         a, b = line.wire_point_m(element, s - ds, zero), line.wire_point_m(element, s + ds, zero)
         return float((b[2] - a[2]) / (b[0] - a[0]))
 
-    chord = [float((ends[e, 1, 2] - ends[e, 0, 2]) / (ends[e, 1, 0] - ends[e, 0, 0])) for e in (left, right)]
-    assert chord[0] - chord[1] > 0.008  # the corner of the chords
+    def chord_slope(x: np.ndarray) -> float:
+        return float((x[1, 2] - x[0, 2]) / (x[1, 0] - x[0, 0]))
+
+    design = model.network.structure.positions_m[model.network.structure.beams.nodes[[left, right]]]
+    design_corner = chord_slope(design[0]) - chord_slope(design[1])
+    static_corner = chord_slope(ends[left]) - chord_slope(ends[right])
+    assert design_corner > 0.008
+    if rest_shape == "straight":
+        assert 0.5 * design_corner < static_corner < 0.8 * design_corner
+    else:
+        assert static_corner == pytest.approx(design_corner, rel=1e-4)
     assert slope(left, 1.0 - 1e-5) == pytest.approx(slope(right, 1e-5), abs=1e-6)
 
 
@@ -185,7 +199,7 @@ def test_smooth_offset_is_the_static_shapes_rule_for_any_positions() -> None:
 
 def test_the_sliding_wire_is_the_contact_wire_at_rest_and_under_a_rigid_translation(en_model) -> None:
     """``sliding_offset_m`` (the smooth wire of the damper's rate less the cubic) is zero at the static state,
-    where both take the static tangents by the same rule, and stays zero when every wire DOF moves by one
+    whose shape both share (the smooth wire's static part is the cubic's), and stays zero when every wire DOF moves by one
     translation (chords and tangents unchanged, no rotations): a slide term then counts only the bends the
     motion makes. Checked on every contact-wire element, ends and steady arms included."""
     line = en_model.system.line

@@ -26,10 +26,16 @@ Within a station nodes are numbered contact wire, [hanger top], [auxiliary messe
 
 The design (reference) configuration comes from :mod:`catsim_core.ocl.formfinding`: contact wire at its
 design heights, messenger hanging under its weight and the dropper forces. Every element's rest length
-and every support's preload are set so that the design configuration is in equilibrium under gravity;
-the bending stress-free shape of a wire is its design shape (the moments of the sag, below 1 N m, are
-neglected). Temperature change and cross wind are applied afterwards, as loads on this installed line,
-and the static solve finds the new equilibrium.
+and every support's preload are set so that the design configuration is in equilibrium under gravity,
+the wires' bending left out. A contact wire is straight when free of bending
+(``line.contact_wire_rest_shape = "straight"``, the default): in the design polyline it is bent at every
+node, most at the steady arms (about 0.01 rad), and that bending is applied afterwards as a load on the
+installed line (:func:`contact_wire_straightening`), which the static solve answers by rounding the corners
+over about ``sqrt(EI / T)``. With ``"installed"`` the design polyline itself is free of bending, corners
+included. The other wires' bending-free shape is their design shape (the moments of the sag, below 1 N m,
+are neglected; a messenger's corner over its support is the saddle's). Temperature change and cross wind
+are applied afterwards too, as loads on this installed line, and the static solve finds the new
+equilibrium.
 
 Terminations at the first and last support: ``fixed`` constrains ux, uy, uz and the torsion rx of both
 wires; ``compensated`` frees ux and applies the nominal tension there as a constant force (a balance
@@ -62,7 +68,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import scipy.sparse as sp
 
-from catsim_core import wires
+from catsim_core import wire_shape, wires
 from catsim_core.alignment import Alignment, straight_track
 from catsim_core.fem.model import (
     DOF_PER_NODE,
@@ -1397,8 +1403,20 @@ def build_line(
     if worn is not elements:
         load = load + gravity_load(nodal_weights(pos, worn, point_mass, g)) - gravity
     beams = worn.beam_set(rest_lengths(pos, worn, axial, environment.temperature_change_K))
+    if line.contact_wire_rest_shape == "straight":
+        load = load + contact_wire_straightening(beams, pos, len(nodes.contact) - 1)
     structure = Structure(pos, beams, springs, point_mass, ends.fixed_dofs, load, GROUPS)
     return _ocl_model(line, st, nodes, worn, structure, form, clamp_preload, fit)
+
+
+def contact_wire_straightening(beams: BeamSet, positions_m: np.ndarray, n_contact_beams: int) -> np.ndarray:
+    """The load that makes the contact wire straight when free of bending (:func:`wire_shape.straightening_load`)
+    on the line's first ``n_contact_beams`` beams, its contact wire, (n_dof,) (N, N m)."""
+    nodes = beams.nodes[:n_contact_beams]
+    dofs = DOF_PER_NODE * np.repeat(nodes, DOF_PER_NODE, axis=1) + np.tile(np.arange(DOF_PER_NODE), 2)
+    cw = slice(0, n_contact_beams)
+    return wire_shape.straightening_load(nodes, positions_m[nodes], dofs, beams.ei_2_Nm2[cw], beams.ei_3_Nm2[cw],
+                                         beams.gj_Nm2[cw], DOF_PER_NODE * len(positions_m))
 
 
 def _ocl_model(line: LineParams, st: Stations, nodes: NodeNumbers, elements: Elements, structure: Structure,

@@ -229,10 +229,13 @@ class LineSystem:
             return np.zeros(3)
         dofs, static, lengths = self._sliding_tables
         d = dofs[element]
-        out = smooth_offset(s, static[element] + u[np.maximum(d, 0)] * (d >= 0), lengths[element])
-        if self.wire_shape is not None:
-            out -= self.wire_shape.offset_m(element, s, u)
-        return out
+        disp = u[np.maximum(d, 0)] * (d >= 0)
+        if self.wire_shape is None:
+            return smooth_offset(s, static[element] + disp, lengths[element])
+        # the smooth wire's static shape is the cubic's (the offset is linear in the positions), so only the
+        # displacements enter: the smooth wire through them, less the cubic's (NaN rows: no neighbour there)
+        ends = np.where(np.isnan(static[element]), np.nan, disp)
+        return smooth_offset(s, ends, lengths[element]) - self.wire_shape.displacement_offset_m(element, s, u)
 
     @cached_property
     def _sliding_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
