@@ -217,6 +217,7 @@ def _line_system(scenario: Scenario, network: Network, ops: BeamOperators, stati
         wire_surface_lift_m=_surface_lift(network),
         wire_neighbours=joint_neighbours(wire_nodes),
         wire_shape=shape,
+        contact_kink=scenario.solver.contact_kink == "element_mean",
         support_uz=reduced[DOF_PER_NODE * cn[ocl.support_station] + 2],
         probe_dofs=contact_dofs[len(contact_dofs) // 2],
         cable=_cable_system(st, ops, static, free, reduced) if scenario.solver.mode == "nonlinear" else None,

@@ -599,6 +599,11 @@ class SolverParams:
         doc="the penetration rate in the contact damper: its change along the contact's path, the strip's "
             "sliding along a smooth wire through the nodes included; or its change at a fixed point of the wire "
             "(the scheme before, whose figures change with the time step at first order)")
+    contact_kink: Literal["element_mean", "none"] = param(
+        "element_mean", choices=("element_mean", "none"),
+        doc="the kink a point force makes inside an element, h / (6 T), added to the contact's compliance as its "
+            "element mean (it keeps the raw force from rippling at the element-passing frequency); or none, an "
+            "analysis option: the filtered statistics then converge faster in h, the raw force is rougher")
 
     #: keys of earlier versions, with what took their place (the loader's message for a file that has one)
     REPLACED_KEYS: ClassVar[Mapping[str, str]] = {

@@ -23,12 +23,12 @@ interpolated with cubic Hermite functions:
   chord to the wire's tangent at its ends (:func:`rest_rotations`; at a joint the derivative of the parabola
   through the node and its two neighbours). That bending is a load on the installed line
   (:func:`straightening_load`), and the static solve rounds the corners over ``sqrt(EI / T)`` (0.1 m for a
-  20 kN contact wire) as far as the mesh resolves it: the static state's nodal rotations are the wire's
-  tangents. With ``"installed"`` the polyline itself is free of bending and the static shape takes, at every
+  20 kN contact wire) as far as the mesh resolves it: the wire's tangent at a node is the design joint
+  tangent turned by the static nodal rotation. With ``"installed"`` the polyline itself is free of bending and the static shape takes, at every
   node that joins two contact-wire elements, the parabola's tangent on the static polyline
   (:func:`static_bends`): the corner is then rounded over the two elements beside the node, so its curvature
   doubles when the mesh is halved, and the contact damper answers it (EN 50318's raw maximum after a steady
-  arm grew by 20 % from 0.25 to 0.125 m, by 3.6 % with the straight wire; see the README's convergence table).
+  arm grew by 25 % from 0.25 to 0.125 m, by 3.6 % with the straight wire; see the README's convergence table).
 
 Both parts are a chord (on which the contact search runs) plus an offset that vanishes at the nodes
 (:func:`offset_from_chord`), so the search finds the element and ``s`` on chords and the gap is corrected by

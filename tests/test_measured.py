@@ -20,7 +20,7 @@ SHORT = ["line.n_spans=4", "operation.start_m=30.0", "operation.end_m=40.0", "ou
          "output.statistics_end_m=40.0", 'line.contact_wire_rest_shape="installed"']
 """The EN 50318 line cut to 4 spans (240 m) and a 10 m run: the tests need its static state only, and take it
 with the design polyline free of bending, so that it is the form-finding's (a straight wire rounds the corners
-by 0.1-0.3 mm: tests/test_physics_rest_shape.py)."""
+by up to 0.27 mm vertically and 0.54 mm laterally: tests/test_physics_rest_shape.py)."""
 HEADER = "x_m,contact_wire_height_m,stagger_m,messenger_height_m"
 
 

@@ -23,30 +23,31 @@ from catsim_core.wire_shape import beam_bends, rest_rotations, straightening_loa
 
 TENSION_N = 20000.0
 EA_N = 1.4e7
-EI_NM2 = 195.0  # a 120 mm^2 copper contact wire
-ROUNDING_M = math.sqrt(EI_NM2 / TENSION_N)  # 0.099 m
+EI_NM2 = 195.0  # a 120 mm^2 copper contact wire, bending in the vertical plane (about the element's e2)
+EI_LATERAL_NM2 = 120.0  # another value in plan (about e3), so that a swap of the two planes shows
 CORNER_RAD = 0.01  # about a steady arm's
 HALF_LENGTH_M = 3.0
 N_HALF = 300  # h = 0.01 m, a tenth of the rounding length
 
 
-def _corner_wire() -> tuple[Structure, np.ndarray, float]:
-    """The design polyline ``z = -tan(CORNER / 2) |x|`` with the force that holds its apex, and the apex node."""
+def _corner_wire(axis: int) -> tuple[Structure, np.ndarray, float]:
+    """The design polyline ``x_axis = -tan(CORNER / 2) |x|`` (axis 2: in the vertical plane, 1: in plan) with the
+    force that holds its apex."""
     x = np.linspace(-HALF_LENGTH_M, HALF_LENGTH_M, 2 * N_HALF + 1)
     n_nodes = len(x)
     pos = np.zeros((n_nodes, 3))
     pos[:, 0] = x
-    pos[:, 2] = -math.tan(CORNER_RAD / 2.0) * np.abs(x)
+    pos[:, axis] = -math.tan(CORNER_RAD / 2.0) * np.abs(x)
     nodes = np.stack([np.arange(n_nodes - 1), np.arange(1, n_nodes)], axis=1)
     chord = np.linalg.norm(pos[1:] - pos[:-1], axis=1)
     ones = np.ones(n_nodes - 1)
     beams = BeamSet(nodes=nodes, rest_length_m=chord / (1.0 + TENSION_N / EA_N), ea_N=EA_N * ones,
-                    ei_2_Nm2=EI_NM2 * ones, ei_3_Nm2=EI_NM2 * ones, gj_Nm2=EI_NM2 * ones,
+                    ei_2_Nm2=EI_NM2 * ones, ei_3_Nm2=EI_LATERAL_NM2 * ones, gj_Nm2=EI_NM2 * ones,
                     mass_per_length_kg_m=ones, polar_radius_sq_m2=2e-5 * ones, group=np.zeros(n_nodes - 1, int))
     apex = N_HALF
     force_N = 2.0 * TENSION_N * math.sin(CORNER_RAD / 2.0)  # the chords' pull, up at the apex
     load = np.zeros(DOF_PER_NODE * n_nodes)
-    load[DOF_PER_NODE * apex + 2] = force_N
+    load[DOF_PER_NODE * apex + axis] = force_N
     fixed = [DOF_PER_NODE * end + k for end in (0, n_nodes - 1) for k in range(4)]
     return (Structure(pos, beams, SpringSet.empty(), np.zeros((n_nodes, DOF_PER_NODE)), np.array(fixed), load,
                       ("contact_wire",)), pos, force_N)
@@ -61,8 +62,9 @@ def _straight(structure: Structure) -> Structure:
                      structure.external_load_N + f0, structure.group_names)
 
 
-def test_straight_wire_rounds_a_corner_over_sqrt_ei_over_t():
-    design, pos, force_N = _corner_wire()
+@pytest.mark.parametrize(("axis", "ei_Nm2"), [(2, EI_NM2), (1, EI_LATERAL_NM2)], ids=["vertical", "in_plan"])
+def test_straight_wire_rounds_a_corner_over_sqrt_ei_over_t(axis: int, ei_Nm2: float):
+    design, pos, force_N = _corner_wire(axis)
     x = pos[:, 0]
     assert np.abs(static_equilibrium(design, beam_operators(design)).u).max() < 1e-9  # the polyline is in balance
     wire = _straight(design)
@@ -72,17 +74,17 @@ def test_straight_wire_rounds_a_corner_over_sqrt_ei_over_t():
     # the rounding shortens the wire: its tension drops by a few N, which turns the far field's straight
     # lines about the fixed ends; the closed form is for the tension the wire has
     tension_N = float(beam_axial_forces(wire, u_flat)[N_HALF]) * math.cos(CORNER_RAD / 2.0)  # horizontal part
-    rounding_m = math.sqrt(EI_NM2 / tension_N)
+    rounding_m = math.sqrt(ei_Nm2 / tension_N)
     h_m = x[1] - x[0]
 
     def far_field(k: np.ndarray) -> np.ndarray:
         """The right-hand far field's straight line, from the nodes 1 m and 2 m off the apex, at nodes k."""
         i1, i2 = N_HALF + round(1.0 / h_m), N_HALF + round(2.0 / h_m)
-        return u[i1, 2] + (u[i2, 2] - u[i1, 2]) * (np.abs(x[k]) - x[i1]) / (x[i2] - x[i1])
+        return u[i1, axis] + (u[i2, axis] - u[i1, axis]) * (np.abs(x[k]) - x[i1]) / (x[i2] - x[i1])
 
     apex = N_HALF
     right = np.arange(apex, apex + round(3.0 * rounding_m / h_m) + 1)
-    rounding = u[right, 2] - far_field(right)
+    rounding = u[right, axis] - far_field(right)
     expected = -force_N / (2.0 * tension_N) * rounding_m * np.exp(-x[right] / rounding_m)
     assert rounding[0] == pytest.approx(-force_N * rounding_m / (2.0 * tension_N), rel=0.005)
     assert np.abs(rounding - expected).max() < 0.005 * abs(expected[0])
@@ -92,11 +94,11 @@ def test_straight_wire_rounds_a_corner_over_sqrt_ei_over_t():
     bends = beam_bends(rest_rotations(nodes, pos[nodes]), ops.frames[:, 0], ops.length_m,
                        u[nodes].reshape(-1, 12))
     chord = pos[nodes[:, 1]] + u[nodes[:, 1], :3] - pos[nodes[:, 0]] - u[nodes[:, 0], :3]
-    slope_b = (chord[:, 2] + bends[:, 1, 2]) / (chord[:, 0] + bends[:, 1, 0])
-    slope_a = (chord[:, 2] + bends[:, 0, 2]) / (chord[:, 0] + bends[:, 0, 0])
+    slope_b = (chord[:, axis] + bends[:, 1, axis]) / (chord[:, 0] + bends[:, 1, 0])
+    slope_a = (chord[:, axis] + bends[:, 0, axis]) / (chord[:, 0] + bends[:, 0, 0])
     # its curvature at the apex, w'' = F / (2 T l), from the cubic's second derivative at the element's end
     # (the offset h10 b + h11 c has d2/ds2 = 2 b + 4 c at s = 1)
-    curvature = (2.0 * bends[apex - 1, 0, 2] + 4.0 * bends[apex - 1, 1, 2]) / h_m**2
+    curvature = (2.0 * bends[apex - 1, 0, axis] + 4.0 * bends[apex - 1, 1, axis]) / h_m**2
     assert -curvature == pytest.approx(force_N / (2.0 * tension_N * rounding_m), rel=0.02)
     assert slope_b[apex - 1] == pytest.approx(0.0, abs=1e-6)
     assert slope_a[apex] == pytest.approx(0.0, abs=1e-6)
@@ -137,3 +139,34 @@ def test_en50318_contact_wire_stays_within_a_rounding_of_its_design():
     assert corner == pytest.approx(0.0166, abs=1e-4)
     assert 0.25 * corner * rounding_m / 2.0 < np.abs(u).max() <= corner * rounding_m / 2.0
     assert beam_axial_forces(st, model.static.u)[beams] == pytest.approx(tension_N, rel=1e-4)
+
+
+def _largest_vertical_curvature(h_m: float, rest_shape: str) -> tuple[float, float, float]:
+    """The EN 50318 static contact wire's largest vertical curvature on the contact's cubic (1/m), from the
+    cubic's second derivative at the element ends (``-4 b_a - 2 b_b`` and ``2 b_a + 4 b_b`` over ``h^2``), and
+    the largest vertical turn of the design chords at a support (rad), and the contact wire's EI (N m^2)."""
+    model = build_model(load_scenario(bundled_scenario("en50318_2002"), [
+        f"solver.element_length_m={h_m}", f'line.contact_wire_rest_shape="{rest_shape}"']))
+    shape = model.system.line.wire_shape
+    b, length = shape.bend_m[:, :, 2], shape.length_m
+    curvature = np.maximum(np.abs(-4.0 * b[:, 0] - 2.0 * b[:, 1]), np.abs(2.0 * b[:, 0] + 4.0 * b[:, 1])) / length**2
+    x = model.network.structure.positions_m[model.ocl.contact_nodes]
+    slope = np.diff(x[:, 2]) / np.diff(x[:, 0])
+    supports = model.ocl.support_station[1:-1]
+    corner = float(np.abs(slope[supports - 1] - slope[supports]).max())
+    return float(curvature.max()), corner, float(model.network.structure.beams.ei_2_Nm2[model.ocl.contact_beams[0]])
+
+
+def test_en50318_static_curvature_converges_to_the_steady_arms_closed_form():
+    """With the straight wire the largest static curvature (at a steady arm) converges as h is halved, to
+    ``d / (2 l)`` of the corner ``d`` the steady arm makes (0.0099 rad, l = sqrt(EI / T)); with the installed
+    polyline it doubles with every halving (the cubic rounds the corner over the two elements beside it)."""
+    straight = [_largest_vertical_curvature(h, "straight") for h in (0.25, 0.125, 0.0625)]
+    _, corner, ei_Nm2 = straight[0]
+    assert corner == pytest.approx(0.0099, abs=1e-4)
+    closed_form = corner / (2.0 * math.sqrt(ei_Nm2 / 20000.0))  # 0.050 1/m
+    k = [c for c, _, _ in straight]  # measured 0.040, 0.047, 0.049
+    assert k[1] / k[0] < 1.25 and k[2] / k[1] < 1.1
+    assert k[2] == pytest.approx(closed_form, rel=0.05)
+    installed = [_largest_vertical_curvature(h, "installed")[0] for h in (0.25, 0.125)]  # 0.080, 0.160
+    assert installed[1] / installed[0] > 1.9

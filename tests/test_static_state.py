@@ -16,7 +16,8 @@ EN = bundled_scenario("en50318_2002")
 
 INSTALLED = 'line.contact_wire_rest_shape="installed"'
 """The design polyline free of bending: the static state is then the form-finding's to the solver's tolerance
-(a straight wire's rounding of the corners, 0.1-0.3 mm, is tests/test_physics_rest_shape.py's)."""
+(a straight wire's rounding of the corners, up to 0.27 mm vertically and 0.54 mm laterally, is
+tests/test_physics_rest_shape.py's)."""
 
 
 def _state(path=EN, overrides=()):

@@ -198,8 +198,8 @@ def test_smooth_offset_is_the_static_shapes_rule_for_any_positions() -> None:
 
 
 def test_the_sliding_wire_is_the_contact_wire_at_rest_and_under_a_rigid_translation(en_model) -> None:
-    """``sliding_offset_m`` (the smooth wire of the damper's rate less the cubic) is zero at the static state,
-    whose shape both share (the smooth wire's static part is the cubic's), and stays zero when every wire DOF moves by one
+    """``sliding_offset_m`` (the smooth wire of the damper's rate less the cubic) is zero at the static state
+    (by construction: the smooth wire's static part is taken as the cubic's), and stays zero when every wire DOF moves by one
     translation (chords and tangents unchanged, no rotations): a slide term then counts only the bends the
     motion makes. Checked on every contact-wire element, ends and steady arms included."""
     line = en_model.system.line
@@ -222,3 +222,18 @@ def test_the_sliding_wire_is_the_contact_wire_at_rest_and_under_a_rigid_translat
                 checked += 1
     assert worst < 1e-12
     assert checked > 0.9 * 3 * len(line.wire_lengths_m)
+
+
+def test_the_contact_kink_is_the_element_mean_of_a_strings_or_none(en_model) -> None:
+    """``solver.contact_kink``: the mean of the string's kink ``s (1 - s) h / T`` over the element, ``h / (6 T)``
+    (2.1e-6 m/N for 0.25 m at 20 kN), at every ``s``; with ``"none"`` nothing."""
+    import dataclasses
+
+    line = en_model.system.line
+    h, tension = float(line.wire_lengths_m[100]), float(line.wire_tension_N[100])
+    for s in (0.0, 0.3, 1.0):
+        assert line.contact_local_compliance(100, s) == pytest.approx(h / (6.0 * tension), rel=1e-12)
+    assert h / (6.0 * tension) == pytest.approx(2.08e-6, rel=0.01)
+    assert dataclasses.replace(line, contact_kink=False).contact_local_compliance(100, 0.3) == 0.0
+    none = build_model(load_scenario(bundled_scenario("en50318_2002"), ['solver.contact_kink="none"']))
+    assert none.system.line.contact_kink is False and en_model.system.line.contact_kink is True

@@ -29,7 +29,8 @@ design heights, messenger hanging under its weight and the dropper forces. Every
 and every support's preload are set so that the design configuration is in equilibrium under gravity,
 the wires' bending left out. A contact wire is straight when free of bending
 (``line.contact_wire_rest_shape = "straight"``, the default): in the design polyline it is bent at every
-node, most at the steady arms (about 0.01 rad), and that bending is applied afterwards as a load on the
+node, most at the steady arms (on EN 50318 0.0099 rad vertically, 0.0166 rad with the stagger's turn in
+plan), and that bending is applied afterwards as a load on the
 installed line (:func:`contact_wire_straightening`), which the static solve answers by rounding the corners
 over about ``sqrt(EI / T)``. With ``"installed"`` the design polyline itself is free of bending, corners
 included. The other wires' bending-free shape is their design shape (the moments of the sag, below 1 N m,
@@ -1404,26 +1405,33 @@ def build_line(
         load = load + gravity_load(nodal_weights(pos, worn, point_mass, g)) - gravity
     beams = worn.beam_set(rest_lengths(pos, worn, axial, environment.temperature_change_K))
     if line.contact_wire_rest_shape == "straight":
-        load = load + contact_wire_straightening(beams, pos, len(nodes.contact) - 1)
+        load = load + contact_wire_straightening(beams, pos, contact_beams(nodes))
     structure = Structure(pos, beams, springs, point_mass, ends.fixed_dofs, load, GROUPS)
     return _ocl_model(line, st, nodes, worn, structure, form, clamp_preload, fit)
 
 
-def contact_wire_straightening(beams: BeamSet, positions_m: np.ndarray, n_contact_beams: int) -> np.ndarray:
+def contact_beams(nodes: NodeNumbers) -> np.ndarray:
+    """The contact wire's beams, from the first support to the last: the first of the line's beams
+    (:func:`wire_elements` numbers them so), (n_seg,) int."""
+    return np.arange(len(nodes.contact) - 1)
+
+
+def contact_wire_straightening(beams: BeamSet, positions_m: np.ndarray, contact: np.ndarray) -> np.ndarray:
     """The load that makes the contact wire straight when free of bending (:func:`wire_shape.straightening_load`)
-    on the line's first ``n_contact_beams`` beams, its contact wire, (n_dof,) (N, N m)."""
-    nodes = beams.nodes[:n_contact_beams]
+    on its beams ``contact`` (:func:`contact_beams`), (n_dof,) (N, N m)."""
+    nodes = beams.nodes[contact]
     dofs = DOF_PER_NODE * np.repeat(nodes, DOF_PER_NODE, axis=1) + np.tile(np.arange(DOF_PER_NODE), 2)
-    cw = slice(0, n_contact_beams)
-    return wire_shape.straightening_load(nodes, positions_m[nodes], dofs, beams.ei_2_Nm2[cw], beams.ei_3_Nm2[cw],
-                                         beams.gj_Nm2[cw], DOF_PER_NODE * len(positions_m))
+    return wire_shape.straightening_load(nodes, positions_m[nodes], dofs, beams.ei_2_Nm2[contact],
+                                         beams.ei_3_Nm2[contact], beams.gj_Nm2[contact],
+                                         DOF_PER_NODE * len(positions_m))
 
 
 def _ocl_model(line: LineParams, st: Stations, nodes: NodeNumbers, elements: Elements, structure: Structure,
                form: DesignForm, clamp_preload_N: np.ndarray, fit: measured.MeasuredLine | None) -> OclModel:
     """The :class:`OclModel` of a built line: its structure and the index arrays that name its parts."""
     a0, a1 = rayleigh_coefficients(line.damping_ratio, line.damping_frequencies_Hz)
-    n_seg = len(nodes.contact) - 1
+    contact = contact_beams(nodes)
+    n_seg = len(contact)
     index = spring_index(st)
     hangs_from = np.where(nodes.stitch[st.dropper] >= 0, STITCH_WIRE, MESSENGER)
     return OclModel(
@@ -1431,7 +1439,7 @@ def _ocl_model(line: LineParams, st: Stations, nodes: NodeNumbers, elements: Ele
         station_x_m=line.start_m + st.x_m,
         contact_nodes=nodes.contact,
         messenger_nodes=nodes.messenger,
-        contact_beams=np.arange(n_seg),
+        contact_beams=contact,
         messenger_beams=n_seg + np.arange(n_seg),
         dropper_station=np.concatenate([st.dropper, st.hanger]),
         dropper_top_nodes=np.concatenate([nodes.dropper_top, nodes.hanger_top]),

@@ -57,7 +57,9 @@ def as_built(defects: tuple[str, ...] = DEFECTS) -> tuple[np.ndarray, np.ndarray
     contact_m, messenger_m : ndarray (n_st, 3)
         Static contact wire and messenger node positions (m).
     """
-    sc = load_scenario(bundled_scenario("en50318_2002"))
+    # the shipped data set was made with the design polyline free of bending; the straight wire's rounding
+    # (up to 0.54 mm) would move it by far less than its noise, but this keeps the file reproducible
+    sc = load_scenario(bundled_scenario("en50318_2002"), ['line.contact_wire_rest_shape="installed"'])
     line, env = sc.main_line, sc.environment
     align = Alignment.from_params(straight_track(line.length_m + 1.0))
     ocl = build_line(line, env, sc.solver.element_length_m, align, extra_stations_m=(CLAMP_X_M,))

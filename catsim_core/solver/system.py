@@ -97,6 +97,9 @@ class LineSystem:
     wire_shape : WireShape or None
         The contact wires' cubic (``solver.contact_interpolation = "hermite"``,
         :mod:`catsim_core.wire_shape`); None: the contact point moves with the elements' chords.
+    contact_kink : bool
+        Whether the contact's series compliance has the in-element kink's mean
+        (:meth:`contact_local_compliance`; ``solver.contact_kink``).
     """
 
     mass: np.ndarray
@@ -121,6 +124,7 @@ class LineSystem:
     wire_surface_lift_m: np.ndarray | None = None
     wire_neighbours: np.ndarray | None = None
     wire_shape: WireShape | None = None
+    contact_kink: bool = True
 
     @property
     def n(self) -> int:
@@ -204,8 +208,12 @@ class LineSystem:
         for the wave speed ``c``), is the same all along the element. The static point compliance is then off
         by at most ``h / (6 T)`` (at a node; ``h / (12 T)`` the other way at mid-element), 2e-6 m/N for a
         0.25 m element at 20 kN against elasticities of about 5e-4 m/N, and the difference goes as ``h``.
-        ``s`` is accepted for the place of the point and does not enter.
+        ``s`` is accepted for the place of the point and does not enter. With ``solver.contact_kink = "none"``
+        (``contact_kink`` False) it is 0: the filtered force then converges faster in ``h``, the raw force is
+        rougher (the README's convergence section has both).
         """
+        if not self.contact_kink:
+            return 0.0
         return self.wire_lengths_m[element] / (6.0 * self.wire_tension_N[element])
 
     def surface_lift_m(self, element: int | np.ndarray, s: float | np.ndarray) -> float | np.ndarray:
@@ -232,8 +240,11 @@ class LineSystem:
         disp = u[np.maximum(d, 0)] * (d >= 0)
         if self.wire_shape is None:
             return smooth_offset(s, static[element] + disp, lengths[element])
-        # the smooth wire's static shape is the cubic's (the offset is linear in the positions), so only the
-        # displacements enter: the smooth wire through them, less the cubic's (NaN rows: no neighbour there)
+        # the smooth wire's static shape is taken as the cubic's (the offset is linear in the positions), so only
+        # the displacements enter: the smooth wire through them, less the cubic's (NaN rows: no neighbour there).
+        # For a straight wire the parabola rule on the static nodes would differ from the beams' static cubic
+        # by up to 4e-5 m on EN 50318 (2.5e-4 m at the crossing's side line), which the rate would read as a
+        # slope the strip slides over
         ends = np.where(np.isnan(static[element]), np.nan, disp)
         return smooth_offset(s, ends, lengths[element]) - self.wire_shape.displacement_offset_m(element, s, u)
 
