@@ -292,6 +292,32 @@ def test_taut_string_point_load_deflects_p_a_b_over_t_l() -> None:
     assert uz == pytest.approx(triangle, rel=1e-3, abs=1e-9)
 
 
+@pytest.mark.parametrize(("h_m", "excess_m_N"), [(0.25, 0.95e-6), (0.125, 0.30e-6), (0.0625, 0.08e-6)])
+def test_tensioned_beam_point_compliance_converges_from_above_to_the_closed_form(h_m: float,
+                                                                                  excess_m_N: float) -> None:
+    """A tensioned beam clamped at both ends (tension T, bending stiffness EI, ``l = sqrt(EI / T)``), a point
+    force at mid-span: ``w = P / (2 T) (L / 2 - 2 l tanh(L / (4 l)))`` (Timoshenko's beam-column in tension);
+    for ``L >> l`` the string's ``P L / (4 T)`` less ``P l / T``, the stiffening of the two clamps' and the
+    force's bends. The elements carry the tension's stiffness on their chords only (the string's), so the
+    rotations feel only EI: the mesh is more compliant than the beam, by a part of the force's own
+    ``l / (2 T)`` that falls as ``h^2`` (about 0.95e-6 m/N at 0.25 m for a 20 kN contact wire, against the
+    contact spring's 2e-5 m/N; the contact's in-element kink, ``solver.contact_kink``, adds its 2.1e-6 on
+    top; README, "Convergence in element length and time step")."""
+    T, ei, L = 20000.0, 195.0, 12.0
+    ell = np.sqrt(ei / T)
+    n = round(L / h_m)
+    fixed = [_dof(end, k) for end in (0, n) for k in range(DOF_PER_NODE)]
+    fixed += [_dof(i, k) for i in range(1, n) for k in (UX, UY, RX, RZ)]  # the vertical plane only
+    st = _line_structure(_along(np.array([1.0, 0.0, 0.0]), L, n), fixed, ea_N=1.4e7, ei_2_Nm2=ei,
+                         ei_3_Nm2=ei, gj_Nm2=ei, tension_N=T)
+    load = np.zeros(st.n_dof)
+    load[_dof(n // 2, UZ)] = 1.0
+    compliance = _solve_linear(st, load)[_dof(n // 2, UZ)]
+    closed_form = (L / 2.0 - 2.0 * ell * np.tanh(L / (4.0 * ell))) / (2.0 * T)
+    assert compliance - closed_form == pytest.approx(excess_m_N, rel=0.1)
+    assert 0.0 < compliance - closed_form < ell / (2.0 * T)
+
+
 # ------------------------------------------------------------------------------------------------------
 # Consistency of the kernels the solvers rely on
 # ------------------------------------------------------------------------------------------------------
