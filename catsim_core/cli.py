@@ -307,8 +307,9 @@ def _write_plots(out: Path, scenario: Scenario, result: SimulationResult) -> lis
             "contact point": history.contact_point_m[:, 0, 2],
             "collector strip": history.panhead_height_m[:, 0],
         }, title=title),
-        # Form-finding puts the static wire on its design heights, so the design is drawn only when a
-        # temperature change or wind moves the wire off them; the title gives their largest difference.
+        # Form-finding puts the static wire on its design heights (a straight contact wire within 0.3 mm), so
+        # the design is drawn only when a temperature change or wind moves the wire off them; the title gives
+        # their largest difference.
         plotting.plot_profile(out / "static_profile.png", profile["station_x_m"], curves, ylabel="contact wire "
                               "height above rail (m)", title=f"{scenario.main_line.name}: static contact wire "
                               f"(largest deviation from the design height {1e3 * deviation:.1f} mm)"

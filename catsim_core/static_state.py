@@ -2,7 +2,10 @@
 
 The design (installation) state is the line as laid out and form-found (:mod:`catsim_core.ocl.layout`):
 every wire at its design position and at its nominal tension. The scenario's temperature change and cross
-wind act on this installed line, and the static solve finds where it settles before any pantograph
+wind act on this installed line, and so does a straight contact wire's straightening load
+(:func:`catsim_core.ocl.layout.contact_wire_straightening`; with neither, the static wire is then up to
+0.27 mm vertically and 0.54 mm laterally off its design on EN 50318, and 1.2 N below its tension), and the
+static solve finds where it settles before any pantograph
 touches it (:attr:`catsim_core.model.Model.static`). This module compares the two states, per OCL and wire
 (contact wire, messenger, and the auxiliary messenger of a compound catenary; stitch wires are left out):
 
@@ -340,7 +343,8 @@ def evaluate_static_state(scenario: Scenario, model: Model) -> StaticState:
     scenario : Scenario
         The scenario the model was built from (the design).
     model : Model
-        A built model; its static solution includes temperature change and wind.
+        A built model; its static solution includes temperature change, wind and a straight contact wire's
+        straightening load.
 
     Returns
     -------

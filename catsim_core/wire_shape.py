@@ -47,8 +47,9 @@ So the cubic gets the same series compliance as the chord, the element mean of t
 against elasticities of about 5e-4 m/N), an error that goes as ``h``.
 
 **The damper's rate** along the contact's path (``solver.contact_rate = "path"``) needs the strip's sliding
-along the wire, and takes it on a wire smooth across the nodes built from their translations alone
-(:func:`smooth_offset`): the beam's cubic holds, inside the element under the force, a bend that stays on
+along the wire, and takes it on a wire smooth across the nodes: its static part the cubic's, its displacement
+the parabola rule on the nodes' translations alone (:func:`smooth_offset`; the rule on the static nodes would be
+off the beams' static cubic by up to 4e-5 m on EN 50318). The beam's cubic holds, inside the element under the force, a bend that stays on
 the element while the force moves, which would make the rate ripple along every element.
 
 The contact normal is the chords' (the search's); at a node it turns by the chords' corner, which changes
@@ -116,7 +117,7 @@ def offset_from_chord(s: float, bend_m: np.ndarray, axis: np.ndarray, length_m: 
     s : float
     bend_m : ndarray (2, 3)
         The static shape's end derivatives minus the static chord, at node a and node b (m;
-        :func:`static_bends`).
+        :func:`beam_bends` for a straight wire, :func:`static_bends` for ``"installed"``).
     axis : ndarray (3,)
         The element's reference axis.
     length_m : float
@@ -321,7 +322,8 @@ class WireShape:
     length_m : ndarray (n_e,)
         Reference length of every element (m): the length of its shape functions.
     bend_m : ndarray (n_e, 2, 3)
-        The static shape's end derivatives minus the static chord at both ends (m; :func:`static_bends`).
+        The static shape's end derivatives minus the static chord at both ends (m; :func:`beam_bends` for a
+        straight wire, :func:`static_bends` for ``"installed"``; ``model._contact_wire_bends``).
     """
 
     node_dofs: np.ndarray

@@ -56,8 +56,8 @@ arrays or a frozen dataclass and modifies none of its inputs:
 4. :func:`design_axial_forces` (the messenger's by :func:`messenger_tension_N`), :func:`rest_lengths`,
    :func:`dropper_clamp_preloads`, :func:`line_springs` (in the order of :func:`spring_index`),
    :func:`gravity_load`, :func:`support_preloads`: the design state in equilibrium;
-5. :func:`terminations`, :func:`balance_weights`, :func:`wind_load`, :func:`rayleigh_coefficients`, and the
-   :class:`OclModel`.
+5. :func:`terminations`, :func:`balance_weights`, :func:`wind_load`, :func:`contact_wire_straightening`,
+   :func:`rayleigh_coefficients`, and the :class:`OclModel`.
 """
 
 from __future__ import annotations

@@ -45,7 +45,8 @@ third almost all axial. A force tolerance of 0.01 N took 3.9 solves a step for t
 case 3.0 solves and 0.012 N (0.01 N: 3.2 solves and 0.24 N). These figures predate the in-element kink's
 element mean (:meth:`~catsim_core.solver.system.LineSystem.contact_local_compliance`); with it the three
 passages took 3.16, 3.00 and 3.00 solves a step on chords, and on the beam's cubic with the damper's rate
-along the path (the default since) 3.27, 3.03 and 2.99.
+along the path 3.27, 3.03 and 2.99; with the contact wire straight when free of bending (the default now)
+3.27, 3.01 and 2.98.
 
 :class:`NonlinearStepper` composes the linearized mode's frozen pieces (its predictor, contact search,
 condensation, exact solve, and update) in its Newton loop; it does not subclass it.
