@@ -24,11 +24,12 @@ interpolated with cubic Hermite functions:
   through the node and its two neighbours). That bending is a load on the installed line
   (:func:`straightening_load`), and the static solve rounds the corners over ``sqrt(EI / T)`` (0.1 m for a
   20 kN contact wire) as far as the mesh resolves it: the wire's tangent at a node is the design joint
-  tangent turned by the static nodal rotation. With ``"installed"`` the polyline itself is free of bending and the static shape takes, at every
-  node that joins two contact-wire elements, the parabola's tangent on the static polyline
-  (:func:`static_bends`): the corner is then rounded over the two elements beside the node, so its curvature
-  doubles when the mesh is halved, and the contact damper answers it (EN 50318's raw maximum after a steady
-  arm grew by 25 % from 0.25 to 0.125 m, by 3.6 % with the straight wire; see the README's convergence table).
+  tangent turned by the static nodal rotation. With ``"installed"`` the polyline itself is free of bending,
+  and the static shape takes, at every node that joins two contact-wire elements, the parabola's tangent on
+  the static polyline (:func:`static_bends`): the corner is then rounded over the two elements beside the
+  node, so its curvature doubles when the mesh is halved, and the contact damper answers it (EN 50318's raw
+  maximum after a steady arm grew by 25 % from 0.25 to 0.125 m, by 3.6 % with the straight wire; see the
+  README's convergence table).
 
 Both parts are a chord (on which the contact search runs) plus an offset that vanishes at the nodes
 (:func:`offset_from_chord`), so the search finds the element and ``s`` on chords and the gap is corrected by
@@ -47,10 +48,11 @@ So the cubic gets the same series compliance as the chord, the element mean of t
 against elasticities of about 5e-4 m/N), an error that goes as ``h``.
 
 **The damper's rate** along the contact's path (``solver.contact_rate = "path"``) needs the strip's sliding
-along the wire, and takes it on a wire smooth across the nodes: its static part the cubic's, its displacement
-the parabola rule on the nodes' translations alone (:func:`smooth_offset`; the rule on the static nodes would be
-off the beams' static cubic by up to 4e-5 m on EN 50318). The beam's cubic holds, inside the element under the force, a bend that stays on
-the element while the force moves, which would make the rate ripple along every element.
+along the wire, and takes it on a wire smooth across the nodes: its static part the cubic's, its
+displacement the parabola rule on the nodes' translations alone (:func:`smooth_offset`; the rule on the static
+nodes would be off the beams' static cubic by up to 4e-5 m on EN 50318). The beam's cubic holds, inside the
+element under the force, a bend that stays on the element while the force moves, which would make the rate
+ripple along every element.
 
 The contact normal is the chords' (the search's); at a node it turns by the chords' corner, which changes
 the force's direction by that angle (about 0.01 rad at a steady arm) but not its size.
