@@ -413,9 +413,10 @@ def _en_std_N(dt_s: float, *overrides: str) -> float:
 
 def test_the_damper_rate_along_the_path_converges_in_the_time_step() -> None:
     """Halving dt on EN 50318 at 250 km/h: with the damper's rate along the contact's path the filtered
-    standard deviation moves by under 0.75 % (measured 28.59 -> 28.44 N, 28.44 N at 0.25 ms); with the rate
-    at a fixed wire point on chords (the scheme before) by more than 1.5 % (29.89 -> 29.30 N, 29.02 N at
-    0.25 ms: first order in dt, towards the path rate's value)."""
+    standard deviation moves by under 0.75 % (measured 28.61 -> 28.42 N, 28.41 N at 0.25 ms); with the rate
+    at a fixed wire point on chords (the scheme before) by more than 1.5 % (29.78 -> 29.14 N: first order in
+    dt, towards the path rate's value; on the installed polyline, session 6: 28.59 -> 28.44 N and
+    29.89 -> 29.30 N)."""
     path = [_en_std_N(dt) for dt in (1e-3, 5e-4)]
     before = [_en_std_N(dt, "solver.contact_interpolation=chord", "solver.contact_rate=wire_point")
               for dt in (1e-3, 5e-4)]
@@ -436,3 +437,31 @@ def test_the_path_rate_on_a_coarse_mesh_needs_the_cubic(tmp_path, interpolation:
     result = simulate(load_scenario(path, [f"solver.contact_interpolation={interpolation}", "operation.end_m=80"]))
     loss = result.statistics[0].contact_force.contact_loss_percent
     assert (loss == 0.0) if smooth else (loss > 1.0)
+
+
+def _raw_max_N(h_m: float, dt_s: float, rest_shape: str) -> tuple[float, float]:
+    """EN 50318 at 250 km/h over the supports at 240 and 300 m: the raw contact force's maximum over 230-300 m and
+    the filtered standard deviation (N)."""
+    from catsim_core.simulation import simulate
+
+    result = simulate(load_scenario(bundled_scenario("en50318_2002"), [
+        "operation.speed_km_h=250", f"solver.time_step_s={dt_s}", f"solver.element_length_m={h_m}",
+        "operation.start_m=200", "operation.end_m=305", "output.statistics_start_m=230",
+        "output.statistics_end_m=300", f'line.contact_wire_rest_shape="{rest_shape}"']))
+    x, force = result.history.position_m[:, 0], result.history.contact_force_N[:, 0]
+    inside = (x >= 230.0) & (x <= 300.0)
+    return float(force[inside].max()), result.statistics[0].contact_force.std_N
+
+
+@pytest.mark.slow
+def test_the_raw_maximum_after_a_steady_arm_converges_on_a_straight_wire() -> None:
+    """Issue 12's gate on the raw force: halving h and dt (0.25 m, 1 ms to 0.125 m, 0.5 ms) moves the raw
+    maximum, 0.07-0.2 m after a steady arm, by 10 % or less on a contact wire straight when free of bending
+    (its static solve rounds the steady arm's corner over sqrt(EI / T)). With the installed polyline free of
+    bending the cubic rounds the corner over the two elements beside it, its curvature doubles with each
+    halving, and the raw maximum fails the same gate (measured over 230-300 m: 294 -> 283 N against
+    368 -> 420 N; over the README's window 240-360 m 280 -> 290 N against 350 -> 439 N)."""
+    straight = [_raw_max_N(h, dt, "straight")[0] for h, dt in ((0.25, 1e-3), (0.125, 5e-4))]
+    installed = [_raw_max_N(h, dt, "installed")[0] for h, dt in ((0.25, 1e-3), (0.125, 5e-4))]
+    assert abs(straight[1] - straight[0]) <= 0.10 * straight[0]
+    assert installed[1] > 1.10 * installed[0]
