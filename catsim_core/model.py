@@ -230,15 +230,15 @@ def _contact_wire_bends(scenario: Scenario, network: Network, ops: BeamOperators
     beams' own cubic for a straight wire (:func:`beam_bends`), the joints' common tangent on the static
     polyline for one whose bending-free shape is the installed one (:func:`static_bends`)."""
     st = network.structure
+    u = static.u.reshape(-1, DOF_PER_NODE)
     out = []
     for params, ln in zip(scenario.ocls, network.lines):
         nodes = st.beams.nodes[ln.contact_beams]
         if params.contact_wire_rest_shape == "straight":
-            disp = static.u.reshape(-1, DOF_PER_NODE)[nodes].reshape(-1, 12)
             out.append(beam_bends(rest_rotations(nodes, st.positions_m[nodes]), ops.frames[ln.contact_beams, 0],
-                                  ops.length_m[ln.contact_beams], disp))
+                                  ops.length_m[ln.contact_beams], u[nodes].reshape(-1, 12)))
         else:
-            out.append(static_bends(nodes, st.positions_m[nodes] + static.u.reshape(-1, DOF_PER_NODE)[nodes, :3]))
+            out.append(static_bends(nodes, st.positions_m[nodes] + u[nodes, :3]))
     return np.concatenate(out)
 
 

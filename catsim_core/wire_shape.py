@@ -66,6 +66,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from catsim_core.fem import beam
+from catsim_core.fem.model import beam_dofs
 
 __all__ = ["WireShape", "beam_bends", "hermite_offsets", "joint_neighbours", "offset_from_chord", "rest_rotations",
            "smooth_offset", "static_bends", "straightening_load", "unit_load"]
@@ -241,15 +242,13 @@ def rest_rotations(nodes: np.ndarray, positions_m: np.ndarray) -> np.ndarray:
         Design positions of both ends (m).
     """
     chord = positions_m[:, 1] - positions_m[:, 0]
-    e = chord / np.linalg.norm(chord, axis=1)[:, None]
-    bend = static_bends(nodes, positions_m)
-    length = np.linalg.norm(chord, axis=1)[:, None, None]
+    length = np.linalg.norm(chord, axis=1)[:, None]
     # the chord's own part of the tangent (e x e) drops out; what is left is the bend across the element
-    return np.cross(e[:, None, :], bend) / length
+    return np.cross((chord / length)[:, None, :], static_bends(nodes, positions_m)) / length[:, :, None]
 
 
-def straightening_load(nodes: np.ndarray, positions_m: np.ndarray, dofs: np.ndarray, ei_2_Nm2: np.ndarray,
-                       ei_3_Nm2: np.ndarray, gj_Nm2: np.ndarray, n_dof: int) -> np.ndarray:
+def straightening_load(nodes: np.ndarray, positions_m: np.ndarray, ei_2_Nm2: np.ndarray, ei_3_Nm2: np.ndarray,
+                       gj_Nm2: np.ndarray, n_dof: int) -> np.ndarray:
     """The nodal load that makes a wire's bending-free shape straight instead of its design polyline, (n_dof,)
     (N, N m).
 
@@ -266,22 +265,19 @@ def straightening_load(nodes: np.ndarray, positions_m: np.ndarray, dofs: np.ndar
     Parameters
     ----------
     nodes : ndarray (n_e, 2) int
-        The wire's elements, from node a to node b.
+        The wire's elements, from node a to node b (global node numbers).
     positions_m : ndarray (n_e, 2, 3)
         Design positions of both ends (m).
-    dofs : ndarray (n_e, 12) int
-        Global DOFs of the elements' ends.
     ei_2_Nm2, ei_3_Nm2, gj_Nm2 : ndarray (n_e,)
         Bending and torsional stiffness (N m^2).
     n_dof : int
     """
-    length, frames = beam.element_frames(positions_m[:, 0], positions_m[:, 1])
-    k = beam.to_global(beam.bending_torsion_stiffness_local(length, ei_2_Nm2, ei_3_Nm2, gj_Nm2), frames)
+    _, _, k = beam.bending_torsion_stiffness_global(positions_m[:, 0], positions_m[:, 1], ei_2_Nm2, ei_3_Nm2, gj_Nm2)
     d = np.zeros((len(nodes), 12))
     rot = rest_rotations(nodes, positions_m)
     d[:, 3:6], d[:, 9:12] = rot[:, 0], rot[:, 1]
     out = np.zeros(n_dof)
-    np.add.at(out, dofs.ravel(), -np.einsum("nij,nj->ni", k, d).ravel())
+    np.add.at(out, beam_dofs(nodes).ravel(), -np.einsum("nij,nj->ni", k, d).ravel())
     return out
 
 
@@ -344,15 +340,16 @@ class WireShape:
     def offset_m(self, element: int, s: float, u: np.ndarray) -> np.ndarray:
         """The wire's point at ``s`` minus the displaced chord's point there (m), (3,), for the line
         displacement ``u`` (n,)."""
-        d = self.node_dofs[element]
-        disp = np.where(d >= 0, u[np.maximum(d, 0)], 0.0)
-        return offset_from_chord(s, self.bend_m[element], self.axis[element], float(self.length_m[element]), disp)
+        return self._offset(element, s, u, self.bend_m[element])
 
     def displacement_offset_m(self, element: int, s: float, u: np.ndarray) -> np.ndarray:
         """:meth:`offset_m` less its static part: the displacement's own cubic offset from its chord (m), (3,)."""
+        return self._offset(element, s, u, _NO_BEND)
+
+    def _offset(self, element: int, s: float, u: np.ndarray, bend_m: np.ndarray) -> np.ndarray:
         d = self.node_dofs[element]
         disp = np.where(d >= 0, u[np.maximum(d, 0)], 0.0)
-        return offset_from_chord(s, _NO_BEND, self.axis[element], float(self.length_m[element]), disp)
+        return offset_from_chord(s, bend_m, self.axis[element], float(self.length_m[element]), disp)
 
 
 _NO_BEND = np.zeros((2, 3))

@@ -55,8 +55,7 @@ def _corner_wire(axis: int) -> tuple[Structure, np.ndarray, float]:
 
 def _straight(structure: Structure) -> Structure:
     b = structure.beams
-    dofs = DOF_PER_NODE * np.repeat(b.nodes, DOF_PER_NODE, axis=1) + np.tile(np.arange(DOF_PER_NODE), 2)
-    f0 = straightening_load(b.nodes, structure.positions_m[b.nodes], dofs, b.ei_2_Nm2, b.ei_3_Nm2, b.gj_Nm2,
+    f0 = straightening_load(b.nodes, structure.positions_m[b.nodes], b.ei_2_Nm2, b.ei_3_Nm2, b.gj_Nm2,
                             structure.n_dof)
     return Structure(structure.positions_m, b, structure.springs, structure.point_mass, structure.fixed_dofs,
                      structure.external_load_N + f0, structure.group_names)

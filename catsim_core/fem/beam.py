@@ -30,6 +30,7 @@ import numpy as np
 __all__ = [
     "bar_forces",
     "bar_tangent",
+    "bending_torsion_stiffness_global",
     "bending_torsion_stiffness_local",
     "element_frames",
     "lumped_mass",
@@ -117,6 +118,22 @@ def bending_torsion_stiffness_local(
     k[:, 3, 9] = -t
     k[:, 9, 3] = -t
     return k
+
+
+def bending_torsion_stiffness_global(
+    x_i: np.ndarray, x_j: np.ndarray, ei_2: np.ndarray, ei_3: np.ndarray, gj: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Chord length, local frame and global bending + torsion stiffness of elements from ``x_i`` to ``x_j``:
+    :func:`element_frames`, :func:`bending_torsion_stiffness_local` and :func:`to_global` in one.
+
+    Returns
+    -------
+    length : ndarray, shape (n,)
+    frame : ndarray, shape (n, 3, 3)
+    k_global : ndarray, shape (n, 12, 12)
+    """
+    length, frame = element_frames(x_i, x_j)
+    return length, frame, to_global(bending_torsion_stiffness_local(length, ei_2, ei_3, gj), frame)
 
 
 def to_global(k_local: np.ndarray, frame: np.ndarray) -> np.ndarray:

@@ -187,7 +187,7 @@ def _half_bandwidth(equations: np.ndarray, pairs: np.ndarray) -> int:
     return max(own, int(np.max(np.maximum(last[a] - first[b], last[b] - first[a]), initial=0)))
 
 
-def _beam_dofs(nodes: np.ndarray) -> np.ndarray:
+def beam_dofs(nodes: np.ndarray) -> np.ndarray:
     """Global DOF indices of each beam, shape (n, 12)."""
     base = DOF_PER_NODE * nodes
     return np.concatenate([base[:, :1] + np.arange(6), base[:, 1:] + np.arange(6)], axis=1)
@@ -218,9 +218,9 @@ def beam_operators(structure: Structure) -> BeamOperators:
     """Precompute the reference frames and the bending/torsion stiffness of every beam."""
     b = structure.beams
     x = structure.positions_m
-    length, frames = beam.element_frames(x[b.nodes[:, 0]], x[b.nodes[:, 1]])
-    k_loc = beam.bending_torsion_stiffness_local(length, b.ei_2_Nm2, b.ei_3_Nm2, b.gj_Nm2)
-    return BeamOperators(_beam_dofs(b.nodes), beam.to_global(k_loc, frames), frames, length)
+    length, frames, k = beam.bending_torsion_stiffness_global(x[b.nodes[:, 0]], x[b.nodes[:, 1]], b.ei_2_Nm2,
+                                                               b.ei_3_Nm2, b.gj_Nm2)
+    return BeamOperators(beam_dofs(b.nodes), k, frames, length)
 
 
 def lumped_mass_diagonal(structure: Structure, ops: BeamOperators) -> np.ndarray:

@@ -1420,8 +1420,7 @@ def contact_wire_straightening(beams: BeamSet, positions_m: np.ndarray, contact:
     """The load that makes the contact wire straight when free of bending (:func:`wire_shape.straightening_load`)
     on its beams ``contact`` (:func:`contact_beams`), (n_dof,) (N, N m)."""
     nodes = beams.nodes[contact]
-    dofs = DOF_PER_NODE * np.repeat(nodes, DOF_PER_NODE, axis=1) + np.tile(np.arange(DOF_PER_NODE), 2)
-    return wire_shape.straightening_load(nodes, positions_m[nodes], dofs, beams.ei_2_Nm2[contact],
+    return wire_shape.straightening_load(nodes, positions_m[nodes], beams.ei_2_Nm2[contact],
                                          beams.ei_3_Nm2[contact], beams.gj_Nm2[contact],
                                          DOF_PER_NODE * len(positions_m))
 
