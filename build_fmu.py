@@ -40,8 +40,10 @@ FMU_SRC = ROOT / "fmu_src"
 EXAMPLES = ROOT / "co_sim_examples"
 COMMON = FMU_SRC / "catsim_fmi_common.py"
 REQUIREMENTS = FMU_SRC / "catsim_fmu_requirements.py"
-SHARED = (REQUIREMENTS, COMMON)
-"""Packed into every FMU: the host check each entry module runs first, and the slave template."""
+DEFECTS = FMU_SRC / "catsim_pythonfmu_defects.py"
+SHARED = (DEFECTS, REQUIREMENTS, COMMON)
+"""Packed into every FMU: what each entry module does first (pythonfmu's defects, the host check), and the
+slave template."""
 
 # SI base-unit exponents of every unit the FMUs use (FMI 2.0 BaseUnit attributes)
 UNITS: dict[str, dict[str, int]] = {

@@ -42,6 +42,10 @@ and the steady response to the track against their closed forms.
 
 from __future__ import annotations
 
+from catsim_pythonfmu_defects import balance_pythonfmu_import, release_pythonfmu_at_exit
+
+release_pythonfmu_at_exit()  # first: an instantiation the host check refuses leaves pythonfmu's state too
+
 from catsim_fmu_requirements import check_host
 
 check_host("CarBody", packages=(("numpy", "1.26"),))  # before any third-party import
@@ -49,7 +53,7 @@ check_host("CarBody", packages=(("numpy", "1.26"),))  # before any third-party i
 import math
 from dataclasses import dataclass
 
-from catsim_fmi_common import CatsimSlave, VarSpec, balance_pythonfmu_import, release_pythonfmu_at_exit
+from catsim_fmi_common import CatsimSlave, VarSpec
 
 balance_pythonfmu_import(globals(), locals())
 

@@ -20,6 +20,10 @@ tests/test_cosim_example_physics.py checks the law and the transient against the
 
 from __future__ import annotations
 
+from catsim_pythonfmu_defects import balance_pythonfmu_import, release_pythonfmu_at_exit
+
+release_pythonfmu_at_exit()  # first: an instantiation the host check refuses leaves pythonfmu's state too
+
 from catsim_fmu_requirements import check_host
 
 check_host("TunnelAero", packages=(("numpy", "1.26"),))  # before any third-party import
@@ -27,7 +31,7 @@ check_host("TunnelAero", packages=(("numpy", "1.26"),))  # before any third-part
 import math
 from dataclasses import dataclass
 
-from catsim_fmi_common import CatsimSlave, VarSpec, balance_pythonfmu_import, release_pythonfmu_at_exit
+from catsim_fmi_common import CatsimSlave, VarSpec
 
 balance_pythonfmu_import(globals(), locals())
 

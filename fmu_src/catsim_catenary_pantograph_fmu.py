@@ -16,6 +16,10 @@ interpreter.
 
 from __future__ import annotations
 
+from catsim_pythonfmu_defects import balance_pythonfmu_import, release_pythonfmu_at_exit
+
+release_pythonfmu_at_exit()  # first: an instantiation the host check refuses leaves pythonfmu's state too
+
 from catsim_fmu_requirements import check_host
 
 check_host("CatenaryPantograph")  # before any third-party import: a host without numpy gets the message
@@ -30,13 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from catsim_fmi_common import (
-    CatsimSlave,
-    StepDiscarded,
-    VarSpec,
-    balance_pythonfmu_import,
-    release_pythonfmu_at_exit,
-)
+from catsim_fmi_common import CatsimSlave, StepDiscarded, VarSpec
 
 balance_pythonfmu_import(globals(), locals())
 

@@ -35,14 +35,10 @@ Conventions every slave follows
 
 from __future__ import annotations
 
-import atexit
-import ctypes
 import json
 import math
 import operator
-import os
 import struct
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
@@ -63,77 +59,6 @@ COMM_POINT_TOLERANCE_S = 1e-9
 def escape_log(text: str) -> str:
     """Log text safe to pass to pythonfmu's FMI 2 logger (every ``%`` doubled)."""
     return str(text).replace("%", "%%")
-
-
-# ------------------------------------------------------------------------------------------------ pythonfmu
-def balance_pythonfmu_import(module_globals: dict, module_locals: dict) -> None:
-    """Give back the reference to an entry module's namespace that pythonfmu 0.7.0 takes at each instantiation.
-
-    Call it at the top level of an FMU's entry module with ``globals(), locals()``. At every fmi2Instantiate,
-    pythonfmu's ``findClass`` imports the entry module, executes its source once more with the module's
-    namespace as globals and a fresh dict as locals (to find the slave class), and then releases one
-    reference to the namespace that it only borrowed (``Py_DECREF`` on the result of ``PyModule_GetDict``).
-    Each instantiation leaves the namespace's reference count one lower than the references to it; once
-    the count reaches zero while functions still refer to it, Python frees a dict in use. That execution
-    is the one where ``locals()`` is not ``globals()``: this call then stores one more reference, which
-    balances the one released (a list kept in the namespace; the count is exact, never one short).
-    """
-    if module_locals is not module_globals:
-        module_globals.setdefault("_pythonfmu_namespace_references", []).append(module_globals)
-
-
-def release_pythonfmu_at_exit() -> None:
-    """Reset pythonfmu's interpreter state of this FMU's native library while the host's Python exits.
-
-    pythonfmu 0.7.0's library (``binaries/<platform>/<model>.so`` of every pythonfmu FMU) keeps a static
-    ``std::shared_ptr`` and resets it in a library destructor. The library is never unloaded before the
-    process exits (it holds GNU unique symbols), and at exit the C++ runtime destroys the static pointer
-    first, freeing its control block, and only then does the loader run the destructor, which writes into
-    that freed block (valgrind: "Invalid read ... in finalizePythonInterpreter ... by _dl_fini"; the same trace
-    as NTNU-IHB/PythonFMU#229). Now and then the write corrupts a malloc bin list and glibc aborts the exiting
-    host ("corrupted double-linked list"), whatever its master did before. An interpreter ``atexit`` handler
-    runs before the C runtime's handlers: calling the library's exported ``finalizePythonInterpreter`` there
-    releases the state while it is alive, and the destructor later finds an empty pointer.
-
-    Registered only in a host whose Python was started on the process's main thread (a Python program, or a
-    program embedding Python itself); where pythonfmu started the interpreter (a C host), pythonfmu's own
-    worker thread finalises it and the release would run inside that finalisation. Elsewhere than Linux it
-    does nothing. Registering again is harmless: the handler is one function, registered last.
-    """
-    if not Path("/proc/self/maps").exists() or threading.main_thread().native_id != os.getpid():
-        return
-    atexit.unregister(_release_pythonfmu_libraries)
-    atexit.register(_release_pythonfmu_libraries)
-
-
-def loaded_pythonfmu_binaries() -> list[str]:
-    """Shared objects mapped into this process from an FMU's ``binaries/`` folder (Linux; else empty)."""
-    try:
-        with open("/proc/self/maps", encoding="utf-8", errors="replace") as f:
-            lines = f.read().splitlines()
-    except OSError:
-        return []
-    paths: list[str] = []
-    for line in lines:
-        fields = line.split(maxsplit=5)
-        if len(fields) < 6:
-            continue
-        path = fields[5].removesuffix(" (deleted)")  # the FMU's extraction may be gone by exit
-        if "/binaries/" in path and path.endswith(".so") and path not in paths:
-            paths.append(path)
-    return paths
-
-
-def _release_pythonfmu_libraries() -> None:
-    for path in loaded_pythonfmu_binaries():
-        try:
-            # RTLD_NOLOAD: a handle on the library already loaded, never a load
-            lib = ctypes.CDLL(path, mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
-            release = lib.finalizePythonInterpreter
-        except (OSError, AttributeError):  # not loaded under that name, or not a pythonfmu binary
-            continue
-        release.restype = None
-        release()
 
 
 # ------------------------------------------------------------------------------------------------ variables

@@ -131,11 +131,11 @@ def child_loaded_binaries(dist):
 
     s = Slave(dist / "TunnelAero.fmu", "aero")
     s.initialize()
-    return sys.modules["catsim_fmi_common"].loaded_pythonfmu_binaries()  # the FMU's own packed copy
+    return sys.modules["catsim_pythonfmu_defects"].loaded_pythonfmu_binaries()  # the FMU's own packed copy
 
 
 def test_pythonfmu_binaries_are_found_for_the_exit_release(dist):
-    """catsim_fmi_common finds the pythonfmu library an FMU brought into the process."""
+    """catsim_pythonfmu_defects finds the pythonfmu library an FMU brought into the process."""
     paths = in_fresh_process(child_loaded_binaries, dist)
     assert [Path(p).name for p in paths] == ["TunnelAero.so"]
 

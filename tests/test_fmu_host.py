@@ -7,7 +7,9 @@ download), only those the case has.
 
 from __future__ import annotations
 
+import ast
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -64,6 +66,24 @@ def test_a_host_without_scipy_is_told_to_install_scipy(fmu, tmp_path):
     assert f"{python} -m pip install 'scipy>=1.11' 'threadpoolctl>=3.1'" in text
 
 
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind")
+def test_a_refused_host_exits_without_touching_freed_memory(fmu, tmp_path):
+    """pythonfmu 0.7.0 makes its interpreter state at fmi2Instantiate even when the host check then refuses the
+    host, and its library destructor writes into that state's freed control block at exit (valgrind: invalid
+    read in finalizePythonInterpreter, at _dl_fini; now and then 'free(): corrupted unsorted chunks' aborts the
+    host). The entry module registers the release before its host check, so a refused host exits cleanly too
+    (the FMU built before that showed the invalid read on every such exit)."""
+    python = _venv(tmp_path / "numpy_only", ("numpy",))
+    log = tmp_path / "valgrind.log"
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
+    run = subprocess.run(["valgrind", f"--log-file={log}", str(python), str(HOST), str(fmu), "0"],
+                         capture_output=True, text=True, env={**env, "PYTHONMALLOC": "malloc"}, timeout=600,
+                         check=False)
+    assert run.returncode == 0 and run.stdout.splitlines()[-1] == "instantiate failed", run.stderr[-2000:]
+    text = log.read_text()
+    assert "ERROR SUMMARY" in text and "finalizePythonInterpreter" not in text
+
+
 def test_a_host_without_numba_runs_on_the_numpy_kernels_and_says_so_once(fmu, tmp_path):
     python = _venv(tmp_path / "no_numba", ("numpy", "scipy", "threadpoolctl"))
     out = _host(python, fmu, steps=5)
@@ -81,3 +101,9 @@ def test_an_old_python_is_told_the_version_it_needs(fmu):
     text = "\n".join(out)
     assert "Python 3.11 or newer (this is Python 3.10" in text
     assert "tomllib" not in text and "Traceback" not in text
+
+
+@pytest.mark.parametrize("name", ["catsim_pythonfmu_defects.py", "catsim_fmu_requirements.py"])
+def test_what_an_entry_module_runs_first_parses_as_python_3_6(name):
+    """An old interpreter must get as far as the host check's message, so these two use no newer syntax."""
+    ast.parse((ROOT / "fmu_src" / name).read_text(), feature_version=(3, 6))

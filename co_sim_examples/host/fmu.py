@@ -170,7 +170,7 @@ class Slave:
         the exception into fmi2Fatal) and corrupts the heap; catsim's FMUs raise only where pythonfmu leaves no
         other way (a failed initialisation, a host without their requirements). Without a fatal error freeing
         is safe, and so is exiting without it: each catsim FMU releases pythonfmu's state itself when the
-        interpreter exits (``catsim_fmi_common.release_pythonfmu_at_exit``).
+        interpreter exits (``catsim_pythonfmu_defects.release_pythonfmu_at_exit``).
         """
         if terminate:
             self.fmu.terminate()
