@@ -28,6 +28,7 @@ from catsim_core.fem.model import (
     lumped_mass_diagonal,
     spring_clamp_forces,
     tangent_stiffness,
+    tension_rotation_stiffness,
 )
 from catsim_core.ocl.layout import OclModel
 from catsim_core.ocl.network import Network, build_network, track_alignments
@@ -183,7 +184,12 @@ def _line_system(scenario: Scenario, network: Network, ops: BeamOperators, stati
     ocl = network.lines[0]
     slack = np.zeros(len(st.springs.node_a), bool)
     slack[clamps] = True
-    k_struct = tangent_stiffness(st, ops, static.u, slack=slack)[free][:, free].tocsr()
+    k_struct = tangent_stiffness(st, ops, static.u, slack=slack)
+    if scenario.solver.tension_stiffness == "consistent":
+        # linear about the static state, like the bending: the nonlinear mode's cable correction stays the
+        # chords' (its K_c0 and f_cable leave this out), so both modes carry it alike
+        k_struct = k_struct + tension_rotation_stiffness(st, ops, static.u)
+    k_struct = k_struct[free][:, free].tocsr()
     # the clamps' static forces as if none were slack: a slack one's negative value is its play times k
     would_be = spring_clamp_forces(st.springs, static.u)
     clamp_k = st.springs.stiffness_N_m[clamps, 2].copy()

@@ -602,8 +602,14 @@ class SolverParams:
     contact_kink: Literal["element_mean", "none"] = param(
         "element_mean", choices=("element_mean", "none"),
         doc="the kink a point force makes inside an element, h / (6 T), added to the contact's compliance as its "
-            "element mean (it keeps the raw force from rippling at the element-passing frequency); or none, an "
-            "analysis option: the filtered statistics then converge faster in h, the raw force is rougher")
+            "element mean (it keeps the raw force from rippling at the element-passing frequency and gives a "
+            "point force inside an element the wire's softness the cubic lacks); or none, an analysis option: "
+            "the raw force is rougher and the filtered statistics converge more slowly in h")
+    tension_stiffness: Literal["consistent", "chord"] = param(
+        "consistent", choices=("consistent", "chord"),
+        doc="the wires' static tension in the line's operators: on the beams' cubics (the consistent geometric "
+            "stiffness, which ties the rotations to the tension as in a beam-column), or on their chords only "
+            "(the string's part; the mesh is then more compliant than the wire by an amount falling as h^2)")
 
     #: keys of earlier versions, with what took their place (the loader's message for a file that has one)
     REPLACED_KEYS: ClassVar[Mapping[str, str]] = {

@@ -107,8 +107,8 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed
     -----
     Expected figures: the default case, ``run()`` (EN 50318 line at 300 km/h, car body and tunnel from
     30 m to 570 m: 6480 steps of 1 ms), gives over the window 240-360 m (20 Hz low-pass) a mean contact
-    force of 137.683 N, a standard deviation of 34.3124 N, statistical maximum 240.62 N and minimum
-    34.7461 N, actual maximum 223.079 N and minimum 62.6987 N, and no contact loss, from 1440 samples
+    force of 137.685 N, a standard deviation of 34.3503 N, statistical maximum 240.736 N and minimum
+    34.6343 N, actual maximum 228.173 N and minimum 61.2888 N, and no contact loss, from 1440 samples
     (``python co_sim_examples/run_cosim.py``, measured).
     """
     facts = scenario_facts(scenario)

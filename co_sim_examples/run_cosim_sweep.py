@@ -46,8 +46,8 @@ def sweep(speeds_km_h, *, fmu_dir: str | Path = DIST, scenario: str | Path | Non
     Notes
     -----
     Expected figures: the default sweep, ``sweep([200, 250, 300])`` (bundled EN 50318 line, whole passages),
-    gives mean contact forces of 128.148, 133.145 and 137.683 N, standard deviations of 27.6796, 28.2768 and
-    34.3124 N, and no contact loss (``python co_sim_examples/run_cosim_sweep.py``,
+    gives mean contact forces of 128.175, 133.183 and 137.685 N, standard deviations of 27.4281, 28.1133 and
+    34.3503 N, and no contact loss (``python co_sim_examples/run_cosim_sweep.py``,
     measured; the 300 km/h case is :func:`co_sim_examples.run_cosim.run`'s default case).
     """
     from dask.distributed import Client, LocalCluster

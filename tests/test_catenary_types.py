@@ -186,38 +186,38 @@ def test_hangers_carry_five_metres_of_contact_wire_and_are_as_much_shorter_as_th
 # Elasticity
 # ------------------------------------------------------------------------------------------------------
 def test_the_stitch_wire_flattens_the_elasticity_along_the_span() -> None:
-    """Central span of the EN 50318 line, every metre: largest over smallest elasticity 2.39 without stitch
-    wires (0.485 / 0.203 mm/N, the smallest at the first dropper, 5 m from the support), 1.48 with them
-    (0.504 / 0.340 mm/N): the support zone softens (0.247 -> 0.411 mm/N at the support), mid-span hardly
+    """Central span of the EN 50318 line, every metre: largest over smallest elasticity 2.40 without stitch
+    wires (0.484 / 0.202 mm/N, the smallest at the first dropper, 5 m from the support), 1.49 with them
+    (0.504 / 0.339 mm/N): the support zone softens (0.246 -> 0.409 mm/N at the support), mid-span hardly
     changes."""
     plain, stitched = _elasticity_mm_N(load_scenario(EN)), _elasticity_mm_N(load_scenario(STITCHED))
-    assert [plain.max(), plain.min(), plain.max() / plain.min()] == pytest.approx([0.485, 0.203, 2.393], abs=2e-3)
+    assert [plain.max(), plain.min(), plain.max() / plain.min()] == pytest.approx([0.484, 0.202, 2.398], abs=2e-3)
     assert [stitched.max(), stitched.min(), stitched.max() / stitched.min()] == pytest.approx(
-        [0.504, 0.340, 1.484], abs=2e-3)
+        [0.504, 0.339, 1.487], abs=2e-3)
     assert stitched.max() / stitched.min() < plain.max() / plain.min()
-    assert [plain[0], stitched[0]] == pytest.approx([0.247, 0.411], abs=2e-3)
+    assert [plain[0], stitched[0]] == pytest.approx([0.246, 0.409], abs=2e-3)
 
 
 def test_the_compound_catenary_is_lower_and_flatter_than_the_simple_one_of_the_same_wires() -> None:
-    """Central span every metre, mm/N: compound 0.198-0.343 (ratio 1.73, mean 0.275); the same wires as a
-    simple catenary (the droppers holding the contact wire every 10 m) 0.161-0.435 (ratio 2.71, mean 0.322)."""
+    """Central span every metre, mm/N: compound 0.196-0.341 (ratio 1.74, mean 0.273); the same wires as a
+    simple catenary (the droppers holding the contact wire every 10 m) 0.160-0.433 (ratio 2.71, mean 0.321)."""
     comp = _elasticity_mm_N(load_scenario(COMPOUND))
     simple = _elasticity_mm_N(_compound_variant(lambda t: t["line"].pop("auxiliary_wire")))
     assert [comp.min(), comp.max(), comp.max() / comp.min(), comp.mean()] == pytest.approx(
-        [0.198, 0.343, 1.734, 0.275], abs=2e-3)
+        [0.196, 0.341, 1.744, 0.273], abs=2e-3)
     assert [simple.min(), simple.max(), simple.max() / simple.min(), simple.mean()] == pytest.approx(
-        [0.161, 0.435, 2.706, 0.322], abs=2e-3)
+        [0.160, 0.433, 2.711, 0.321], abs=2e-3)
     assert comp.max() < simple.max() and comp.mean() < simple.mean()
     assert comp.max() / comp.min() < simple.max() / simple.min()
 
 
 def test_an_auxiliary_messenger_held_vertically_at_the_supports_makes_the_first_hangers_the_stiffest_spot() -> None:
     """The shipped compound hangs its auxiliary messenger from the droppers across each support. Held there
-    by a bracket of 5e4 N/m instead, it is lower still (mean 0.233 mm/N) but no longer flatter than the simple
-    catenary: the hangers 2.5 m from a held point reach 0.113 mm/N (ratio 2.84 against 2.71)."""
+    by a bracket of 5e4 N/m instead, it is lower still (mean 0.232 mm/N) but no longer flatter than the simple
+    catenary: the hangers 2.5 m from a held point reach 0.111 mm/N (ratio 2.87 against 2.71)."""
     e = _elasticity_mm_N(_compound_variant(
         lambda t: t["line"]["auxiliary_wire"]["support"].update(vertical_stiffness_N_m=5.0e4)))
-    assert [e.min(), e.max(), e.max() / e.min(), e.mean()] == pytest.approx([0.113, 0.319, 2.838, 0.233], abs=2e-3)
+    assert [e.min(), e.max(), e.max() / e.min(), e.mean()] == pytest.approx([0.111, 0.318, 2.875, 0.232], abs=2e-3)
     assert int(np.argmin(e)) in (2, 48)  # the first hangers, 2.5 m from a support, to the nearest metre
 
 

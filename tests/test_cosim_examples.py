@@ -234,8 +234,8 @@ def test_default_cosimulation_gives_the_figures_run_states(dist):
     at 300 km/h with the car body and the tunnel, the whole passage (about 30 s)."""
     steps, s = in_fresh_process(child_default_figures, dist)
     assert steps == 6480 and s["n_samples"] == 1440
-    for key, value in (("mean_N", 137.683), ("std_N", 34.3124), ("stat_max_N", 240.62), ("stat_min_N", 34.7461),
-                       ("max_N", 223.079), ("min_N", 62.6987)):
+    for key, value in (("mean_N", 137.685), ("std_N", 34.3503), ("stat_max_N", 240.736), ("stat_min_N", 34.6343),
+                       ("max_N", 228.173), ("min_N", 61.2888)):
         assert s[key] == pytest.approx(value, rel=5e-6), key  # the six digits printed
     assert s["contact_loss_percent"] == 0.0
 

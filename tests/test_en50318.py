@@ -16,14 +16,14 @@ pytestmark = pytest.mark.slow
 
 # (mode, speed_km_h, quantity) -> measured value and why it fails; see the closing note of issue 2.
 KNOWN_OUT_OF_RANGE: dict[tuple[str, float, str], str] = {
-    ("linearized", 250.0, "max_uplift_at_support_mm"): "42.4 mm < 48 mm",
-    ("linearized", 300.0, "stat_max_N"): "234.0 N > 230 N",
-    ("linearized", 300.0, "max_N"): "226.5 N > 225 N",
-    ("linearized", 300.0, "max_uplift_at_support_mm"): "46.4 mm < 55 mm",
-    ("nonlinear", 250.0, "max_uplift_at_support_mm"): "42.4 mm < 48 mm",
-    ("nonlinear", 300.0, "stat_max_N"): "233.9 N > 230 N",
-    ("nonlinear", 300.0, "max_N"): "226.3 N > 225 N",
-    ("nonlinear", 300.0, "max_uplift_at_support_mm"): "46.5 mm < 55 mm",
+    ("linearized", 250.0, "max_uplift_at_support_mm"): "42.5 mm < 48 mm",
+    ("linearized", 300.0, "stat_max_N"): "233.3 N > 230 N",
+    ("linearized", 300.0, "max_N"): "228.8 N > 225 N",
+    ("linearized", 300.0, "max_uplift_at_support_mm"): "46.3 mm < 55 mm",
+    ("nonlinear", 250.0, "max_uplift_at_support_mm"): "42.5 mm < 48 mm",
+    ("nonlinear", 300.0, "stat_max_N"): "233.2 N > 230 N",
+    ("nonlinear", 300.0, "max_N"): "228.5 N > 225 N",
+    ("nonlinear", 300.0, "max_uplift_at_support_mm"): "46.4 mm < 55 mm",
 }
 
 _reports: dict[str, dict] = {}

@@ -23,6 +23,7 @@ from catsim_core.fem.model import (
     beam_operators,
     element_forces,
     tangent_stiffness,
+    tension_rotation_stiffness,
 )
 from catsim_core.solver.statics import static_equilibrium
 
@@ -292,17 +293,9 @@ def test_taut_string_point_load_deflects_p_a_b_over_t_l() -> None:
     assert uz == pytest.approx(triangle, rel=1e-3, abs=1e-9)
 
 
-@pytest.mark.parametrize(("h_m", "excess_m_N"), [(0.25, 0.95e-6), (0.125, 0.30e-6), (0.0625, 0.08e-6)])
-def test_tensioned_beam_point_compliance_converges_from_above_to_the_closed_form(h_m: float,
-                                                                                  excess_m_N: float) -> None:
-    """A tensioned beam clamped at both ends (tension T, bending stiffness EI, ``l = sqrt(EI / T)``), a point
-    force at mid-span: ``w = P / (2 T) (L / 2 - 2 l tanh(L / (4 l)))`` (Timoshenko's beam-column in tension);
-    for ``L >> l`` the string's ``P L / (4 T)`` less ``P l / T``, the stiffening of the two clamps' and the
-    force's bends. The elements carry the tension's stiffness on their chords only (the string's), so the
-    rotations feel only EI: the mesh is more compliant than the beam, by a part of the force's own
-    ``l / (2 T)`` that falls as ``h^2`` (about 0.95e-6 m/N at 0.25 m for a 20 kN contact wire, against the
-    contact spring's 2e-5 m/N; the contact's in-element kink, ``solver.contact_kink``, adds its 2.1e-6 on
-    top; README, "Convergence in element length and time step")."""
+def _tensioned_clamped_beam_compliance(h_m: float, consistent: bool) -> tuple[float, float]:
+    """Mid-span point compliance of a 12 m beam clamped at both ends under 20 kN, EI 195 N m^2, and
+    Timoshenko's closed form ``(L / 2 - 2 l tanh(L / (4 l))) / (2 T)`` with ``l = sqrt(EI / T)`` (m/N)."""
     T, ei, L = 20000.0, 195.0, 12.0
     ell = np.sqrt(ei / T)
     n = round(L / h_m)
@@ -310,12 +303,99 @@ def test_tensioned_beam_point_compliance_converges_from_above_to_the_closed_form
     fixed += [_dof(i, k) for i in range(1, n) for k in (UX, UY, RX, RZ)]  # the vertical plane only
     st = _line_structure(_along(np.array([1.0, 0.0, 0.0]), L, n), fixed, ea_N=1.4e7, ei_2_Nm2=ei,
                          ei_3_Nm2=ei, gj_Nm2=ei, tension_N=T)
+    ops, u0, free = beam_operators(st), np.zeros(st.n_dof), st.free_dofs()
+    k = tangent_stiffness(st, ops, u0)
+    if consistent:
+        k = k + tension_rotation_stiffness(st, ops, u0)
     load = np.zeros(st.n_dof)
     load[_dof(n // 2, UZ)] = 1.0
-    compliance = _solve_linear(st, load)[_dof(n // 2, UZ)]
-    closed_form = (L / 2.0 - 2.0 * ell * np.tanh(L / (4.0 * ell))) / (2.0 * T)
+    u = np.zeros(st.n_dof)
+    u[free] = spla.spsolve(k.tocsr()[free][:, free].tocsc(), load[free])
+    return u[_dof(n // 2, UZ)], (L / 2.0 - 2.0 * ell * np.tanh(L / (4.0 * ell))) / (2.0 * T)
+
+
+@pytest.mark.parametrize(("h_m", "excess_m_N"), [(0.25, 0.95e-6), (0.125, 0.30e-6), (0.0625, 0.08e-6)])
+def test_tension_on_the_chords_only_leaves_the_mesh_more_compliant_than_the_beam_column(h_m: float,
+                                                                                         excess_m_N: float) -> None:
+    """A tensioned beam clamped at both ends (tension T, bending stiffness EI, ``l = sqrt(EI / T)``), a point
+    force at mid-span: ``w = P / (2 T) (L / 2 - 2 l tanh(L / (4 l)))`` (Timoshenko's beam-column in tension);
+    for ``L >> l`` the string's ``P L / (4 T)`` less ``P l / T``, the stiffening of the two clamps' and the
+    force's bends. With the tension's stiffness on the chords only (the string's;
+    ``solver.tension_stiffness = "chord"``) the rotations feel only EI: the mesh is more compliant than the
+    beam, by a part of the force's own ``l / (2 T)`` that falls as ``h^2`` (about 0.95e-6 m/N at 0.25 m for a
+    20 kN contact wire, against the contact spring's 2e-5 m/N)."""
+    compliance, closed_form = _tensioned_clamped_beam_compliance(h_m, consistent=False)
     assert compliance - closed_form == pytest.approx(excess_m_N, rel=0.1)
-    assert 0.0 < compliance - closed_form < ell / (2.0 * T)
+    assert 0.0 < compliance - closed_form < np.sqrt(195.0 / 20000.0) / (2.0 * 20000.0)
+
+
+@pytest.mark.parametrize(("h_m", "excess_m_N"), [(0.25, -8.5e-8), (0.125, -7.6e-9), (0.0625, -5.3e-10)])
+def test_tension_on_the_cubics_brings_the_mesh_to_the_beam_column(h_m: float, excess_m_N: float) -> None:
+    """The same beam with the tension's consistent geometric stiffness on the rotations too
+    (:func:`tension_rotation_stiffness`, the default ``solver.tension_stiffness = "consistent"``): the
+    mesh is now a little stiffer than the beam-column (a cubic is not its hyperbolic shape), by 11 and 14
+    times less at each halving of h, and at 0.25 m by a ninth of the chord scheme's excess."""
+    compliance, closed_form = _tensioned_clamped_beam_compliance(h_m, consistent=True)
+    chord, _ = _tensioned_clamped_beam_compliance(h_m, consistent=False)
+    assert compliance - closed_form == pytest.approx(excess_m_N, rel=0.1)
+    assert abs(compliance - closed_form) < (chord - closed_form) / 9.0
+
+
+def test_the_lines_operators_carry_the_static_tension_on_the_rotations_by_default(tmp_path) -> None:
+    """``solver.tension_stiffness``: the line's ``k_struct`` with "consistent" (the default) is the one with
+    "chord" plus :func:`tension_rotation_stiffness` at the static state, on the free DOFs; the static state and
+    the nonlinear mode's cable tangent are the same in both."""
+    from fmu_support import short_scenario_text
+
+    from catsim_core.model import build_model
+    from catsim_core.scenario import load_scenario
+
+    path = tmp_path / "short.toml"
+    path.write_text(short_scenario_text())
+    models = {ts: build_model(load_scenario(path, ["solver.mode=nonlinear", f"solver.tension_stiffness={ts}"]))
+              for ts in ("consistent", "chord")}
+    default = build_model(load_scenario(path, ["solver.mode=nonlinear"]))
+    a, b = models["consistent"], models["chord"]
+    extra = tension_rotation_stiffness(a.network.structure, a.ops, a.static.u)[a.free][:, a.free]
+    assert abs(a.system.line.k_struct - b.system.line.k_struct - extra).max() <= 1e-9 * abs(extra).max()
+    assert abs(default.system.line.k_struct - a.system.line.k_struct).max() == 0.0
+    assert abs(extra).max() > 1e3  # about N / (5 l) = 16 kN/m on a contact wire's node
+    np.testing.assert_array_equal(a.static.u, b.static.u)
+    assert abs(a.system.line.cable.k_cable - b.system.line.cable.k_cable).max() == 0.0
+
+
+@pytest.mark.parametrize("tension_N", [-0.6, 20000.0])
+def test_a_compressed_beam_gets_no_tension_stiffness_on_its_rotations(tension_N: float) -> None:
+    """A slack dropper beam (EI 0.01 N m^2, 1 m, -0.6 N: the EN 50318 line 30 K cold) would have its rotations'
+    stiffness ``4 EI / l - 2 |N| l / 15`` turn negative and buckle in the linearized line; compression gets
+    none of :func:`tension_rotation_stiffness`, tension its ``N / (30 l) 4 l^2`` on each end's rotation."""
+    st = _line_structure(_along(np.array([1.0, 0.0, 0.0]), 1.0, 1), [], ea_N=1e6, ei_2_Nm2=0.01, ei_3_Nm2=0.01,
+                         gj_Nm2=0.01, tension_N=tension_N)
+    k = tension_rotation_stiffness(st, beam_operators(st), np.zeros(st.n_dof)).toarray()
+    expected = max(tension_N, 0.0) * 4.0 / 30.0
+    assert k[_dof(0, 4), _dof(0, 4)] == pytest.approx(expected, rel=1e-6, abs=1e-12)
+    assert (np.abs(k).max() == 0.0) == (tension_N < 0.0)
+
+
+def test_tension_rotation_stiffness_is_the_tensions_energy_on_the_cubic_less_the_chords() -> None:
+    """For any cubic ``w(x)`` on an element (end values and slopes), the string's chord stiffness ``N / L``
+    plus :func:`beam.tension_rotation_stiffness_local` gives the energy ``N / 2 int_0^L w'(x)^2 dx``, in both
+    bending planes (``r3 = dw/dx`` for deflection along e2, ``r2 = -dw/dx`` along e3)."""
+    N, L = 18000.0, 0.3
+    rng = np.random.default_rng(7)
+    k = beam.tension_rotation_stiffness_local(np.array([N]), np.array([L]))[0]
+    x, wq = np.polynomial.legendre.leggauss(4)
+    x, wq = 0.5 * L * (x + 1.0), 0.5 * L * wq
+    s = x / L
+    # derivatives of the Hermite shape functions for w_i, theta_i, w_j, theta_j
+    dn = np.stack([(6 * s**2 - 6 * s) / L, 1 - 4 * s + 3 * s**2, (6 * s - 6 * s**2) / L, 3 * s**2 - 2 * s])
+    for idx, sign in (((1, 5, 7, 11), 1.0), ((2, 4, 8, 10), -1.0)):
+        w_i, th_i, w_j, th_j = rng.normal(size=4) * np.array([1e-3, 1e-2, 1e-3, 1e-2])
+        q = np.zeros(12)
+        q[list(idx)] = w_i, sign * th_i, w_j, sign * th_j
+        energy = 0.5 * N * np.sum(wq * (np.array([w_i, th_i, w_j, th_j]) @ dn) ** 2)
+        chord = 0.5 * N / L * (w_j - w_i) ** 2
+        assert chord + 0.5 * q @ k @ q == pytest.approx(energy, rel=1e-12)
 
 
 # ------------------------------------------------------------------------------------------------------

@@ -413,10 +413,10 @@ def _en_std_N(dt_s: float, *overrides: str) -> float:
 
 def test_the_damper_rate_along_the_path_converges_in_the_time_step() -> None:
     """Halving dt on EN 50318 at 250 km/h: with the damper's rate along the contact's path the filtered
-    standard deviation moves by under 0.75 % (measured 28.61 -> 28.42 N, 28.41 N at 0.25 ms); with the rate
-    at a fixed wire point on chords (the scheme before) by more than 1.5 % (29.78 -> 29.14 N: first order in
-    dt, towards the path rate's value; on the installed polyline, session 6: 28.59 -> 28.44 N and
-    29.89 -> 29.30 N)."""
+    standard deviation moves by under 0.75 % (measured 28.48 -> 28.49 N, 28.55 N at 0.25 ms); with the rate
+    at a fixed wire point on chords (the scheme before) by more than 1.5 % (29.85 -> 29.20 N: first order in
+    dt, towards the path rate's value; with the tension on the chords only, ``solver.tension_stiffness =
+    "chord"``: 28.61 -> 28.42 N and 29.78 -> 29.14 N)."""
     path = [_en_std_N(dt) for dt in (1e-3, 5e-4)]
     before = [_en_std_N(dt, "solver.contact_interpolation=chord", "solver.contact_rate=wire_point")
               for dt in (1e-3, 5e-4)]
@@ -425,18 +425,23 @@ def test_the_damper_rate_along_the_path_converges_in_the_time_step() -> None:
     assert before[0] > path[0]
 
 
-@pytest.mark.parametrize(("interpolation", "smooth"), [("hermite", True), ("chord", False)])
-def test_the_path_rate_on_a_coarse_mesh_needs_the_cubic(tmp_path, interpolation: str, smooth: bool) -> None:
+@pytest.mark.parametrize(("interpolation", "tension", "loss_range"), [
+    ("hermite", "consistent", (0.0, 0.0)), ("chord", "consistent", (0.1, 0.5)), ("chord", "chord", (2.0, 3.5))])
+def test_the_path_rate_on_a_coarse_mesh_needs_the_cubic(tmp_path, interpolation: str, tension: str,
+                                                         loss_range: tuple[float, float]) -> None:
     """0.5 m elements at 300 km/h (the FMU tests' short line): on the beam's cubic the strip stays on the wire;
     on chords, whose displacement bends at every node under the contact force, the rate along the path jumps
-    there and the strip chatters (measured: 0.00 against 2.85 % contact loss)."""
+    there and the strip chatters. The tension's stiffness on the rotations (``solver.tension_stiffness``)
+    takes most of the bend out of the nodes, but not all (measured: 0.00 on the cubic, 0.24 % contact loss on
+    chords; 2.61 % on chords with the tension on the chords only)."""
     from catsim_core.simulation import simulate
 
     path = tmp_path / "short.toml"
     path.write_text(short_scenario_text(40.0, 75.0))
-    result = simulate(load_scenario(path, [f"solver.contact_interpolation={interpolation}", "operation.end_m=80"]))
+    result = simulate(load_scenario(path, [f"solver.contact_interpolation={interpolation}", "operation.end_m=80",
+                                           f"solver.tension_stiffness={tension}"]))
     loss = result.statistics[0].contact_force.contact_loss_percent
-    assert (loss == 0.0) if smooth else (loss > 1.0)
+    assert loss_range[0] <= loss <= loss_range[1]
 
 
 def _raw_max_N(h_m: float, dt_s: float, rest_shape: str) -> tuple[float, float]:
@@ -459,8 +464,8 @@ def test_the_raw_maximum_after_a_steady_arm_converges_on_a_straight_wire() -> No
     maximum, 0.07-0.2 m after a steady arm, by 10 % or less on a contact wire straight when free of bending
     (its static solve rounds the steady arm's corner over sqrt(EI / T)). With the installed polyline free of
     bending the cubic rounds the corner over the two elements beside it, its curvature doubles with each
-    halving, and the raw maximum fails the same gate (measured over 230-300 m: 294 -> 283 N against
-    368 -> 420 N; over the README's window 240-360 m 280 -> 290 N against 350 -> 439 N)."""
+    halving, and the raw maximum fails the same gate (measured over 230-300 m: 302 -> 289 N against
+    379 -> 422 N; with the tension on the chords only 294 -> 283 N against 368 -> 420 N)."""
     straight = [_raw_max_N(h, dt, "straight")[0] for h, dt in ((0.25, 1e-3), (0.125, 5e-4))]
     installed = [_raw_max_N(h, dt, "installed")[0] for h, dt in ((0.25, 1e-3), (0.125, 5e-4))]
     assert abs(straight[1] - straight[0]) <= 0.10 * straight[0]

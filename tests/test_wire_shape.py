@@ -141,9 +141,12 @@ def test_point_compliance_along_an_element_has_no_element_ripple(en_model, x_m: 
     """The compliance the panhead meets along an element (the beam's cubic, no in-element correction)
     follows the line's trend between nodes: its departure from the straight line between the nodes'
     values is below 0.15 % of the compliance, at mid-span (a dropper), inside the span and on both sides
-    of a steady arm (measured: 0.02-0.12 %). The chord alone dips by 0.46-0.86 % there, the chord with a
-    taut string's kink ``s (1 - s) h / T`` (the scheme before this one) bulges by 0.23-0.42 %: either
-    makes the contact stiffness, and the force, ripple at the element-passing frequency V / h."""
+    of a steady arm (measured: 0.01-0.15 %; the largest, beside the mid-span dropper, is mostly the line's
+    own: the same 0.25 m on a 0.0625 m mesh departs by 0.12 %). The chord alone dips by 0.43-0.80 % there,
+    the chord with a taut string's kink ``s (1 - s) h / T`` (the scheme before this one) bulges by
+    0.26-0.48 %: either makes the contact stiffness, and the force, ripple at the element-passing frequency
+    V / h. (With the tension on the chords only, ``solver.tension_stiffness = "chord"``, the figures were
+    0.02-0.12, 0.45-0.86 and 0.23-0.42 %: the chord's ratio to the cubic, 2.85 beside the dropper now, was 3.7.)"""
     line = en_model.system.line
     lu = spla.splu((line.k_struct + line.clamp_stiffness()).tocsc())
     element = int(np.flatnonzero(np.isclose(line.wire_static_m[:, 0, 0], x_m))[0])
@@ -160,7 +163,7 @@ def test_point_compliance_along_an_element_has_no_element_ripple(en_model, x_m: 
         chord.append(float(w @ lu.solve(f)[dofs[keep]]))
     string = np.array(chord) + ss * (1 - ss) * line.wire_lengths_m[element] / line.wire_tension_N[element]
     assert _ripple(cubic) < 1.5e-3
-    assert _ripple(np.array(chord)) > 3 * _ripple(cubic)
+    assert _ripple(np.array(chord)) > 2.5 * _ripple(cubic)
     assert _ripple(string) > 1.5 * _ripple(cubic)
 
 

@@ -15,6 +15,11 @@ wires):
   deformation): the standard 12x12 stiffness with ``EA`` removed. Valid for the small rotations of
   contact lines (slopes below about 0.1 rad).
 
+The chord carries the tension's stiffness on the translations only, so a tensioned element's rotations
+would feel EI alone. :func:`tension_rotation_stiffness_local` is the rest of the consistent geometric
+stiffness (the axial force on the element's cubic); the line's operators add it, linear about the static
+state, as a beam-column's (``solver.tension_stiffness``; catsim_core/fem/model.py).
+
 Mass is lumped (diagonal): half the element mass on each node's translations, ``m L^2 / 78`` on each
 bending rotation (HRZ lumping of the consistent matrix) and ``m r_p^2 / 2`` on torsion, where
 ``r_p^2 = I_p / A``. A diagonal mass makes the per-step products with M free.
@@ -35,6 +40,7 @@ __all__ = [
     "element_frames",
     "lumped_mass",
     "point_interpolation",
+    "tension_rotation_stiffness_local",
     "to_global",
 ]
 
@@ -117,6 +123,48 @@ def bending_torsion_stiffness_local(
     k[:, 9, 9] = t
     k[:, 3, 9] = -t
     k[:, 9, 3] = -t
+    return k
+
+
+def tension_rotation_stiffness_local(n_ax: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """Local 12x12 stiffness of an axial force on the element's cubic, less the chord's part (the string's).
+
+    The consistent geometric stiffness of a beam under axial force ``N`` (the variation of
+    ``N / 2 int w'^2 dx`` over the cubic shape functions) is, per bending plane and for the DOFs
+    ``(w_i, theta_i, w_j, theta_j)`` with ``theta = dw/dx``,
+
+        N / (30 L) [[36, 3L, -36, 3L], [3L, 4L^2, -3L, -L^2], [-36, -3L, 36, -3L], [3L, -L^2, -3L, 4L^2]].
+
+    The chord's tangent (:func:`bar_tangent`) already holds the string's ``N / L`` on the translations, which
+    is the matrix's 30 of 36; this returns the rest, which ties the rotations to the tension. Without it a
+    mesh of tensioned beams is more compliant than the beam-column by an amount that falls as ``h^2``
+    (tests/test_physics_beam.py). Torsion's Wagner term (``N I_p / (A L)``) is left out: on the EN 50318
+    contact wire it is 0.3 % of GJ / L (20 kN, ``I_p / A`` = 2.2e-5 m^2, GJ 150 N m^2).
+
+    Parameters
+    ----------
+    n_ax : ndarray, shape (n,)
+        Axial force (N, tension positive).
+    length : ndarray, shape (n,)
+        Element length (m).
+
+    Returns
+    -------
+    ndarray, shape (n, 12, 12)
+        Local stiffness (N/m, N, N m) for local DOFs ``u1 u2 u3 r1 r2 r3`` of node i then node j; the plane of
+        e3 and ``r2`` has its coupling terms' signs flipped as in :func:`bending_torsion_stiffness_local`.
+    """
+    L = length
+    k = np.zeros((len(L), 12, 12))
+    c = n_ax / (30.0 * L)
+    for idx, sign in (((1, 5, 7, 11), 1.0), ((2, 4, 8, 10), -1.0)):
+        b = sign * 3.0 * L
+        six = np.full_like(L, 6.0)
+        block = np.array([[six, b, -six, b], [b, 4.0 * L**2, -b, -(L**2)], [-six, -b, six, -b],
+                          [b, -(L**2), -b, 4.0 * L**2]])
+        for p in range(4):
+            for q in range(4):
+                k[:, idx[p], idx[q]] = c * block[p, q]
     return k
 
 

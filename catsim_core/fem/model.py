@@ -302,12 +302,33 @@ def tangent_stiffness(
     ke[:, 6:9, 6:9] += kb
     ke[:, 0:3, 6:9] -= kb
     ke[:, 6:9, 0:3] -= kb
-    rows = np.repeat(ops.dofs, 12, axis=1).ravel()
-    cols = np.tile(ops.dofs, (1, 12)).ravel()
-    k = sp.coo_matrix((ke.ravel(), (rows, cols)), shape=(structure.n_dof, structure.n_dof))
+    k = _assembled(ops, ke, structure.n_dof)
     if include_springs:
         k = k + spring_stiffness(structure.springs, structure.n_dof, slack)
     return k.tocsr()
+
+
+def tension_rotation_stiffness(structure: Structure, ops: BeamOperators, u: np.ndarray) -> sp.csr_matrix:
+    """The beams' axial forces at ``u`` on their cubics, less the chords' part, sparse (n_dof, n_dof).
+
+    :func:`beam.tension_rotation_stiffness_local` in the reference frames. It is not part of
+    :func:`element_forces` or :func:`tangent_stiffness`: the line's operators add it about the static state
+    (``solver.tension_stiffness``), a linear term like the bending, so that the mesh's rotations feel the
+    tension as a beam-column's do. Tension only: a beam in compression gets none. The members that can be
+    (a slack dropper, about -0.6 N on the EN 50318 line 30 K cold, EI 0.01 N m^2 over 1 m) would otherwise have
+    their rotations' stiffness, ``4 EI / l`` less ``2 |N| l / 15``, turn negative, and the linearized line would
+    buckle them: a dropper carries no compression, and the clamp's slack law already holds it.
+    """
+    n_ax = np.maximum(beam_axial_forces(structure, u), 0.0)
+    ke = beam.to_global(beam.tension_rotation_stiffness_local(n_ax, ops.length_m), ops.frames)
+    return _assembled(ops, ke, structure.n_dof).tocsr()
+
+
+def _assembled(ops: BeamOperators, ke: np.ndarray, n_dof: int) -> sp.coo_matrix:
+    """The element matrices ``ke`` (n, 12, 12) summed into a sparse (n_dof, n_dof) at the beams' DOFs."""
+    rows = np.repeat(ops.dofs, 12, axis=1).ravel()
+    cols = np.tile(ops.dofs, (1, 12)).ravel()
+    return sp.coo_matrix((ke.ravel(), (rows, cols)), shape=(n_dof, n_dof))
 
 
 def spring_stiffness(springs: SpringSet, n_dof: int, slack: np.ndarray | None = None) -> sp.csr_matrix:

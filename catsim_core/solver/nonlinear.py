@@ -28,8 +28,11 @@ same condensation as the linearized mode.
 
 Iteration ``k`` solves ``S u^{k+1} = r_n + d(u^k) + B nu`` with the linear predictor ``r_n`` and the
 nonlinear correction ``d(u) = K_0 u + f_elements(u_s + u) + f_external``, which is zero for a linear
-structure. Bending, torsion and springs are linear, so only the cable action remains in it:
-``d(u) = K_c0 u + f_cable(u_s + u) - f_cable(u_s)`` with the cable tangent ``K_c0`` at the static state.
+structure. Bending, torsion and springs are linear, and so is the static tension's stiffness on the beams'
+rotations that ``K_0`` holds (``solver.tension_stiffness = "consistent"``: a force ``-K_t u`` about the
+static state, like the bending), so only the cable action remains in it:
+``d(u) = K_c0 u + f_cable(u_s + u) - f_cable(u_s)`` with the chords' cable tangent ``K_c0`` at the static
+state.
 
 Convergence: the out-of-balance force the last solve left, ``r = d(u^{k+1}) - d(u^k)``, divided at every DOF
 by that DOF's diagonal of ``S`` (the displacement it would give the DOF alone, a Jacobi estimate of what the
@@ -45,8 +48,8 @@ third almost all axial. A force tolerance of 0.01 N took 3.9 solves a step for t
 case 3.0 solves and 0.012 N (0.01 N: 3.2 solves and 0.24 N). These figures predate the in-element kink's
 element mean (:meth:`~catsim_core.solver.system.LineSystem.contact_local_compliance`); with it the three
 passages took 3.16, 3.00 and 3.00 solves a step on chords, and on the beam's cubic with the damper's rate
-along the path 3.27, 3.03 and 2.99; with the contact wire straight when free of bending (the default now)
-3.27, 3.01 and 2.98.
+along the path 3.27, 3.03 and 2.99; with the contact wire straight when free of bending 3.27, 3.01 and
+2.98; with the static tension on the beams' rotations too (the default now) 3.18, 3.00 and 2.97.
 
 :class:`NonlinearStepper` composes the linearized mode's frozen pieces (its predictor, contact search,
 condensation, exact solve, and update) in its Newton loop; it does not subclass it.

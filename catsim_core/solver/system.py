@@ -57,7 +57,8 @@ class LineSystem:
     mass : ndarray (n,)
         Lumped mass diagonal (kg, kg m^2).
     k_struct : csr_matrix (n, n)
-        Tangent stiffness at the static state without the vertical dropper clamp springs (N/m).
+        Tangent stiffness at the static state without the vertical dropper clamp springs (N/m), with the
+        static tension's stiffness on the beams' rotations (``solver.tension_stiffness = "consistent"``).
     rayleigh_mass_1_s, rayleigh_stiffness_s : float
         Rayleigh damping ``C = a0 M + a1 K_struct`` (1/s, s).
     clamp_top, clamp_messenger : ndarray (n_d,) int
@@ -209,8 +210,10 @@ class LineSystem:
         by at most ``h / (6 T)`` (at a node; ``h / (12 T)`` the other way at mid-element), 2e-6 m/N for a
         0.25 m element at 20 kN against elasticities of about 5e-4 m/N, and the difference goes as ``h``.
         ``s`` is accepted for the place of the point and does not enter. With ``solver.contact_kink = "none"``
-        (``contact_kink`` False) it is 0: the filtered force then converges faster in ``h``, the raw force is
-        rougher (the README's convergence section has both).
+        (``contact_kink`` False) it is 0, an analysis option: the raw force is then rougher, and with the
+        tension on the beams' rotations (``solver.tension_stiffness = "consistent"``, nodes as stiff as the
+        tensioned wire) a coarse mesh is too stiff under the strip, so the filtered force converges more slowly
+        in ``h`` too (the README's convergence section has both).
         """
         if not self.contact_kink:
             return 0.0
