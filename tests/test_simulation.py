@@ -164,3 +164,31 @@ def test_condensed_step_solves_the_full_system() -> None:
     for carried, vector in ((st.ks_u, st.u), (st.ks_v, st.v)):
         direct = model.k_struct @ vector
         assert np.max(np.abs(carried - direct)) <= 1e-7 * np.max(np.abs(direct))
+
+
+def test_a_diverging_line_stops_the_run_within_a_hundred_steps_with_the_reason() -> None:
+    """A solution that grows without bound stays finite for many steps (an unstable member grew to 4.6e7 before
+    the contact noticed it and the run stopped with a misleading dewirement); :func:`advance` checks the line
+    every ``DIVERGENCE_CHECK_STEPS`` steps against ``DIVERGED_DISPLACEMENT`` and names the time and the DOF.
+    A stepper whose line grows by 10 % a step from 1 mm passes 1 m after ``ln(1000) / ln(1.1)`` = 72.5 steps:
+    the run stops at step 100, the state left after it; NaN stops it too."""
+    import contextlib
+    from types import SimpleNamespace
+
+    from catsim_core.solver.errors import StepError
+    from catsim_core.solver.stepping import DIVERGED_DISPLACEMENT, DIVERGENCE_CHECK_STEPS, advance
+
+    def grow(state, _inputs):
+        state.step += 1
+        state.u *= 1.1
+
+    stepper = SimpleNamespace(system=SimpleNamespace(dt=1e-3), blas=contextlib.nullcontext(), step=grow)
+    state = SimpleNamespace(step=0, u=np.zeros(50))
+    state.u[17] = 1e-3 * DIVERGED_DISPLACEMENT
+    with pytest.raises(StepError, match=r"diverged by t = 0\.1000 s: line DOF 17 \(reduced numbering\) has moved "
+                                        rf"by {1e-3 * 1.1**100:.3g} \(m or rad\)"):
+        advance(stepper, state, [], 10 * DIVERGENCE_CHECK_STEPS)
+    assert state.step == DIVERGENCE_CHECK_STEPS and math.log(1e3) / math.log(1.1) < DIVERGENCE_CHECK_STEPS
+    state = SimpleNamespace(step=0, u=np.full(50, np.nan))
+    with pytest.raises(StepError, match="diverged by t = 0.1000 s"):
+        advance(stepper, state, [], 10 * DIVERGENCE_CHECK_STEPS)

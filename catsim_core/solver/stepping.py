@@ -3,7 +3,10 @@
 A stepper (:class:`~catsim_core.solver.linearized.LinearizedStepper` or
 :class:`~catsim_core.solver.nonlinear.NonlinearStepper`, chosen by :func:`make_stepper` from the system's
 ``options.mode``) advances a :class:`~catsim_core.solver.state.State` in place by one step of the system's
-fixed ``dt``; time is ``t = n dt``, never accumulated.
+fixed ``dt``; time is ``t = n dt``, never accumulated. Every :data:`DIVERGENCE_CHECK_STEPS` steps the loop
+checks the line's displacement against :data:`DIVERGED_DISPLACEMENT`: a solution that grows without bound
+stays finite for many steps, and would otherwise surface only where it reaches the contact, as a misleading
+fault (a dewirement, with the wire "beside" a panhead it is far below).
 """
 
 from __future__ import annotations
@@ -11,13 +14,26 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Protocol
 
+import numpy as np
+
 from catsim_core.solver.blas import OneBlasThread
+from catsim_core.solver.errors import StepError
 from catsim_core.solver.kernels import LineKernels
 from catsim_core.solver.state import PantographInputs, State
 from catsim_core.solver.system import System
 
 InputsSource = Callable[[int], Sequence[PantographInputs]] | Sequence[PantographInputs]
 """The inputs of the step to ``t = n dt``: a callable of ``n``, or one list for every step."""
+
+DIVERGENCE_CHECK_STEPS = 100
+"""Every how many steps :func:`advance` looks for a diverged solution (a maximum over the line's DOFs, about
+10 us on the EN 50318 line: 0.1 us a step)."""
+
+DIVERGED_DISPLACEMENT = 1.0
+"""A dynamic displacement (m) or rotation (rad) of any line DOF from the static state beyond which the run has
+diverged: a passage moves the wires by centimetres and turns them by milliradians, and the linearized
+operators hold for small motions only. (Measured: an unstable member, a compressed dropper buckling in the
+linearized line, grew to 4.6e7 before the contact noticed.)"""
 
 
 class Stepper(Protocol):
@@ -69,6 +85,27 @@ def advance(stepper: Stepper, state: State, inputs: InputsSource, until_step: in
         while state.step < until_step:
             step_inputs = fixed if fixed is not None else list(inputs(state.step + 1))  # type: ignore[operator]
             stepper.step(state, step_inputs)
+            if state.step % DIVERGENCE_CHECK_STEPS == 0:
+                check_not_diverged(state, stepper.system.dt)
             if after_step is not None:
                 after_step(state)
     return state
+
+
+def check_not_diverged(state: State, dt_s: float) -> None:
+    """Raise :class:`StepError` if a line DOF has moved beyond :data:`DIVERGED_DISPLACEMENT` (or is not finite).
+
+    Parameters
+    ----------
+    state : State
+        After its step ``state.step``.
+    dt_s : float
+        The step (s), for the time in the message.
+    """
+    u = state.u
+    k = int(np.argmax(np.abs(u)))
+    value = float(u[k])
+    if not abs(value) <= DIVERGED_DISPLACEMENT:  # NaN fails too
+        raise StepError(f"the run has diverged by t = {state.step * dt_s:.4f} s: line DOF {k} (reduced numbering) "
+                        f"has moved by {value:.3g} (m or rad) from the static state, beyond the "
+                        f"{DIVERGED_DISPLACEMENT:g} m or rad of any passage")
