@@ -26,8 +26,8 @@ InputsSource = Callable[[int], Sequence[PantographInputs]] | Sequence[Pantograph
 """The inputs of the step to ``t = n dt``: a callable of ``n``, or one list for every step."""
 
 DIVERGENCE_CHECK_STEPS = 100
-"""Every how many steps :func:`advance` looks for a diverged solution (a maximum over the line's DOFs, about
-10 us on the EN 50318 line: 0.1 us a step)."""
+"""Every how many steps :func:`advance` looks for a diverged solution (a maximum over the line's DOFs, 15 us
+on the EN 50318 line's 29,336, measured with timeit: 0.15 us a step)."""
 
 DIVERGED_DISPLACEMENT = 1.0
 """A dynamic displacement (m) or rotation (rad) of any line DOF from the static state beyond which the run has
