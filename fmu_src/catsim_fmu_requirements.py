@@ -3,8 +3,9 @@
 A pythonfmu FMU runs inside the host's Python, so the host's interpreter and packages are the FMU's. Each
 entry module calls :func:`check_host` first; a host that lacks something then fails ``fmi2Instantiate`` with
 one log line naming what is missing and the command that installs it, instead of an ImportError from deep
-inside the FMU. The module itself uses no third-party package and no syntax newer than Python 3.6, so an old
-interpreter reaches the message too.
+inside the FMU. The module itself uses no third-party package and no syntax newer than Python 3.6; the entry
+modules open with ``from __future__ import annotations``, so an interpreter from Python 3.7 on reaches the
+message (3.6 stops at that line with a SyntaxError).
 """
 
 import importlib

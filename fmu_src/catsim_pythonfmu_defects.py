@@ -2,11 +2,14 @@
 
 pythonfmu's library (``binaries/<platform>/<model>.so`` of every pythonfmu FMU) runs inside the host's Python
 and, in that version, writes into freed memory in two places. Each entry module imports this module before
-anything else and calls :func:`release_pythonfmu_at_exit` and :func:`balance_pythonfmu_import` at its top
-level, ahead of its host check (``catsim_fmu_requirements.check_host``): the library's state exists from the
-first ``fmi2Instantiate`` on, also in a host the check then refuses, and that host must exit as cleanly as any
-other. So this module, like the host check, uses the standard library only and no syntax newer than
-Python 3.6, so that an old interpreter reaches the check's message.
+anything else and calls :func:`release_pythonfmu_at_exit` at its top level ahead of its host check
+(``catsim_fmu_requirements.check_host``): the library's state exists from the first ``fmi2Instantiate`` on,
+also in a host the check then refuses, and that host must exit as cleanly as any other. It calls
+:func:`balance_pythonfmu_import` after the check (a refused import never reaches the release it balances).
+So this module, like the host check, uses the standard library only and no syntax newer than Python 3.6
+(the entry modules' ``from __future__ import annotations`` makes 3.7 the oldest interpreter that gets the
+check's message; from 3.8 on, where ``threading`` gives a thread's native id, a refused host also releases
+the library's state at exit).
 """
 
 import atexit

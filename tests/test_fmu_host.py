@@ -105,5 +105,6 @@ def test_an_old_python_is_told_the_version_it_needs(fmu):
 
 @pytest.mark.parametrize("name", ["catsim_pythonfmu_defects.py", "catsim_fmu_requirements.py"])
 def test_what_an_entry_module_runs_first_parses_as_python_3_6(name):
-    """An old interpreter must get as far as the host check's message, so these two use no newer syntax."""
+    """An old interpreter must get as far as the host check's message, so these two use no newer syntax (the
+    entry modules' ``from __future__ import annotations`` makes 3.7 the floor for the message itself)."""
     ast.parse((ROOT / "fmu_src" / name).read_text(), feature_version=(3, 6))

@@ -171,7 +171,8 @@ def test_a_diverging_line_stops_the_run_within_a_hundred_steps_with_the_reason()
     the contact noticed it and the run stopped with a misleading dewirement); :func:`advance` checks the line
     every ``DIVERGENCE_CHECK_STEPS`` steps against ``DIVERGED_DISPLACEMENT`` and names the time and the DOF.
     A stepper whose line grows by 10 % a step from 1 mm passes 1 m after ``ln(1000) / ln(1.1)`` = 72.5 steps:
-    the run stops at step 100, the state left after it; NaN stops it too."""
+    the step from 100 is refused and the state stays at step 100, as a refused step leaves it (the FMU's
+    fmi2Discard rests on that); a NaN state is refused before its first step."""
     import contextlib
     from types import SimpleNamespace
 
@@ -190,5 +191,6 @@ def test_a_diverging_line_stops_the_run_within_a_hundred_steps_with_the_reason()
         advance(stepper, state, [], 10 * DIVERGENCE_CHECK_STEPS)
     assert state.step == DIVERGENCE_CHECK_STEPS and math.log(1e3) / math.log(1.1) < DIVERGENCE_CHECK_STEPS
     state = SimpleNamespace(step=0, u=np.full(50, np.nan))
-    with pytest.raises(StepError, match="diverged by t = 0.1000 s"):
-        advance(stepper, state, [], 10 * DIVERGENCE_CHECK_STEPS)
+    with pytest.raises(StepError, match=r"diverged by t = 0\.0000 s: line DOF 0 .* has moved by nan"):
+        advance(stepper, state, [], 10 * DIVERGENCE_CHECK_STEPS)  # checked before the first step too
+    assert state.step == 0

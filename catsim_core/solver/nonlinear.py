@@ -5,7 +5,9 @@ The paper's method (Koyama et al. 2021, section 3.2): every step solves the full
     M a(u) + C v(u) - f_elements(u_s + u) - f_external = sum_c b_c lambda_c + sum_j w_j mu_j
 
 where ``f_elements`` is the geometrically exact cable action of every beam plus bending and springs
-(:func:`catsim_core.fem.model.element_forces`), by Newton-Raphson iterations.
+(:func:`catsim_core.fem.model.element_forces`) and, with ``solver.tension_stiffness = "consistent"``, the
+static tension's force on the beams' rotations ``-K_t u``, linear about the static state (not in
+``element_forces``), by Newton-Raphson iterations.
 
 The piecewise laws hold at every accepted step. The paper (section 3.2) freezes the contact and dropper
 states within the iterations, checks them after convergence and computes the step once more with the

@@ -83,10 +83,11 @@ def advance(stepper: Stepper, state: State, inputs: InputsSource, until_step: in
     fixed = None if callable(inputs) else list(inputs)
     with stepper.blas:
         while state.step < until_step:
+            if state.step % DIVERGENCE_CHECK_STEPS == 0:
+                # before the step, so that a refused step leaves the state where it was, as every StepError does
+                check_not_diverged(state, stepper.system.dt)
             step_inputs = fixed if fixed is not None else list(inputs(state.step + 1))  # type: ignore[operator]
             stepper.step(state, step_inputs)
-            if state.step % DIVERGENCE_CHECK_STEPS == 0:
-                check_not_diverged(state, stepper.system.dt)
             if after_step is not None:
                 after_step(state)
     return state
@@ -95,10 +96,13 @@ def advance(stepper: Stepper, state: State, inputs: InputsSource, until_step: in
 def check_not_diverged(state: State, dt_s: float) -> None:
     """Raise :class:`StepError` if a line DOF has moved beyond :data:`DIVERGED_DISPLACEMENT` (or is not finite).
 
+    :func:`advance` calls it before the step from every ``DIVERGENCE_CHECK_STEPS``-th step: a diverged state
+    refuses the next step and stays as it was (the steps before it were accepted and recorded).
+
     Parameters
     ----------
     state : State
-        After its step ``state.step``.
+        At its step ``state.step``.
     dt_s : float
         The step (s), for the time in the message.
     """

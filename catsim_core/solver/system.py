@@ -211,8 +211,8 @@ class LineSystem:
         0.25 m element at 20 kN against elasticities of about 5e-4 m/N, and the difference goes as ``h``.
         ``s`` is accepted for the place of the point and does not enter. With ``solver.contact_kink = "none"``
         (``contact_kink`` False) it is 0, an analysis option: the raw force is then rougher, and with the
-        tension on the beams' rotations (``solver.tension_stiffness = "consistent"``, nodes as stiff as the
-        tensioned wire) a coarse mesh is too stiff under the strip, so the filtered force converges more slowly
+        tension on the beams' rotations (``solver.tension_stiffness = "consistent"``, nodes about as stiff as
+        the tensioned wire) a coarse mesh is too stiff under the strip, so the filtered force converges more slowly
         in ``h`` too (the README's convergence section has both).
         """
         if not self.contact_kink:
