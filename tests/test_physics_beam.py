@@ -341,6 +341,56 @@ def test_tension_on_the_cubics_brings_the_mesh_to_the_beam_column(h_m: float, ex
     assert abs(compliance - closed_form) < (chord - closed_form) / 9.0
 
 
+def _clamped_beam_solver(h_m: float, consistent: bool):
+    """The tensioned clamped beam of :func:`_tensioned_clamped_beam_compliance`, factorised: a function of an
+    element and ``s`` giving the mesh's point compliance there, the force and the response both through the
+    element's Hermite interpolation (as the contact applies and measures them)."""
+    T, ei, L = 20000.0, 195.0, 12.0
+    n = round(L / h_m)
+    fixed = [_dof(end, k) for end in (0, n) for k in range(DOF_PER_NODE)]
+    fixed += [_dof(i, k) for i in range(1, n) for k in (UX, UY, RX, RZ)]
+    st = _line_structure(_along(np.array([1.0, 0.0, 0.0]), L, n), fixed, ea_N=1.4e7, ei_2_Nm2=ei,
+                         ei_3_Nm2=ei, gj_Nm2=ei, tension_N=T)
+    ops, u0, free = beam_operators(st), np.zeros(st.n_dof), st.free_dofs()
+    k = tangent_stiffness(st, ops, u0)
+    if consistent:
+        k = k + tension_rotation_stiffness(st, ops, u0)
+    lu = spla.splu(k.tocsr()[free][:, free].tocsc())
+
+    def compliance(element: int, s: float) -> float:
+        w = beam.point_interpolation(ops.frames[element], ops.length_m[element], s)[2]
+        f = np.zeros(st.n_dof)
+        np.add.at(f, ops.dofs[element], w)
+        u = np.zeros(st.n_dof)
+        u[free] = lu.solve(f[free])
+        return float(w @ u[ops.dofs[element]])
+
+    return compliance
+
+
+def test_inside_an_element_the_cubic_misses_a_small_part_of_a_string_kink() -> None:
+    """A point force inside an element of the tensioned clamped beam (20 kN, EI 195 N m^2, ``l = sqrt(EI / T)``
+    = 0.1 m), the element just past mid-span: against a 64 times finer mesh with a node at the point, the
+    0.25 m mesh's compliance (through the cubic, with the tension on the rotations) is short by 1.2e-7 m/N on
+    the element's mean, 6 % of a string's in-element kink ``h / (6 T)`` = 2.1e-6 m/N, and by 2 % of it at
+    0.125 m: the wire's bending rounds the kink over ``l``, and the cubic with tied rotations holds that. So
+    the contact's element-mean kink (``solver.contact_kink``) is now mostly a series softening of the
+    contact, an O(h) bias (README, "What the in-element kink does")."""
+    T = 20000.0
+    hf = 0.25 / 64
+    fine = _clamped_beam_solver(hf, consistent=True)
+    for h, share in ((0.25, 0.058), (0.125, 0.018)):
+        coarse = _clamped_beam_solver(h, consistent=True)
+        ss = np.linspace(0.0, 1.0, 17)
+        first_fine = round(6.0 / hf)
+        exact = [fine(first_fine + round(s * h / hf), 0.0) if s < 1.0 else fine(first_fine + round(h / hf) - 1, 1.0)
+                 for s in ss]
+        missing = np.array(exact) - np.array([coarse(round(6.0 / h), s) for s in ss])
+        mean = float(np.trapezoid(missing, ss))
+        assert mean / (h / (6.0 * T)) == pytest.approx(share, rel=0.1)
+        assert (missing > 0.0).all()
+
+
 def test_the_lines_operators_carry_the_static_tension_on_the_rotations_by_default(tmp_path) -> None:
     """``solver.tension_stiffness``: the line's ``k_struct`` with "consistent" (the default) is the one with
     "chord" plus :func:`tension_rotation_stiffness` at the static state, on the free DOFs; the static state and
