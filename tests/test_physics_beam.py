@@ -298,20 +298,9 @@ def _tensioned_clamped_beam_compliance(h_m: float, consistent: bool) -> tuple[fl
     Timoshenko's closed form ``(L / 2 - 2 l tanh(L / (4 l))) / (2 T)`` with ``l = sqrt(EI / T)`` (m/N)."""
     T, ei, L = 20000.0, 195.0, 12.0
     ell = np.sqrt(ei / T)
-    n = round(L / h_m)
-    fixed = [_dof(end, k) for end in (0, n) for k in range(DOF_PER_NODE)]
-    fixed += [_dof(i, k) for i in range(1, n) for k in (UX, UY, RX, RZ)]  # the vertical plane only
-    st = _line_structure(_along(np.array([1.0, 0.0, 0.0]), L, n), fixed, ea_N=1.4e7, ei_2_Nm2=ei,
-                         ei_3_Nm2=ei, gj_Nm2=ei, tension_N=T)
-    ops, u0, free = beam_operators(st), np.zeros(st.n_dof), st.free_dofs()
-    k = tangent_stiffness(st, ops, u0)
-    if consistent:
-        k = k + tension_rotation_stiffness(st, ops, u0)
-    load = np.zeros(st.n_dof)
-    load[_dof(n // 2, UZ)] = 1.0
-    u = np.zeros(st.n_dof)
-    u[free] = spla.spsolve(k.tocsr()[free][:, free].tocsc(), load[free])
-    return u[_dof(n // 2, UZ)], (L / 2.0 - 2.0 * ell * np.tanh(L / (4.0 * ell))) / (2.0 * T)
+    mid_node = round(L / h_m) // 2  # the start (s = 0) of the element beginning there is the node itself
+    return (_clamped_beam_solver(h_m, consistent)(mid_node, 0.0),
+            (L / 2.0 - 2.0 * ell * np.tanh(L / (4.0 * ell))) / (2.0 * T))
 
 
 @pytest.mark.parametrize(("h_m", "excess_m_N"), [(0.25, 0.95e-6), (0.125, 0.30e-6), (0.0625, 0.08e-6)])
@@ -342,13 +331,13 @@ def test_tension_on_the_cubics_brings_the_mesh_to_the_beam_column(h_m: float, ex
 
 
 def _clamped_beam_solver(h_m: float, consistent: bool):
-    """The tensioned clamped beam of :func:`_tensioned_clamped_beam_compliance`, factorised: a function of an
-    element and ``s`` giving the mesh's point compliance there, the force and the response both through the
+    """A 12 m beam clamped at both ends under 20 kN, EI 195 N m^2, the vertical plane only, factorised: a
+    function of an element and ``s`` giving the mesh's point compliance there, the force and the response both through the
     element's Hermite interpolation (as the contact applies and measures them)."""
     T, ei, L = 20000.0, 195.0, 12.0
     n = round(L / h_m)
     fixed = [_dof(end, k) for end in (0, n) for k in range(DOF_PER_NODE)]
-    fixed += [_dof(i, k) for i in range(1, n) for k in (UX, UY, RX, RZ)]
+    fixed += [_dof(i, k) for i in range(1, n) for k in (UX, UY, RX, RZ)]  # the vertical plane only
     st = _line_structure(_along(np.array([1.0, 0.0, 0.0]), L, n), fixed, ea_N=1.4e7, ei_2_Nm2=ei,
                          ei_3_Nm2=ei, gj_Nm2=ei, tension_N=T)
     ops, u0, free = beam_operators(st), np.zeros(st.n_dof), st.free_dofs()
