@@ -227,6 +227,8 @@ def _line_system(scenario: Scenario, network: Network, ops: BeamOperators, stati
         support_uz=reduced[DOF_PER_NODE * cn[ocl.support_station] + 2],
         probe_dofs=contact_dofs[len(contact_dofs) // 2],
         cable=_cable_system(st, ops, static, free, reduced) if scenario.solver.mode == "nonlinear" else None,
+        dof_node_m=st.positions_m[free // DOF_PER_NODE],
+        dof_component=free % DOF_PER_NODE,
     )
 
 

@@ -183,7 +183,8 @@ def test_a_diverging_line_stops_the_run_within_a_hundred_steps_with_the_reason()
         state.step += 1
         state.u *= 1.1
 
-    stepper = SimpleNamespace(system=SimpleNamespace(dt=1e-3), blas=contextlib.nullcontext(), step=grow)
+    line = SimpleNamespace(describe_dof=lambda k: f"line DOF {k} (reduced numbering)")
+    stepper = SimpleNamespace(system=SimpleNamespace(dt=1e-3, line=line), blas=contextlib.nullcontext(), step=grow)
     state = SimpleNamespace(step=0, u=np.zeros(50))
     state.u[17] = 1e-3 * DIVERGED_DISPLACEMENT
     with pytest.raises(StepError, match=r"diverged by t = 0\.1000 s: line DOF 17 \(reduced numbering\) has moved "
@@ -194,3 +195,17 @@ def test_a_diverging_line_stops_the_run_within_a_hundred_steps_with_the_reason()
     with pytest.raises(StepError, match=r"diverged by t = 0\.0000 s: line DOF 0 .* has moved by nan"):
         advance(stepper, state, [], 10 * DIVERGENCE_CHECK_STEPS)  # checked before the first step too
     assert state.step == 0
+
+
+def test_a_line_dof_is_described_by_its_component_and_its_nodes_position(tmp_path) -> None:
+    """What the divergence message names: the contact wire's vertical DOF at the first support of the short
+    line (30 m along, 5.3 m up, stagger 0.2 m), found back from its reduced index."""
+    from fmu_support import short_scenario_text
+
+    path = tmp_path / "short.toml"
+    path.write_text(short_scenario_text())
+    line = build_model(load_scenario(path)).system.line
+    k = int(line.support_uz[1])
+    x, y, z = line.dof_node_m[k]
+    assert line.dof_component[k] == 2 and z == pytest.approx(5.3, abs=1e-9)
+    assert line.describe_dof(k) == f"line DOF {k} (uz of the node at x = {x:.2f} m, y = {y:+.3f} m, z = 5.300 m)"

@@ -85,7 +85,7 @@ def advance(stepper: Stepper, state: State, inputs: InputsSource, until_step: in
         while state.step < until_step:
             if state.step % DIVERGENCE_CHECK_STEPS == 0:
                 # before the step, so that a refused step leaves the state where it was, as every StepError does
-                check_not_diverged(state, stepper.system.dt)
+                check_not_diverged(state, stepper.system.dt, stepper.system.line.describe_dof)
             step_inputs = fixed if fixed is not None else list(inputs(state.step + 1))  # type: ignore[operator]
             stepper.step(state, step_inputs)
             if after_step is not None:
@@ -93,7 +93,7 @@ def advance(stepper: Stepper, state: State, inputs: InputsSource, until_step: in
     return state
 
 
-def check_not_diverged(state: State, dt_s: float) -> None:
+def check_not_diverged(state: State, dt_s: float, describe: Callable[[int], str] | None = None) -> None:
     """Raise :class:`StepError` if a line DOF has moved beyond :data:`DIVERGED_DISPLACEMENT` (or is not finite).
 
     :func:`advance` calls it before the step from every ``DIVERGENCE_CHECK_STEPS``-th step: a diverged state
@@ -105,11 +105,16 @@ def check_not_diverged(state: State, dt_s: float) -> None:
         At its step ``state.step``.
     dt_s : float
         The step (s), for the time in the message.
+    describe : callable(k) -> str, optional
+        Reduced DOF ``k`` in words (:meth:`LineSystem.describe_dof`); default: its index.
     """
+    if describe is None:
+        def describe(k: int) -> str:
+            return f"line DOF {k} (reduced numbering)"
     u = state.u
     k = int(np.argmax(np.abs(u)))
     value = float(u[k])
     if not abs(value) <= DIVERGED_DISPLACEMENT:  # NaN fails too
-        raise StepError(f"the run has diverged by t = {state.step * dt_s:.4f} s: line DOF {k} (reduced numbering) "
-                        f"has moved by {value:.3g} (m or rad) from the static state, beyond the "
-                        f"{DIVERGED_DISPLACEMENT:g} m or rad of any passage")
+        raise StepError(f"the run has diverged by t = {state.step * dt_s:.4f} s: {describe(k)} has moved by "
+                        f"{value:.3g} (m or rad) from the static state, beyond the {DIVERGED_DISPLACEMENT:g} m or "
+                        "rad of any passage")

@@ -101,6 +101,10 @@ class LineSystem:
     contact_kink : bool
         Whether the contact's series compliance has the in-element kink's mean
         (:meth:`contact_local_compliance`; ``solver.contact_kink``).
+    dof_node_m : ndarray (n, 3) or None
+        Design position of each reduced DOF's node (m), for messages that name a DOF (a diverged run).
+    dof_component : ndarray (n,) int or None
+        Which of ``ux uy uz rx ry rz`` each reduced DOF is (0-5).
     """
 
     mass: np.ndarray
@@ -126,11 +130,21 @@ class LineSystem:
     wire_neighbours: np.ndarray | None = None
     wire_shape: WireShape | None = None
     contact_kink: bool = True
+    dof_node_m: np.ndarray | None = None
+    dof_component: np.ndarray | None = None
 
     @property
     def n(self) -> int:
         """Number of reduced DOFs."""
         return len(self.mass)
+
+    def describe_dof(self, k: int) -> str:
+        """Reduced DOF ``k`` in words: its component and its node's design position, where known."""
+        if self.dof_node_m is None or self.dof_component is None:
+            return f"line DOF {k} (reduced numbering)"
+        x, y, z = self.dof_node_m[k]
+        name = ("ux", "uy", "uz", "rx", "ry", "rz")[int(self.dof_component[k])]
+        return f"line DOF {k} ({name} of the node at x = {x:.2f} m, y = {y:+.3f} m, z = {z:.3f} m)"
 
     def clamp_stiffness(self, taut: np.ndarray | None = None) -> sp.csr_matrix:
         """Stiffness of the vertical dropper clamp springs in reduced DOFs (N/m), (n, n).
