@@ -67,13 +67,20 @@ def test_a_host_without_scipy_is_told_to_install_scipy(fmu, tmp_path):
 
 
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind")
-def test_a_refused_host_exits_without_touching_freed_memory(fmu, tmp_path):
+@pytest.mark.parametrize("host", ["numpy_only", "bare", "python_3_10"])
+def test_a_refused_host_exits_without_touching_freed_memory(fmu, tmp_path, host):
     """pythonfmu 0.7.0 makes its interpreter state at fmi2Instantiate even when the host check then refuses the
     host, and its library destructor writes into that state's freed control block at exit (valgrind: invalid
     read in finalizePythonInterpreter, at _dl_fini; now and then 'free(): corrupted unsorted chunks' aborts the
     host). The entry module registers the release before its host check, so a refused host exits cleanly too
-    (the FMU built before that showed the invalid read on every such exit)."""
-    python = _venv(tmp_path / "numpy_only", ("numpy",))
+    (the FMU built before that showed the invalid read on every such exit): a Python without scipy, one without
+    numpy, and an old interpreter."""
+    if host == "python_3_10":
+        if not PYTHON_310.exists():
+            pytest.skip("needs a Python 3.10 interpreter")
+        python = PYTHON_310
+    else:
+        python = _venv(tmp_path / host, ("numpy",) if host == "numpy_only" else ())
     log = tmp_path / "valgrind.log"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
     run = subprocess.run(["valgrind", f"--log-file={log}", str(python), str(HOST), str(fmu), "0"],
