@@ -44,7 +44,8 @@ from __future__ import annotations
 
 from catsim_pythonfmu_defects import balance_pythonfmu_import, release_pythonfmu_at_exit
 
-release_pythonfmu_at_exit()  # first: an instantiation the host check refuses leaves pythonfmu's state too
+release_pythonfmu_at_exit()  # first: an instantiation the host check refuses leaves pythonfmu's state too;
+# pythonfmu runs this source again at every fmi2Instantiate, so it is registered (last) each time
 
 from catsim_fmu_requirements import check_host
 
@@ -308,8 +309,6 @@ class CarBody(CatsimSlave):
         self._block_start = 0  # ... this step on
         self._roof: list[float] | None = None  # the outputs at the current step, computed when first read
         self.register_specs(VARIABLES, {name: self._output_getter(k) for k, name in enumerate(OUTPUTS)})
-        if self.resources:  # in a host, not at build time
-            release_pythonfmu_at_exit()
 
     def _parameters(self) -> CarBodyParameters:
         return CarBodyParameters(**{s.name: getattr(self, s.attr) for s in _PARAMETERS})

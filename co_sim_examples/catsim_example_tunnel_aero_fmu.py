@@ -22,7 +22,8 @@ from __future__ import annotations
 
 from catsim_pythonfmu_defects import balance_pythonfmu_import, release_pythonfmu_at_exit
 
-release_pythonfmu_at_exit()  # first: an instantiation the host check refuses leaves pythonfmu's state too
+release_pythonfmu_at_exit()  # first: an instantiation the host check refuses leaves pythonfmu's state too;
+# pythonfmu runs this source again at every fmi2Instantiate, so it is registered (last) each time
 
 from catsim_fmu_requirements import check_host
 
@@ -115,8 +116,6 @@ class TunnelAero(CatsimSlave):
         # the parameters and the decay per step, taken when first stepped (parameters are fixed after initialisation)
         self._fixed: tuple[TunnelAeroParameters, float] | None = None
         self.register_specs(VARIABLES, {"lift": self._output})
-        if self.resources:  # in a host, not at build time
-            release_pythonfmu_at_exit()
 
     def _parameters(self) -> TunnelAeroParameters:
         return TunnelAeroParameters(**{s.name: getattr(self, s.attr) for s in _PARAMETERS})

@@ -18,7 +18,8 @@ from __future__ import annotations
 
 from catsim_pythonfmu_defects import balance_pythonfmu_import, release_pythonfmu_at_exit
 
-release_pythonfmu_at_exit()  # first: an instantiation the host check refuses leaves pythonfmu's state too
+release_pythonfmu_at_exit()  # first: an instantiation the host check refuses leaves pythonfmu's state too;
+# pythonfmu runs this source again at every fmi2Instantiate, so it is registered (last) each time
 
 from catsim_fmu_requirements import check_host
 
@@ -336,8 +337,6 @@ class CatenaryPantograph(CatsimSlave):
         for i in range(len(self.layout.pantographs)):
             getters.update(self._output_getters(i))
         self.register_specs(specs, getters)
-        if self.resources:  # in a host, not at build time
-            release_pythonfmu_at_exit()
 
     def _output_getters(self, i: int) -> dict:
         p = f"pan{i + 1}"
