@@ -93,7 +93,7 @@ def advance(stepper: Stepper, state: State, inputs: InputsSource, until_step: in
     return state
 
 
-def check_not_diverged(state: State, dt_s: float, describe: Callable[[int], str] | None = None) -> None:
+def check_not_diverged(state: State, dt_s: float, describe: Callable[[int], str]) -> None:
     """Raise :class:`StepError` if a line DOF has moved beyond :data:`DIVERGED_DISPLACEMENT` (or is not finite).
 
     :func:`advance` calls it before the step from every ``DIVERGENCE_CHECK_STEPS``-th step: a diverged state
@@ -105,12 +105,9 @@ def check_not_diverged(state: State, dt_s: float, describe: Callable[[int], str]
         At its step ``state.step``.
     dt_s : float
         The step (s), for the time in the message.
-    describe : callable(k) -> str, optional
-        Reduced DOF ``k`` in words (:meth:`LineSystem.describe_dof`); default: its index.
+    describe : callable(k) -> str
+        Reduced DOF ``k`` in words (:meth:`LineSystem.describe_dof`).
     """
-    if describe is None:
-        def describe(k: int) -> str:
-            return f"line DOF {k} (reduced numbering)"
     u = state.u
     k = int(np.argmax(np.abs(u)))
     value = float(u[k])

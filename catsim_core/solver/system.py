@@ -87,6 +87,10 @@ class LineSystem:
     probe_dofs : ndarray (k,) int
         Reduced DOFs of a contact-wire node in the middle of the main line: where the length of the
         condensation windows is measured.
+    dof_node_m : ndarray (n, 3)
+        Design position of each reduced DOF's node (m), for messages that name a DOF (a diverged run).
+    dof_component : ndarray (n,) int
+        Which of ``ux uy uz rx ry rz`` each reduced DOF is (0-5).
     cable : CableSystem or None
         The cable action, for the nonlinear mode (None for a linearized run).
     wire_surface_lift_m : ndarray (n_e, 2) or None
@@ -101,10 +105,6 @@ class LineSystem:
     contact_kink : bool
         Whether the contact's series compliance has the in-element kink's mean
         (:meth:`contact_local_compliance`; ``solver.contact_kink``).
-    dof_node_m : ndarray (n, 3) or None
-        Design position of each reduced DOF's node (m), for messages that name a DOF (a diverged run).
-    dof_component : ndarray (n,) int or None
-        Which of ``ux uy uz rx ry rz`` each reduced DOF is (0-5).
     """
 
     mass: np.ndarray
@@ -125,13 +125,13 @@ class LineSystem:
     wire_index: WireIndex
     support_uz: np.ndarray
     probe_dofs: np.ndarray
+    dof_node_m: np.ndarray
+    dof_component: np.ndarray
     cable: CableSystem | None = None
     wire_surface_lift_m: np.ndarray | None = None
     wire_neighbours: np.ndarray | None = None
     wire_shape: WireShape | None = None
     contact_kink: bool = True
-    dof_node_m: np.ndarray | None = None
-    dof_component: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -139,9 +139,7 @@ class LineSystem:
         return len(self.mass)
 
     def describe_dof(self, k: int) -> str:
-        """Reduced DOF ``k`` in words: its component and its node's design position, where known."""
-        if self.dof_node_m is None or self.dof_component is None:
-            return f"line DOF {k} (reduced numbering)"
+        """Reduced DOF ``k`` in words: its component and its node's design position."""
         x, y, z = self.dof_node_m[k]
         name = ("ux", "uy", "uz", "rx", "ry", "rz")[int(self.dof_component[k])]
         return f"line DOF {k} ({name} of the node at x = {x:.2f} m, y = {y:+.3f} m, z = {z:.3f} m)"
