@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from catsim_core.accelerators import compiled_available
 from catsim_core.alignment import Alignment
 from catsim_core.contact import WireIndex
 from catsim_core.fem.model import (
@@ -224,6 +225,7 @@ def _line_system(scenario: Scenario, network: Network, ops: BeamOperators, stati
         wire_neighbours=joint_neighbours(wire_nodes),
         wire_shape=shape,
         contact_kink=scenario.solver.contact_kink == "element_mean",
+        compiled_points=scenario.solver.kernels != "numpy" and compiled_available(),
         support_uz=reduced[DOF_PER_NODE * cn[ocl.support_station] + 2],
         probe_dofs=contact_dofs[len(contact_dofs) // 2],
         cable=_cable_system(st, ops, static, free, reduced) if scenario.solver.mode == "nonlinear" else None,

@@ -469,3 +469,31 @@ def test_the_compiled_search_finds_the_python_searchs_pairs_bit_for_bit(name, ov
             seen.update((p.line, p.part) for p in got)
     assert compared >= 30  # most trials found pairs (a few random states leave the wire beside the panhead)
     assert {w for w, _ in seen} == set(range(len(system.line.line_names)))  # pairs on every OCL
+
+
+def test_one_blas_thread_inside_restores_the_counts_after_and_asks_nothing_when_nested() -> None:
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from catsim_core.solver.blas import OneBlasThread
+
+    def counts() -> list[int]:
+        return [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
+
+    with threadpool_limits(limits=2, user_api="blas"):
+        before = counts()
+        if not before:
+            pytest.skip("threadpoolctl finds no BLAS library here")
+        assert max(before) == 2
+        blas = OneBlasThread()
+        with blas:
+            assert set(counts()) <= {1}
+            asked = []
+            for lib in blas._libs:  # a nested entry leaves the libraries alone
+                lib.get_num_threads = lambda lib=lib: asked.append(lib) or 1
+            with blas:
+                assert set(counts()) <= {1}
+            assert asked == []
+            for lib in blas._libs:
+                del lib.get_num_threads
+            assert set(counts()) <= {1}
+        assert counts() == before

@@ -775,3 +775,108 @@ def solve_step(fac, rhs,  # noqa: C901
         pen = new_pen.copy()
         retries += 1
     return nu, delta, in_c, pen, engaged, slack, slack.copy(), iterations, touched, retries, -1
+
+
+# ------------------------------------------------------------------------------------------------ wire points
+# The per-point geometry a step reads several times per contact pair (the cubic's offset from its chord, the
+# smooth wire of the damper's rate, the contact point): as plain Python floats these cost 10-20 us a call,
+# mostly numpy's per-call overhead. Each kernel does the arithmetic of its Python original
+# (wire_shape.offset_from_chord, wire_shape.smooth_offset, LineSystem.wire_point_m) in the same order and
+# without fastmath, so it gives the same numbers bit for bit (tests/test_wire_points.py).
+
+
+@nb.njit(cache=True, nogil=True)
+def _nodal(dofs, u, out):  # pragma: no cover - compiled
+    """``out[i] = u[dofs[i]]``, 0 where ``dofs[i] < 0`` (a constrained DOF)."""
+    for i in range(dofs.shape[0]):
+        k = dofs[i]
+        out[i] = u[k] if k >= 0 else 0.0
+
+
+@nb.njit(cache=True, nogil=True)
+def cubic_offset(node_dofs, axis, length, bend, element, s, u, static):  # pragma: no cover - compiled
+    """:meth:`WireShape.offset_m` (``static``) or :meth:`WireShape.displacement_offset_m` (not ``static``):
+    the cubic's point at ``s`` on ``element`` minus the displaced chord's (m), (3,)."""
+    d = np.empty(12)
+    _nodal(node_dofs[element], u, d)
+    r = 1.0 - s
+    h10 = s * r * r
+    h11 = -s * s * r
+    phi = h10 + h11
+    e0, e1, e2 = axis[element, 0], axis[element, 1], axis[element, 2]
+    length_m = length[element]
+    du0, du1, du2 = d[0] - d[6], d[1] - d[7], d[2] - d[8]
+    along = du0 * e0 + du1 * e1 + du2 * e2
+    r0 = length_m * (h10 * d[3] + h11 * d[9])
+    r1 = length_m * (h10 * d[4] + h11 * d[10])
+    r2 = length_m * (h10 * d[5] + h11 * d[11])
+    b0 = b1 = b2 = c0 = c1 = c2 = 0.0
+    if static:
+        b0, b1, b2 = bend[element, 0, 0], bend[element, 0, 1], bend[element, 0, 2]
+        c0, c1, c2 = bend[element, 1, 0], bend[element, 1, 1], bend[element, 1, 2]
+    out = np.empty(3)
+    out[0] = h10 * b0 + h11 * c0 + phi * (du0 - along * e0) + r1 * e2 - r2 * e1
+    out[1] = h10 * b1 + h11 * c1 + phi * (du1 - along * e1) + r2 * e0 - r0 * e2
+    out[2] = h10 * b2 + h11 * c2 + phi * (du2 - along * e2) + r0 * e1 - r1 * e0
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def _smooth_offset(s, ends, lengths):  # pragma: no cover - compiled
+    """:func:`catsim_core.wire_shape.smooth_offset` for ``ends`` (3, 2, 3) and ``lengths`` (3,), (3,)."""
+    r = 1.0 - s
+    h10 = s * r * r
+    h11 = -s * s * r
+    h_l, h, h_r = lengths[0], lengths[1], lengths[2]
+    out = np.zeros(3)
+    left = True
+    right = True
+    for k in range(3):
+        left = left and np.isfinite(ends[0, 1, k] - ends[0, 0, k])
+        right = right and np.isfinite(ends[2, 1, k] - ends[2, 0, k])
+    if left:
+        w_l, w = h * h / (h_l * (h_l + h)), h_l / (h_l + h)
+        for k in range(3):
+            out[k] = out[k] + h10 * (w_l * (ends[0, 1, k] - ends[0, 0, k]) + (w - 1.0) * (ends[1, 1, k] - ends[1, 0, k]))
+    if right:
+        w, w_r = h_r / (h + h_r), h * h / (h_r * (h + h_r))
+        for k in range(3):
+            out[k] = out[k] + h11 * ((w - 1.0) * (ends[1, 1, k] - ends[1, 0, k]) + w_r * (ends[2, 1, k] - ends[2, 0, k]))
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def sliding_offset(dofs3, static3, lengths3, node_dofs, axis, length, bend, element, s, u, cubic):  # pragma: no cover
+    """:meth:`LineSystem.sliding_offset_m` (``cubic``: the line has a :class:`WireShape`, whose arrays
+    ``node_dofs``, ``axis``, ``length``, ``bend`` are given), from its ``_sliding_tables`` ``dofs3``, ``static3``,
+    ``lengths3`` (m), (3,)."""
+    ends = np.empty((3, 2, 3))
+    for i in range(3):
+        for j in range(2):
+            for k in range(3):
+                d = dofs3[element, i, j, k]
+                disp = u[d] if d >= 0 else 0.0
+                x = static3[element, i, j, k]
+                if cubic:
+                    ends[i, j, k] = np.nan if np.isnan(x) else disp
+                else:
+                    ends[i, j, k] = x + disp
+    out = _smooth_offset(s, ends, lengths3[element])
+    if cubic:
+        out = out - cubic_offset(node_dofs, axis, length, bend, element, s, u, False)
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def wire_point(wire_dofs, wire_static, node_dofs, axis, length, bend, element, s, u, cubic):  # pragma: no cover
+    """:meth:`LineSystem.wire_point_m` without the worn wire's flat: the chord's point at ``s`` on
+    ``element``, displaced by ``u``, plus the cubic's offset when the line has one (``cubic``) (m), (3,)."""
+    point = np.empty(3)
+    for k in range(3):
+        da, db = wire_dofs[element, 0, k], wire_dofs[element, 1, k]
+        xa = wire_static[element, 0, k] + (u[da] if da >= 0 else 0.0)
+        xb = wire_static[element, 1, k] + (u[db] if db >= 0 else 0.0)
+        point[k] = (1.0 - s) * xa + s * xb
+    if cubic:
+        point = point + cubic_offset(node_dofs, axis, length, bend, element, s, u, True)
+    return point

@@ -17,7 +17,8 @@ class OneBlasThread:
 
     ``threadpoolctl``'s ``limit`` context does the same with an inquiry of every library on entry, about
     20-50 us, which is several percent of a step when entered per step; this one asks the libraries found at
-    construction for their thread counts and changes only those above one (about 2 us). Re-entrant.
+    construction for their thread counts and changes only those above one (about 2 us), and asks nothing when
+    entered again inside its own entry. Re-entrant.
     """
 
     def __init__(self) -> None:
@@ -25,6 +26,11 @@ class OneBlasThread:
         self._saved: list[list[tuple[object, int]]] = []
 
     def __enter__(self) -> Self:
+        if self._saved:
+            # inside an entry of its own (a step inside a run's loop): the libraries are on one thread already,
+            # and asking them again costs about 2.5 us an entry, 0.3 % of a step
+            self._saved.append([])
+            return self
         changed = []
         for lib in self._libs:
             n = lib.get_num_threads()

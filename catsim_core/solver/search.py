@@ -142,11 +142,11 @@ class ContactSearch:
     def _on_cubic(self, pairs: list[Pair], u: np.ndarray) -> list[Pair]:
         """The pairs with their gaps taken to the wire's cubic when the line has one (the crossings are found
         on the chords; the cubic lies off its chord by a fraction of a millimetre, zero at the nodes)."""
-        shape = self.system.line.wire_shape
-        if shape is None:
+        line = self.system.line
+        if line.wire_shape is None:
             return pairs
         for p in pairs:
-            p.gap_m += float(p.normal @ shape.offset_m(p.element, p.s, u))
+            p.gap_m += float(p.normal @ line.wire_offset_m(p.element, p.s, u))
         return pairs
 
     def _pairs_compiled(self, pan: int, nodes: np.ndarray, cand: np.ndarray, u: np.ndarray) -> list[Pair]:

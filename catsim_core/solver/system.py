@@ -105,6 +105,10 @@ class LineSystem:
     contact_kink : bool
         Whether the contact's series compliance has the in-element kink's mean
         (:meth:`contact_local_compliance`; ``solver.contact_kink``).
+    compiled_points : bool
+        Whether the wire's points and offsets at a contact point (:meth:`wire_offset_m`,
+        :meth:`sliding_offset_m`, :meth:`wire_point_m`) are computed by numba kernels
+        (``solver.kernels`` resolved to ``"compiled"``): the same numbers, several times faster per call.
     """
 
     mass: np.ndarray
@@ -132,6 +136,7 @@ class LineSystem:
     wire_neighbours: np.ndarray | None = None
     wire_shape: WireShape | None = None
     contact_kink: bool = True
+    compiled_points: bool = False
 
     @property
     def n(self) -> int:
@@ -251,6 +256,10 @@ class LineSystem:
         if self.wire_neighbours is None:
             return np.zeros(3)
         dofs, static, lengths = self._sliding_tables
+        if self.compiled_points:
+            kernels, arrays = self._point_kernels
+            return kernels.sliding_offset(dofs, static, lengths, *arrays[2:], element, s, u,
+                                          self.wire_shape is not None)
         d = dofs[element]
         disp = u[np.maximum(d, 0)] * (d >= 0)
         if self.wire_shape is None:
@@ -262,6 +271,31 @@ class LineSystem:
         # slope the strip slides over
         ends = np.where(np.isnan(static[element]), np.nan, disp)
         return smooth_offset(s, ends, lengths[element]) - self.wire_shape.displacement_offset_m(element, s, u)
+
+    @cached_property
+    def _point_kernels(self) -> tuple:
+        """The compiled point kernels (:mod:`catsim_core.solver._compiled`) and their arrays: the wires' DOFs
+        and static ends, and the cubic's node DOFs, axes, lengths and bends (empty without a wire shape)."""
+        from catsim_core.solver import _compiled
+
+        shape = self.wire_shape
+        if shape is None:
+            cubic = (np.zeros((0, 12), np.int64), np.zeros((0, 3)), np.zeros(0), np.zeros((0, 2, 3)))
+        else:
+            cubic = (np.ascontiguousarray(shape.node_dofs, np.int64), np.ascontiguousarray(shape.axis, float),
+                     np.ascontiguousarray(shape.length_m, float), np.ascontiguousarray(shape.bend_m, float))
+        return _compiled, (np.ascontiguousarray(self.wire_dofs, np.int64),
+                           np.ascontiguousarray(self.wire_static_m, float), *cubic)
+
+    def wire_offset_m(self, element: int, s: float, u: np.ndarray) -> np.ndarray:
+        """The contact wire's cubic at ``s`` on ``element`` minus its displaced chord (m), (3,)
+        (:meth:`WireShape.offset_m`); zeros for a line without a wire shape (its contact moves on the chords)."""
+        if self.wire_shape is None:
+            return np.zeros(3)
+        if self.compiled_points:
+            kernels, arrays = self._point_kernels
+            return kernels.cubic_offset(*arrays[2:], element, s, u, True)
+        return self.wire_shape.offset_m(element, s, u)
 
     @cached_property
     def _sliding_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -281,6 +315,12 @@ class LineSystem:
         """Position of the point at ``s`` on a contact-wire element's running surface (its chord, or its cubic
         with ``wire_shape``, raised by a worn wire's flat, :meth:`surface_lift_m`), displaced by ``u`` (m),
         (3,)."""
+        if self.compiled_points:
+            kernels, arrays = self._point_kernels
+            point = kernels.wire_point(*arrays, element, s, u, self.wire_shape is not None)
+            if self.wire_surface_lift_m is not None:
+                point[2] += self.surface_lift_m(element, s)
+            return point
         d = self.wire_dofs[element]
         disp = np.where(d >= 0, u[np.maximum(d, 0)], 0.0)
         x = self.wire_static_m[element] + disp

@@ -1,0 +1,52 @@
+"""The compiled wire points (``LineSystem.compiled_points``) give the Python geometry's numbers bit for bit."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from catsim_core.accelerators import compiled_available
+from catsim_core.model import build_model
+from catsim_core.scenario import bundled_scenario, load_scenario
+
+pytestmark = pytest.mark.skipif(not compiled_available(), reason="needs numba")
+
+_SHORT = ["line.n_spans=4", "operation.end_m=200", "output.statistics_start_m=120", "output.statistics_end_m=180"]
+
+
+@pytest.mark.parametrize("name, over", [
+    # the beams' cubic on a straight wire, steady arms
+    ("en50318_2002", _SHORT),
+    # the chords: no cubic offset, the smooth wire through the displaced nodes taken with the static ends
+    ("en50318_2002", [*_SHORT, 'solver.contact_interpolation="chord"']),
+    # a worn wire (the running surface's lift on the contact point)
+    ("en50318_2002", [*_SHORT, "line.worn_wire.x_m=[0.0, 100.0, 240.0]",
+                      "line.worn_wire.residual_height_mm=[13.2, 10.0, 13.2]"]),
+    # two OCLs: wire ends and branches, where an element has no neighbour
+    ("koyama2021_crossing", []),
+])
+def test_compiled_wire_points_are_the_python_ones_bit_for_bit(name, over) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        compiled = build_model(load_scenario(bundled_scenario(name), over)).system.line
+    assert compiled.compiled_points
+    python = replace(compiled, compiled_points=False)
+    n_e = len(compiled.wire_lengths_m)
+    missing = (compiled.wire_neighbours < 0).any(axis=1)
+    rng = np.random.default_rng(2021)
+    # every element with a missing neighbour, and random others
+    elements = np.concatenate([np.flatnonzero(missing)[:40], rng.integers(0, n_e, 200)])
+    for element in elements.tolist():
+        u = rng.normal(0.0, 0.01, compiled.n)
+        for s in (0.0, float(rng.uniform()), 1.0):
+            for method in ("wire_offset_m", "sliding_offset_m", "wire_point_m"):
+                got = getattr(compiled, method)(element, s, u)
+                expected = getattr(python, method)(element, s, u)
+                assert got.shape == (3,)
+                # equal as numbers (a zero may differ in its sign only: 0 * a negative displacement)
+                assert np.array_equal(got, expected), (method, element, s, got - expected)
+    if name == "koyama2021_crossing":
+        assert missing.any()
