@@ -5,7 +5,10 @@ and tunnel, the whole passage), prints the contact-force statistics and writes `
 (``cosim.csv`` and ``contact_force.png``); :func:`run` states the figures it prints. ``--benchmark
 [--repeat N]`` times the three-FMU run against a direct catsim_core run of the same scenario and prints both
 wall times and the co-simulation's overhead, in per cent and in microseconds per communication step
-(:func:`benchmark`). Build the FMUs first: ``python build_fmu.py``.
+(:func:`benchmark`); with ``--catenary-only`` the co-simulation is CatenaryPantograph alone, so the overhead
+is the FMU's own, and ``--in-turns`` times the FMU alone against the core in one process, in rounds that take
+turns (:func:`overhead_in_turns`: a ratio that holds on a busy machine). Build the FMUs first: ``python
+build_fmu.py``.
 
 The coupling is the table of :mod:`co_sim_examples.host.coupling` (the same in ``co_sim_examples/cosim.ssp``
 for other masters)::
@@ -189,8 +192,12 @@ def plot_contact_force(result: CoSimResult, path: Path) -> Path:
 
 
 def benchmark(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST,
-              stop_time_s: float | None = None, repeat: int = 1) -> dict[str, Any]:
+              stop_time_s: float | None = None, repeat: int = 1, catenary_only: bool = False) -> dict[str, Any]:
     """Wall time of the three-FMU co-simulation and of the direct catsim_core run of the same scenario.
+
+    With ``catenary_only`` the co-simulation is CatenaryPantograph alone under the same master (no car body,
+    no tunnel: its inputs stay at their start values, zero, and the direct run has zero inputs too), so the
+    difference is the FMU's own cost: its FMI calls and its facade, without the two example models' work.
 
     The direct run is given the co-simulation's base motion and lift (:func:`replay_inputs`), so both compute
     the same passage and the difference is the co-simulation's own cost: the FMI calls, the FMU facade, the two
@@ -230,12 +237,13 @@ def benchmark(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST,
         for kind in (("cosim", "direct") if r % 2 == 0 else ("direct", "cosim")):
             with ProcessPoolExecutor(1, mp_context=ctx, max_tasks_per_child=1) as pool:
                 if kind == "cosim":
-                    *timing, inputs = pool.submit(_cosim_wall_time, scenario, fmu_dir, stop_time_s).result()
+                    *timing, inputs = pool.submit(_cosim_wall_time, scenario, fmu_dir, stop_time_s,
+                                                  not catenary_only).result()
                     cosim.append(tuple(timing))
                 else:
                     # the same scenario: the car body's base motion and the tunnel's lift as the core's inputs
-                    direct.append(pool.submit(_direct_wall_time, scenario, stop_time_s, inputs).result())
-    out: dict[str, Any] = {"steps": cosim[0][2], "direct_steps": direct[0][2]}
+                    direct.append(pool.submit(_direct_wall_time, scenario, stop_time_s, inputs or None).result())
+    out: dict[str, Any] = {"steps": cosim[0][2], "direct_steps": direct[0][2], "catenary_only": catenary_only}
     for kind, k in (("wall", 0), ("cpu", 1)):
         co, di = min(r[k] for r in cosim), min(r[k] for r in direct)
         per_step_us = 1e6 * (co / out["steps"] - di / out["direct_steps"])
@@ -249,8 +257,100 @@ def benchmark(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST,
     return out
 
 
-def _cosim_wall_time(scenario, fmu_dir, stop_time_s) -> tuple[float, float, int, dict]:
-    r = run(scenario, fmu_dir=fmu_dir, stop_time_s=stop_time_s)
+def overhead_in_turns(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, steps: int = 50,
+                      rounds: int = 30) -> dict[str, Any]:
+    """The CatenaryPantograph FMU's cost per communication step against the core's, timed in turns in one process.
+
+    A fresh interpreter loads the FMU (so it runs its own packed catsim_core, which the process then imports
+    for the core's run too) and steps two passages of the same scenario in ``rounds`` rounds of ``steps``
+    steps each, taking turns first (as ``catsim bench`` times its ratios): the FMU with the FMI traffic of
+    one communication step of :func:`run`'s master (``fmi2SetReal`` of its 8 inputs, ``fmi2DoStep``,
+    ``fmi2GetReal`` of the 6 Real outputs the master records, ``fmi2GetBoolean`` of ``pan1.in_contact``, the
+    values copied into a row), and the core with what :func:`catsim_core.simulation.simulate` does per step
+    without its recording (:func:`~catsim_core.solver.stepping.advance`, the step's outputs). Inputs are zero
+    in both. A change of the machine's load falls on both alike, so the ratio holds on a busy machine where
+    the wall times of two runs made one after the other do not (:func:`benchmark`).
+
+    Returns
+    -------
+    dict
+        ``fmu_us_per_step``, ``core_us_per_step`` (each the fastest round's), ``overhead_percent`` (the
+        fastest rounds' ratio, less 1, in per cent), ``overhead_percent_median`` and
+        ``overhead_percent_range`` (of the rounds' own ratios), ``steps``, ``rounds``.
+    """
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"), max_tasks_per_child=1) as pool:
+        return pool.submit(_overhead_in_turns, scenario, fmu_dir, steps, rounds).result()
+
+
+def _overhead_in_turns(scenario, fmu_dir, steps: int, rounds: int) -> dict[str, Any]:
+    import time
+
+    from fmpy.fmi2 import fmi2Boolean, fmi2Real, fmi2True
+
+    from co_sim_examples.host.coupling import COMPONENTS, CONNECTIONS
+    from co_sim_examples.host.fmu import Slave
+
+    facts = scenario_facts(scenario)
+    catenary = next(c for c in COMPONENTS if c.name == "catenary")
+    inputs = [c.end_connector for c in CONNECTIONS if c.end_element == "catenary"]
+    slave = Slave(Path(fmu_dir) / catenary.fmu, "catenary", logging_on=False)
+    slave.initialize(0.0, component_parameters(facts, scenario, components=["catenary"])["catenary"])
+    zeros, row = (fmi2Real * len(inputs))(), (fmi2Real * len(catenary.recorded))()
+    flags = (fmi2Boolean * len(catenary.recorded_boolean))()
+    set_inputs = slave.prepared_call("fmi2SetReal", inputs, zeros)
+    get_real = slave.prepared_call("fmi2GetReal", catenary.recorded, row)
+    get_boolean = slave.prepared_call("fmi2GetBoolean", catenary.recorded_boolean, flags)
+    do_step, component = slave.fmu.dll.fmi2DoStep, slave.fmu.component
+    record = np.zeros((steps, len(row) + len(flags)))
+
+    # the FMU's packed catsim_core, imported by the FMU above
+    from catsim_core.model import build_model
+    from catsim_core.scenario import load_scenario
+    from catsim_core.solver.outputs import outputs
+    from catsim_core.solver.state import PantographInputs
+    from catsim_core.solver.stepping import advance, make_stepper
+
+    system = build_model(load_scenario(Path(scenario) if scenario else BUNDLED)).system
+    stepper = make_stepper(system)
+    state = stepper.initial_state()
+    nominal = [PantographInputs() for _ in system.pantographs]
+    h = system.dt
+    clock = [0]  # the FMU's communication steps so far
+
+    def fmu_round() -> None:
+        for k in range(steps):
+            set_inputs()
+            if do_step(component, clock[0] * h, h, fmi2True) != 0:
+                raise RuntimeError(f"fmi2DoStep failed: {slave.messages()}")
+            clock[0] += 1
+            get_real()
+            get_boolean()
+            record[k, :len(row)] = row
+            record[k, len(row):] = flags
+
+    def core_round() -> None:
+        advance(stepper, state, nominal, state.step + steps, after_step=lambda st: outputs(system, st))
+
+    times: tuple[list[float], list[float]] = ([], [])
+    for r in range(rounds):
+        for k in ((0, 1) if r % 2 == 0 else (1, 0)):
+            start = time.perf_counter()
+            (fmu_round, core_round)[k]()
+            times[k].append((time.perf_counter() - start) / steps)
+    slave.free()
+    ratios = np.array(times[0]) / np.array(times[1])
+    return {"fmu_us_per_step": 1e6 * min(times[0]), "core_us_per_step": 1e6 * min(times[1]),
+            "overhead_percent": 100.0 * (min(times[0]) / min(times[1]) - 1.0),
+            "overhead_percent_median": float(100.0 * (np.median(ratios) - 1.0)),
+            "overhead_percent_range": [float(100.0 * (ratios.min() - 1.0)), float(100.0 * (ratios.max() - 1.0))],
+            "steps": steps, "rounds": rounds}
+
+
+def _cosim_wall_time(scenario, fmu_dir, stop_time_s, examples: bool = True) -> tuple[float, float, int, dict]:
+    r = run(scenario, fmu_dir=fmu_dir, stop_time_s=stop_time_s, car_body=examples, tunnel=examples)
     inputs = {k: v for k, v in r.channels.items() if k.startswith(("car.", "aero."))}
     return r.wall_time_s, r.cpu_time_s, len(r.time_s) - 1, inputs
 
@@ -306,7 +406,7 @@ def _direct_wall_time(scenario, stop_time_s, channels=None) -> tuple[float, floa
 
 def main(argv: list[str] | None = None) -> int:
     """``python co_sim_examples/run_cosim.py [--scenario F] [--fmu-dir D] [--out D] [--stop-time S]
-    [--no-plots] [--benchmark [--repeat N]]``."""
+    [--no-plots] [--benchmark [--repeat N] [--catenary-only | --in-turns]]``."""
     parser = argparse.ArgumentParser(description="catsim co-simulation with a car body and a tunnel (fmpy)")
     parser.add_argument("--scenario", help="scenario TOML (default: bundled EN 50318 line)")
     parser.add_argument("--fmu-dir", default=str(DIST), help="folder with the three FMUs (default: dist/)")
@@ -316,10 +416,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--benchmark", action="store_true", help="time the co-simulation against the core")
     parser.add_argument("--repeat", type=int, default=1,
                         help="with --benchmark: alternate the two runs this many times, keep the shortest of each")
+    parser.add_argument("--catenary-only", action="store_true",
+                        help="with --benchmark: CatenaryPantograph alone (no car body, no tunnel), the FMU's own cost")
+    parser.add_argument("--in-turns", action="store_true",
+                        help="with --benchmark: the FMU alone against the core in one process, in rounds taking turns")
     args = parser.parse_args(argv)
+    for flag in ("catenary_only", "in_turns"):
+        if getattr(args, flag) and not args.benchmark:
+            parser.error(f"--{flag.replace('_', '-')} is an option of --benchmark")
+    if args.in_turns:
+        o = overhead_in_turns(args.scenario, fmu_dir=args.fmu_dir)
+        lo, hi = o["overhead_percent_range"]
+        print(f"CatenaryPantograph FMU alone: {o['fmu_us_per_step']:7.1f} us per step, the core {o['core_us_per_step']:7.1f} "
+              f"us ({o['rounds']} rounds of {o['steps']} steps each, taking turns, fastest of each)")
+        print(f"FMU overhead:             {o['overhead_percent']:+7.2f} %; rounds: median "
+              f"{o['overhead_percent_median']:+.2f} % (range {lo:+.2f} to {hi:+.2f} %)")
+        return 0
     if args.benchmark:
         _print_benchmark(benchmark(args.scenario, fmu_dir=args.fmu_dir, stop_time_s=args.stop_time,
-                                   repeat=args.repeat), args.repeat)
+                                   repeat=args.repeat, catenary_only=args.catenary_only), args.repeat)
         return 0
     r = run(args.scenario, fmu_dir=args.fmu_dir, stop_time_s=args.stop_time, out_dir=args.out,
             plots=not args.no_plots)
@@ -333,7 +448,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _print_benchmark(b: dict[str, Any], repeat: int) -> None:
-    for name, run_ in (("three-FMU co-simulation", "cosim"), ("direct catsim_core run", "direct")):
+    cosim = "CatenaryPantograph FMU alone" if b["catenary_only"] else "three-FMU co-simulation"
+    for name, run_ in ((cosim, "cosim"), ("direct catsim_core run", "direct")):
         n = b["steps" if run_ == "cosim" else "direct_steps"]
         wall, cpu = b[f"{run_}_wall_s"], b[f"{run_}_cpu_s"]
         print(f"{name + ':':25s} {wall:7.2f} s for {n} steps ({1e6 * wall / n:7.1f} us per step; "

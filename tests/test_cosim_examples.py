@@ -82,6 +82,40 @@ def test_benchmark_prints_both_runs_and_the_overhead_per_step(dist, scenario, ca
                      r"processor time [-+]\d+\.\d\d % \([-+]\d+\.\d us\)", out)
 
 
+def test_the_catenary_only_benchmark_times_the_fmu_alone_against_a_run_without_inputs(dist, scenario, capsys):
+    """``--benchmark --catenary-only``: CatenaryPantograph under the same master without the example FMUs."""
+    sys.path.insert(0, str(ROOT))
+    from co_sim_examples.run_cosim import _cosim_wall_time, main
+
+    wall, cpu, steps, inputs = _cosim_wall_time(scenario, dist, 0.02, False)
+    assert steps == 20 and wall > 0 and cpu > 0
+    assert inputs == {}  # no car body, no tunnel: nothing to replay, the direct run keeps its zero inputs
+    assert main(["--benchmark", "--catenary-only", "--scenario", str(scenario), "--fmu-dir", str(dist),
+                 "--stop-time", "0.02"]) == 0
+    out = capsys.readouterr().out
+    assert "CatenaryPantograph FMU alone:" in out and "direct catsim_core run:" in out
+    assert "three-FMU" not in out
+    with pytest.raises(SystemExit) as err:
+        main(["--catenary-only"])
+    assert err.value.code == 2
+    assert "--catenary-only is an option of --benchmark" in capsys.readouterr().err
+
+
+def test_the_fmu_overhead_in_turns_times_both_in_one_process(dist, scenario, capsys):
+    """``--benchmark --in-turns``: the FMU alone and the core in rounds taking turns, the ratio of the fastest."""
+    sys.path.insert(0, str(ROOT))
+    from co_sim_examples.run_cosim import main, overhead_in_turns
+
+    o = overhead_in_turns(scenario, fmu_dir=dist, steps=5, rounds=4)
+    assert o["steps"] == 5 and o["rounds"] == 4 and o["fmu_us_per_step"] > 0 and o["core_us_per_step"] > 0
+    assert o["overhead_percent"] == pytest.approx(100 * (o["fmu_us_per_step"] / o["core_us_per_step"] - 1))
+    lo, hi = o["overhead_percent_range"]
+    assert lo <= o["overhead_percent_median"] <= hi
+    with pytest.raises(SystemExit):
+        main(["--in-turns"])
+    assert "--in-turns is an option of --benchmark" in capsys.readouterr().err
+
+
 def test_benchmark_rounds_take_turns_and_give_the_median_overhead(dist, scenario, monkeypatch, capsys):
     """``--repeat 3``: the rounds swap the order of the two runs, and each round's own overhead gives the
     median and the range (here from fake timings, so the figures are known)."""
