@@ -7,8 +7,8 @@ and tunnel, the whole passage), prints the contact-force statistics and writes `
 wall times and the co-simulation's overhead, in per cent and in microseconds per communication step
 (:func:`benchmark`); with ``--catenary-only`` the co-simulation is CatenaryPantograph alone, so the overhead
 is the FMU's own, and ``--in-turns`` times the FMU alone against the core in one process, in rounds that take
-turns (:func:`overhead_in_turns`: a ratio that holds on a busy machine). Build the FMUs first: ``python
-build_fmu.py``.
+turns (:func:`overhead_in_turns`: a ratio that a change of the machine's load moves less). Build the FMUs
+first: ``python build_fmu.py``.
 
 The coupling is the table of :mod:`co_sim_examples.host.coupling` (the same in ``co_sim_examples/cosim.ssp``
 for other masters)::
@@ -263,13 +263,19 @@ def overhead_in_turns(scenario: str | Path | None = None, *, fmu_dir: str | Path
 
     A fresh interpreter loads the FMU (so it runs its own packed catsim_core, which the process then imports
     for the core's run too) and steps two passages of the same scenario in ``rounds`` rounds of ``steps``
-    steps each, taking turns first (as ``catsim bench`` times its ratios): the FMU with the FMI traffic of
-    one communication step of :func:`run`'s master (``fmi2SetReal`` of its 8 inputs, ``fmi2DoStep``,
-    ``fmi2GetReal`` of the 6 Real outputs the master records, ``fmi2GetBoolean`` of ``pan1.in_contact``, the
-    values copied into a row), and the core with what :func:`catsim_core.simulation.simulate` does per step
-    without its recording (:func:`~catsim_core.solver.stepping.advance`, the step's outputs). Inputs are zero
-    in both. A change of the machine's load falls on both alike, so the ratio holds on a busy machine where
-    the wall times of two runs made one after the other do not (:func:`benchmark`).
+    steps each, taking turns first (as ``catsim bench`` times its ratios). The FMU gets, per communication
+    step of the model's own step ``dt`` (1 ms on the bundled line, as :func:`run`'s master), the FMI traffic
+    of that master: ``fmi2SetReal`` of its 8 inputs, ``fmi2DoStep``, ``fmi2GetReal`` of the 6 Real outputs
+    the master records and ``fmi2GetBoolean`` of ``pan1.in_contact``, copied into a record row. The core gets
+    what :func:`catsim_core.simulation.simulate` does per step without its recording
+    (:func:`~catsim_core.solver.stepping.advance` and the step's outputs). Inputs are zero in both. A change
+    of the machine's load falls on both alike, so the ratio moves less than that of two runs made one after
+    the other (:func:`benchmark`); the rounds' median and range say by how much.
+
+    Raises
+    ------
+    ValueError
+        If ``rounds * steps`` is more than the scenario's passage.
 
     Returns
     -------
@@ -288,7 +294,7 @@ def overhead_in_turns(scenario: str | Path | None = None, *, fmu_dir: str | Path
 def _overhead_in_turns(scenario, fmu_dir, steps: int, rounds: int) -> dict[str, Any]:
     import time
 
-    from fmpy.fmi2 import fmi2Boolean, fmi2Real, fmi2True
+    from fmpy.fmi2 import fmi2Boolean, fmi2Real, fmi2True, fmi2Warning
 
     from co_sim_examples.host.coupling import COMPONENTS, CONNECTIONS
     from co_sim_examples.host.fmu import Slave
@@ -296,51 +302,60 @@ def _overhead_in_turns(scenario, fmu_dir, steps: int, rounds: int) -> dict[str, 
     facts = scenario_facts(scenario)
     catenary = next(c for c in COMPONENTS if c.name == "catenary")
     inputs = [c.end_connector for c in CONNECTIONS if c.end_element == "catenary"]
-    slave = Slave(Path(fmu_dir) / catenary.fmu, "catenary", logging_on=False)
-    slave.initialize(0.0, component_parameters(facts, scenario, components=["catenary"])["catenary"])
-    zeros, row = (fmi2Real * len(inputs))(), (fmi2Real * len(catenary.recorded))()
-    flags = (fmi2Boolean * len(catenary.recorded_boolean))()
-    set_inputs = slave.prepared_call("fmi2SetReal", inputs, zeros)
-    get_real = slave.prepared_call("fmi2GetReal", catenary.recorded, row)
-    get_boolean = slave.prepared_call("fmi2GetBoolean", catenary.recorded_boolean, flags)
-    do_step, component = slave.fmu.dll.fmi2DoStep, slave.fmu.component
-    record = np.zeros((steps, len(row) + len(flags)))
+    slave = Slave(Path(fmu_dir) / catenary.fmu, "catenary")
+    try:
+        slave.initialize(0.0, component_parameters(facts, scenario, components=["catenary"])["catenary"])
+        zeros, row = (fmi2Real * len(inputs))(), (fmi2Real * len(catenary.recorded))()
+        flags = (fmi2Boolean * len(catenary.recorded_boolean))()
+        set_inputs = slave.prepared_call("fmi2SetReal", inputs, zeros)
+        get_real = slave.prepared_call("fmi2GetReal", catenary.recorded, row)
+        get_boolean = slave.prepared_call("fmi2GetBoolean", catenary.recorded_boolean, flags)
+        do_step, component = slave.fmu.dll.fmi2DoStep, slave.fmu.component
+        # the record rows as the master writes them: numpy views of the call buffers, copied every step
+        values, values_boolean = np.ctypeslib.as_array(row), np.ctypeslib.as_array(flags)
+        record, record_boolean = np.zeros((steps, len(row))), np.zeros((steps, len(flags)), bool)
 
-    # the FMU's packed catsim_core, imported by the FMU above
-    from catsim_core.model import build_model
-    from catsim_core.scenario import load_scenario
-    from catsim_core.solver.outputs import outputs
-    from catsim_core.solver.state import PantographInputs
-    from catsim_core.solver.stepping import advance, make_stepper
+        # the FMU's packed catsim_core, imported by the FMU above
+        from catsim_core.model import build_model
+        from catsim_core.scenario import load_scenario
+        from catsim_core.solver.outputs import outputs
+        from catsim_core.solver.state import PantographInputs
+        from catsim_core.solver.stepping import advance, make_stepper
 
-    system = build_model(load_scenario(Path(scenario) if scenario else BUNDLED)).system
-    stepper = make_stepper(system)
-    state = stepper.initial_state()
-    nominal = [PantographInputs() for _ in system.pantographs]
-    h = system.dt
-    clock = [0]  # the FMU's communication steps so far
+        model = build_model(load_scenario(Path(scenario) if scenario else BUNDLED))
+        if rounds * steps > model.n_steps():
+            raise ValueError(f"rounds * steps = {rounds * steps} steps is more than the passage's {model.n_steps()}")
+        system = model.system
+        stepper = make_stepper(system)
+        state = stepper.initial_state()
+        nominal = [PantographInputs() for _ in system.pantographs]
+        h = system.dt
+        clock = [0]  # the FMU's communication steps so far: t = n h
 
-    def fmu_round() -> None:
-        for k in range(steps):
-            set_inputs()
-            if do_step(component, clock[0] * h, h, fmi2True) != 0:
-                raise RuntimeError(f"fmi2DoStep failed: {slave.messages()}")
-            clock[0] += 1
-            get_real()
-            get_boolean()
-            record[k, :len(row)] = row
-            record[k, len(row):] = flags
+        def fmu_round() -> None:
+            for k in range(steps):
+                set_inputs()
+                if do_step(component, clock[0] * h, h, fmi2True) > fmi2Warning:
+                    raise RuntimeError(f"fmi2DoStep failed: {slave.messages()}")
+                clock[0] += 1
+                get_real()
+                get_boolean()
+                record[k], record_boolean[k] = values, values_boolean
 
-    def core_round() -> None:
-        advance(stepper, state, nominal, state.step + steps, after_step=lambda st: outputs(system, st))
+        def core_outputs(st) -> None:
+            outputs(system, st)
 
-    times: tuple[list[float], list[float]] = ([], [])
-    for r in range(rounds):
-        for k in ((0, 1) if r % 2 == 0 else (1, 0)):
-            start = time.perf_counter()
-            (fmu_round, core_round)[k]()
-            times[k].append((time.perf_counter() - start) / steps)
-    slave.free()
+        def core_round() -> None:
+            advance(stepper, state, nominal, state.step + steps, after_step=core_outputs)
+
+        times: tuple[list[float], list[float]] = ([], [])
+        for r in range(rounds):
+            for k in ((0, 1) if r % 2 == 0 else (1, 0)):
+                start = time.perf_counter()
+                (fmu_round, core_round)[k]()
+                times[k].append((time.perf_counter() - start) / steps)
+    finally:
+        slave.free()
     ratios = np.array(times[0]) / np.array(times[1])
     return {"fmu_us_per_step": 1e6 * min(times[0]), "core_us_per_step": 1e6 * min(times[1]),
             "overhead_percent": 100.0 * (min(times[0]) / min(times[1]) - 1.0),
@@ -406,7 +421,7 @@ def _direct_wall_time(scenario, stop_time_s, channels=None) -> tuple[float, floa
 
 def main(argv: list[str] | None = None) -> int:
     """``python co_sim_examples/run_cosim.py [--scenario F] [--fmu-dir D] [--out D] [--stop-time S]
-    [--no-plots] [--benchmark [--repeat N] [--catenary-only | --in-turns]]``."""
+    [--no-plots] [--benchmark [--repeat N] [--catenary-only] | --benchmark --in-turns]``."""
     parser = argparse.ArgumentParser(description="catsim co-simulation with a car body and a tunnel (fmpy)")
     parser.add_argument("--scenario", help="scenario TOML (default: bundled EN 50318 line)")
     parser.add_argument("--fmu-dir", default=str(DIST), help="folder with the three FMUs (default: dist/)")
@@ -421,16 +436,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--in-turns", action="store_true",
                         help="with --benchmark: the FMU alone against the core in one process, in rounds taking turns")
     args = parser.parse_args(argv)
-    for flag in ("catenary_only", "in_turns"):
-        if getattr(args, flag) and not args.benchmark:
-            parser.error(f"--{flag.replace('_', '-')} is an option of --benchmark")
+    _check_benchmark_options(parser, args)
     if args.in_turns:
-        o = overhead_in_turns(args.scenario, fmu_dir=args.fmu_dir)
-        lo, hi = o["overhead_percent_range"]
-        print(f"CatenaryPantograph FMU alone: {o['fmu_us_per_step']:7.1f} us per step, the core {o['core_us_per_step']:7.1f} "
-              f"us ({o['rounds']} rounds of {o['steps']} steps each, taking turns, fastest of each)")
-        print(f"FMU overhead:             {o['overhead_percent']:+7.2f} %; rounds: median "
-              f"{o['overhead_percent_median']:+.2f} % (range {lo:+.2f} to {hi:+.2f} %)")
+        _print_in_turns(overhead_in_turns(args.scenario, fmu_dir=args.fmu_dir))
         return 0
     if args.benchmark:
         _print_benchmark(benchmark(args.scenario, fmu_dir=args.fmu_dir, stop_time_s=args.stop_time,
@@ -445,6 +453,26 @@ def main(argv: list[str] | None = None) -> int:
     for f in r.files.values():
         print(f"wrote {f}")
     return 0
+
+
+def _check_benchmark_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Refuse the options of ``--benchmark`` without it, and those ``--in-turns`` does not take."""
+    for flag in ("catenary_only", "in_turns"):
+        if getattr(args, flag) and not args.benchmark:
+            parser.error(f"--{flag.replace('_', '-')} is an option of --benchmark")
+    if args.in_turns:
+        for flag, given in (("--catenary-only", args.catenary_only), ("--repeat", args.repeat != 1),
+                            ("--stop-time", args.stop_time is not None)):
+            if given:
+                parser.error(f"--in-turns does not take {flag} (it times the FMU alone, 30 rounds of 50 steps)")
+
+
+def _print_in_turns(o: dict[str, Any]) -> None:
+    lo, hi = o["overhead_percent_range"]
+    print(f"CatenaryPantograph FMU alone: {o['fmu_us_per_step']:7.1f} us per step, the core {o['core_us_per_step']:7.1f} "
+          f"us ({o['rounds']} rounds of {o['steps']} steps each, taking turns, fastest of each)")
+    print(f"FMU overhead:             {o['overhead_percent']:+7.2f} %; rounds: median "
+          f"{o['overhead_percent_median']:+.2f} % (range {lo:+.2f} to {hi:+.2f} %)")
 
 
 def _print_benchmark(b: dict[str, Any], repeat: int) -> None:

@@ -87,7 +87,8 @@ def test_the_catenary_only_benchmark_times_the_fmu_alone_against_a_run_without_i
     sys.path.insert(0, str(ROOT))
     from co_sim_examples.run_cosim import _cosim_wall_time, main
 
-    wall, cpu, steps, inputs = _cosim_wall_time(scenario, dist, 0.02, False)
+    # in a fresh interpreter: the FMU must load its own packed catsim_core, not this process's
+    wall, cpu, steps, inputs = in_fresh_process(_cosim_wall_time, scenario, dist, 0.02, False)
     assert steps == 20 and wall > 0 and cpu > 0
     assert inputs == {}  # no car body, no tunnel: nothing to replay, the direct run keeps its zero inputs
     assert main(["--benchmark", "--catenary-only", "--scenario", str(scenario), "--fmu-dir", str(dist),
@@ -114,6 +115,12 @@ def test_the_fmu_overhead_in_turns_times_both_in_one_process(dist, scenario, cap
     with pytest.raises(SystemExit):
         main(["--in-turns"])
     assert "--in-turns is an option of --benchmark" in capsys.readouterr().err
+    for other in (["--catenary-only"], ["--repeat", "3"], ["--stop-time", "1"]):
+        with pytest.raises(SystemExit):
+            main(["--benchmark", "--in-turns", *other])
+        assert f"--in-turns does not take {other[0]}" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="rounds \\* steps = 20000 steps is more than the passage's"):
+        overhead_in_turns(scenario, fmu_dir=dist, steps=1000, rounds=20)
 
 
 def test_benchmark_rounds_take_turns_and_give_the_median_overhead(dist, scenario, monkeypatch, capsys):

@@ -477,7 +477,8 @@ def test_one_blas_thread_inside_restores_the_counts_after_and_asks_nothing_when_
     from catsim_core.solver.blas import OneBlasThread
 
     def counts() -> list[int]:
-        return [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
+        return [lib["num_threads"] for lib in threadpool_info()
+                if lib["user_api"] == "blas" and lib["num_threads"] is not None]
 
     with threadpool_limits(limits=2, user_api="blas"):
         before = counts()

@@ -48,5 +48,6 @@ def test_compiled_wire_points_are_the_python_ones_bit_for_bit(name, over) -> Non
                 assert got.shape == (3,)
                 # equal as numbers (a zero may differ in its sign only: 0 * a negative displacement)
                 assert np.array_equal(got, expected), (method, element, s, got - expected)
+    assert "_point_kernels" in vars(compiled) and "_point_kernels" not in vars(python)  # each took its path
     if name == "koyama2021_crossing":
         assert missing.any()

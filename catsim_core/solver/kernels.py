@@ -417,6 +417,13 @@ def _warm_up(compiled, two_sided: bool) -> None:
                         0.0 * f1, 0.0 * f1, f1, 0.0 * f1, f1, np.eye(2), 0.0 * f1, f1, b1, b1, b1, b1, 1.0, False,
                         np.zeros((2, 2)))
     compiled.predictor(z, z, z, z, z, z, z, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.zeros(2))
+    # the wire points (LineSystem.compiled_points), with and without the cubic, on one element
+    cubic = (np.full((1, 12), -1, np.int64), np.ones((1, 3)), np.ones(1), np.zeros((1, 2, 3)))
+    for with_cubic in (True, False):
+        compiled.cubic_offset(*cubic, 0, 0.5, z, with_cubic)
+        compiled.sliding_offset(np.full((1, 3, 2, 3), -1, np.int64), np.zeros((1, 3, 2, 3)), np.ones((1, 3)), *cubic,
+                                0, 0.5, z, with_cubic)
+        compiled.wire_point(np.full((1, 2, 3), -1, np.int64), np.zeros((1, 2, 3)), *cubic, 0, 0.5, z, with_cubic)
     compiled.newmark_update(z, z, z, 0.0, 1.0, *(np.zeros(2) for _ in range(6)), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     one, yes = np.ones(1), np.ones(1, bool)
     compiled.solve_laws(0.5 * np.eye(3), one, one, one, one, 1.0, one, one, one, one, yes, yes, yes, False)
