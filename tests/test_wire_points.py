@@ -1,4 +1,5 @@
-"""The compiled wire points (``LineSystem.compiled_points``) give the Python geometry's numbers bit for bit."""
+"""The compiled wire points, load vectors and line outputs (``LineSystem.compiled_points``) give the Python
+geometry's numbers bit for bit."""
 
 from __future__ import annotations
 
@@ -48,6 +49,13 @@ def test_compiled_wire_points_are_the_python_ones_bit_for_bit(name, over) -> Non
                 assert got.shape == (3,)
                 # equal as numbers (a zero may differ in its sign only: 0 * a negative displacement)
                 assert np.array_equal(got, expected), (method, element, s, got - expected)
+            normal = rng.normal(size=3)
+            normal /= np.linalg.norm(normal)
+            (dofs, w), (dofs_py, w_py) = (line.contact_element_vector(element, s, normal) for line in (compiled, python))
+            assert dofs.dtype == dofs_py.dtype and np.array_equal(dofs, dofs_py) and np.array_equal(w, w_py)
+        for got, expected in zip(compiled.support_uplift_and_dropper_force(u),
+                                 python.support_uplift_and_dropper_force(u), strict=True):
+            assert got.shape == expected.shape and np.array_equal(got, expected)
     assert "_point_kernels" in vars(compiled) and "_point_kernels" not in vars(python)  # each took its path
     if name == "koyama2021_crossing":
         assert missing.any()

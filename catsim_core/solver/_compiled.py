@@ -880,3 +880,53 @@ def wire_point(wire_dofs, wire_static, node_dofs, axis, length, bend, element, s
     if cubic:
         point = point + cubic_offset(node_dofs, axis, length, bend, element, s, u, True)
     return point
+
+
+@nb.njit(cache=True, nogil=True)
+def cubic_unit_load(node_dofs, axis, length, element, s, normal):  # pragma: no cover - compiled
+    """:meth:`LineSystem.contact_element_vector` on the cubic (:func:`catsim_core.wire_shape.unit_load` with
+    the constrained DOFs left out): the reduced DOFs (k,) and weights (k,) of a unit force along ``normal``
+    at ``s`` on ``element``."""
+    r = 1.0 - s
+    h10 = s * r * r
+    h11 = -s * s * r
+    phi = h10 + h11
+    n0, n1, n2 = normal[0], normal[1], normal[2]
+    e0, e1, e2 = axis[element, 0], axis[element, 1], axis[element, 2]
+    length_m = length[element]
+    along = n0 * e0 + n1 * e1 + n2 * e2
+    a0, a1, a2 = n0 - along * e0, n1 - along * e1, n2 - along * e2
+    m0, m1, m2 = (length_m * (e1 * n2 - e2 * n1), length_m * (e2 * n0 - e0 * n2), length_m * (e0 * n1 - e1 * n0))
+    w = np.empty(12)
+    w[0], w[1], w[2] = r * n0 + phi * a0, r * n1 + phi * a1, r * n2 + phi * a2
+    w[3], w[4], w[5] = h10 * m0, h10 * m1, h10 * m2
+    w[6], w[7], w[8] = s * n0 - phi * a0, s * n1 - phi * a1, s * n2 - phi * a2
+    w[9], w[10], w[11] = h11 * m0, h11 * m1, h11 * m2
+    dofs = node_dofs[element]
+    k = 0
+    for i in range(12):
+        if dofs[i] >= 0:
+            k += 1
+    kept_dofs = np.empty(k, np.int64)
+    kept_w = np.empty(k)
+    k = 0
+    for i in range(12):
+        if dofs[i] >= 0:
+            kept_dofs[k] = dofs[i]
+            kept_w[k] = w[i]
+            k += 1
+    return kept_dofs, kept_w
+
+
+@nb.njit(cache=True, nogil=True)
+def support_uplift_and_dropper_force(u, support, messenger, top, offset, k):  # pragma: no cover - compiled
+    """The outputs' line-wide part: ``u`` at each support's DOF (0 where constrained), and each dropper's force
+    ``max(offset + k (u[messenger] - u[top]), 0)`` (:meth:`LineSystem.clamp_tension_N`)."""
+    uplift = np.empty(support.shape[0])
+    for i in range(support.shape[0]):
+        uplift[i] = u[support[i]] if support[i] >= 0 else 0.0
+    force = np.empty(offset.shape[0])
+    for j in range(offset.shape[0]):
+        f = offset[j] + k[j] * (u[messenger[j]] - u[top[j]])
+        force[j] = 0.0 if f < 0.0 else f  # noqa: FURB136 - as np.maximum(f, 0): NaN stays NaN (a diverged run)
+    return uplift, force

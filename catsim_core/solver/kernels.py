@@ -424,6 +424,8 @@ def _warm_up(compiled, two_sided: bool) -> None:
         compiled.sliding_offset(np.full((1, 3, 2, 3), -1, np.int64), np.zeros((1, 3, 2, 3)), np.ones((1, 3)), *cubic,
                                 0, 0.5, z, with_cubic)
         compiled.wire_point(np.full((1, 2, 3), -1, np.int64), np.zeros((1, 2, 3)), *cubic, 0, 0.5, z, with_cubic)
+    compiled.cubic_unit_load(*cubic[:3], 0, 0.5, np.ones(3))
+    compiled.support_uplift_and_dropper_force(z, idx, idx, idx, z[:1], z[:1])
     compiled.newmark_update(z, z, z, 0.0, 1.0, *(np.zeros(2) for _ in range(6)), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     one, yes = np.ones(1), np.ones(1, bool)
     compiled.solve_laws(0.5 * np.eye(3), one, one, one, one, 1.0, one, one, one, one, yes, yes, yes, False)

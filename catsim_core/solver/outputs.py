@@ -105,13 +105,13 @@ def outputs(system: System, state: State) -> Outputs:
             point_m[i] = point
     head = np.array([state.head_reference_m[i] + state.q[i][pan.model.head_dof]
                      for i, pan in enumerate(system.pantographs)])
-    sup = line.support_uz
+    uplift, dropper_force = line.support_uplift_and_dropper_force(u)
     return Outputs(
         position_m=system.plan.pantograph_x_m(state.step),
         contact_force_N=force, in_contact=in_contact, penetrating=penetrating, gap_m=gap_m,
         contact_point_m=point_m, line_force_N=line_force, line_height_m=line_height, line_gap_m=line_gap,
         part_force_N=part_force, head_height_m=head,
-        support_uplift_m=np.where(sup >= 0, u[np.maximum(sup, 0)], 0.0),
-        dropper_force_N=line.clamp_tension_N(u),
+        support_uplift_m=uplift,
+        dropper_force_N=dropper_force,
         n_slack=int(np.count_nonzero(state.slack)),
     )

@@ -106,8 +106,9 @@ class LineSystem:
         Whether the contact's series compliance has the in-element kink's mean
         (:meth:`contact_local_compliance`; ``solver.contact_kink``).
     compiled_points : bool
-        Whether the wire's points and offsets at a contact point (:meth:`wire_offset_m`,
-        :meth:`sliding_offset_m`, :meth:`wire_point_m`) are computed by numba kernels
+        Whether the wire's points, offsets and load vectors at a contact point (:meth:`wire_offset_m`,
+        :meth:`sliding_offset_m`, :meth:`wire_point_m`, :meth:`contact_element_vector` on the cubic) and the
+        outputs' line-wide part (:meth:`support_uplift_and_dropper_force`) are computed by numba kernels
         (``solver.kernels`` resolved to ``"compiled"``): the same numbers, several times faster per call.
     """
 
@@ -185,6 +186,16 @@ class LineSystem:
         """Force in each dropper clamp at the displacement ``u`` (N), (n_d,); zero where slack."""
         return np.maximum(self.clamp_would_be_tension_N(u), 0.0)
 
+    def support_uplift_and_dropper_force(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The main contact wire's uplift at every support (m), (n_sup,), and :meth:`clamp_tension_N` (N),
+        (n_d,), at the displacement ``u``: what a step's outputs read of the whole line."""
+        sup = self.support_uz
+        if self.compiled_points:
+            kernels, _ = self._point_kernels
+            messenger, top, offset, k = self.clamp_law
+            return kernels.support_uplift_and_dropper_force(u, sup, messenger, top, offset, k)
+        return np.where(sup >= 0, u[np.maximum(sup, 0)], 0.0), self.clamp_tension_N(u)
+
     def contact_element_vector(self, element: int, s: float, normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reduced DOFs and weights of a unit force along ``normal`` at ``s`` on a contact wire element.
 
@@ -202,6 +213,9 @@ class LineSystem:
             make up the point's displacement along ``normal``.
         """
         if self.wire_shape is not None:
+            if self.compiled_points:
+                kernels, arrays = self._point_kernels
+                return kernels.cubic_unit_load(*arrays[2:5], element, s, normal)
             return self.wire_shape.unit_load(element, s, normal)
         w = np.concatenate([(1.0 - s) * normal, s * normal])
         dofs = self.wire_dofs[element].ravel()
