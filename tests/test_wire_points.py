@@ -59,3 +59,18 @@ def test_compiled_wire_points_are_the_python_ones_bit_for_bit(name, over) -> Non
     assert "_point_kernels" in vars(compiled) and "_point_kernels" not in vars(python)  # each took its path
     if name == "koyama2021_crossing":
         assert missing.any()
+
+
+def test_a_line_that_used_its_compiled_points_pickles_and_uses_them_again() -> None:
+    import pickle
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = build_model(load_scenario(bundled_scenario("en50318_2002"), _SHORT))
+    line = model.system.line
+    u = np.random.default_rng(1).normal(0.0, 0.01, line.n)
+    point = line.wire_point_m(10, 0.3, u)
+    assert "_point_kernels" in vars(line)
+    copy = pickle.loads(pickle.dumps(model))  # the whole model, as a process pool or a cache would send it
+    assert "_point_kernels" not in vars(copy.system.line) and copy.system.line.compiled_points
+    assert np.array_equal(copy.system.line.wire_point_m(10, 0.3, u), point)

@@ -144,6 +144,14 @@ class LineSystem:
         """Number of reduced DOFs."""
         return len(self.mass)
 
+    def __getstate__(self) -> dict:
+        # the compiled point kernels' cache holds a module, which does not pickle (a model sent to another
+        # process, a cached one): it is derived data, made again on first use
+        return {k: v for k, v in vars(self).items() if k != "_point_kernels"}
+
+    def __setstate__(self, state: dict) -> None:
+        vars(self).update(state)
+
     def describe_dof(self, k: int) -> str:
         """Reduced DOF ``k`` in words: its component and its node's design position."""
         x, y, z = self.dof_node_m[k]
