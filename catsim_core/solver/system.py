@@ -296,18 +296,11 @@ class LineSystem:
 
     @cached_property
     def _point_kernels(self) -> tuple:
-        """The compiled point kernels (:mod:`catsim_core.solver._compiled`) and their arrays: the wires' DOFs
-        and static ends, and the cubic's node DOFs, axes, lengths and bends (empty without a wire shape)."""
+        """The compiled point kernels (:mod:`catsim_core.solver._compiled`) and their arrays
+        (:func:`_point_kernel_arrays`)."""
         from catsim_core.solver import _compiled
 
-        shape = self.wire_shape
-        if shape is None:
-            cubic = (np.zeros((0, 12), np.int64), np.zeros((0, 3)), np.zeros(0), np.zeros((0, 2, 3)))
-        else:
-            cubic = (np.ascontiguousarray(shape.node_dofs, np.int64), np.ascontiguousarray(shape.axis, float),
-                     np.ascontiguousarray(shape.length_m, float), np.ascontiguousarray(shape.bend_m, float))
-        return _compiled, (np.ascontiguousarray(self.wire_dofs, np.int64),
-                           np.ascontiguousarray(self.wire_static_m, float), *cubic)
+        return _compiled, _point_kernel_arrays(self.wire_dofs, self.wire_static_m, self.wire_shape)
 
     def wire_offset_m(self, element: int, s: float, u: np.ndarray) -> np.ndarray:
         """The contact wire's cubic at ``s`` on ``element`` minus its displaced chord (m), (3,)
@@ -351,6 +344,17 @@ class LineSystem:
             point += self.wire_shape.offset_m(element, s, u)
         point[2] += self.surface_lift_m(element, s)
         return point
+
+
+def _point_kernel_arrays(wire_dofs: np.ndarray, wire_static_m: np.ndarray, shape: WireShape | None) -> tuple:
+    """The arrays of the compiled point kernels, contiguous and typed: the wires' DOFs and static ends, and the
+    cubic's node DOFs, axes, lengths and bends (empty without a wire shape)."""
+    if shape is None:
+        cubic = (np.zeros((0, 12), np.int64), np.zeros((0, 3)), np.zeros(0), np.zeros((0, 2, 3)))
+    else:
+        cubic = (np.ascontiguousarray(shape.node_dofs, np.int64), np.ascontiguousarray(shape.axis, float),
+                 np.ascontiguousarray(shape.length_m, float), np.ascontiguousarray(shape.bend_m, float))
+    return (np.ascontiguousarray(wire_dofs, np.int64), np.ascontiguousarray(wire_static_m, float), *cubic)
 
 
 @dataclass(frozen=True)
