@@ -154,7 +154,7 @@ def build_model(scenario: Scenario) -> Model:
     static = static_equilibrium(st, ops)
     clamps = np.concatenate([ln.dropper_clamps for ln in network.lines])
     free = st.band_equations(split=st.springs.node_a[clamps])  # dropper tops split: a narrower band
-    reduced = -np.ones(st.n_dof, int)
+    reduced = -np.ones(st.n_dof, np.int64)  # int64 everywhere (numpy 1.x on Windows makes int 32-bit): the kernels' type
     reduced[free] = np.arange(len(free))
     cn = ocl.contact_nodes
     contact_dofs = reduced[DOF_PER_NODE * cn[:, None] + np.arange(6)]

@@ -56,6 +56,12 @@ def test_compiled_wire_points_are_the_python_ones_bit_for_bit(name, over) -> Non
         for got, expected in zip(compiled.support_uplift_and_dropper_force(u),
                                  python.support_uplift_and_dropper_force(u), strict=True):
             assert got.shape == expected.shape and np.array_equal(got, expected)
+    # a diverged state: NaN where it is, in the dropper forces too (as np.maximum keeps it)
+    u = np.zeros(compiled.n)
+    u[compiled.clamp_messenger[0]] = np.nan
+    uplift, force = compiled.support_uplift_and_dropper_force(u)
+    assert np.isnan(force[0]) and not np.isnan(force[1:]).any() and not np.isnan(uplift).any()
+    assert np.array_equal(force, python.support_uplift_and_dropper_force(u)[1], equal_nan=True)
     assert "_point_kernels" in vars(compiled) and "_point_kernels" not in vars(python)  # each took its path
     if name == "koyama2021_crossing":
         assert missing.any()
