@@ -28,8 +28,8 @@ from catsim_core.solver.stepping import Stepper
 from catsim_core.solver.system import System
 from catsim_core.summary import run_figures
 
-__all__ = ["line_passes_s_per_step", "line_passes_speedup", "memory_floor", "nonlinear_over_linearized", "run_benchmark",
-           "step_over_line_passes", "sweep_speedup"]
+__all__ = ["in_turns", "line_passes_s_per_step", "line_passes_speedup", "memory_floor", "nonlinear_over_linearized",
+           "run_benchmark", "step_over_line_passes", "sweep_speedup"]
 
 _REFERENCE_SPEED_KM_H = 300.0
 
@@ -205,7 +205,7 @@ def line_passes_speedup(scenario: Scenario, steps: int = 30, rounds: int = 40,
 
     The reference is the same kernels with the one-sided factor on one thread (``solver.factor = "one_sided"``,
     ``solver.threads = 1``). Each of ``rounds`` rounds times ``steps`` repetitions of each, one after the
-    other and in turns first (:func:`_in_turns`), so that a change of the machine's load falls on both alike.
+    other and in turns first (:func:`in_turns`), so that a change of the machine's load falls on both alike.
     ``system``: the scenario's, if already built.
 
     Returns
@@ -220,7 +220,7 @@ def line_passes_speedup(scenario: Scenario, steps: int = 30, rounds: int = 40,
     system = system or build_model(scenario).system
     reference = replace(system, options=replace(system.options, factor="one_sided", threads=1))
     compared, one_sided = (_line_passes_call(LinearizedStepper(sysm)) for sysm in (system, reference))
-    compared_t, one_sided_t = _in_turns(compared, one_sided, steps, rounds)
+    compared_t, one_sided_t = in_turns(compared, one_sided, steps, rounds)
     ratios = np.array(one_sided_t) / np.array(compared_t)
     return {"line_passes_one_sided_s_per_step": min(one_sided_t),
             "line_passes_compared_s_per_step": min(compared_t),
@@ -236,7 +236,7 @@ def step_over_line_passes(scenario: Scenario, steps: int = 50, rounds: int = 30,
     :func:`~catsim_core.simulation.simulate` records them) costs its passes over the whole line plus the work
     at the pantographs (search, windows, the condensed laws, the bookkeeping). Each of ``rounds`` rounds times
     ``steps`` steps of the passage from its start (after 100 steps that compile and warm up) and ``steps``
-    line passes on a second state of the same stepper, in turns first (:func:`_in_turns`), so that a change of
+    line passes on a second state of the same stepper, in turns first (:func:`in_turns`), so that a change of
     the machine's load falls on both alike; the passage goes on from round to round. ``system``: the
     scenario's, if already built.
 
@@ -251,7 +251,7 @@ def step_over_line_passes(scenario: Scenario, steps: int = 50, rounds: int = 30,
         return None
     system = system or build_model(scenario).system
     stepper = LinearizedStepper(system)
-    step_t, pass_t = _in_turns(_passage_step(system, stepper), _line_passes_call(stepper), steps, rounds)
+    step_t, pass_t = in_turns(_passage_step(system, stepper), _line_passes_call(stepper), steps, rounds)
     ratios = np.array(step_t) / np.array(pass_t)
     return {"step_s_per_step": min(step_t), "step_over_line_passes": min(step_t) / min(pass_t),
             "step_over_line_passes_range": [float(ratios.min()), float(ratios.max())]}
@@ -262,7 +262,7 @@ def nonlinear_over_linearized(scenario: Scenario, steps: int = 20, rounds: int =
     """A nonlinear step of the passage against a linearized one on the same line, timed in turns in one process.
 
     Each of ``rounds`` rounds times ``steps`` steps (with their outputs) of the nonlinear stepper and as many
-    of the linearized one, in turns first (:func:`_in_turns`), each going on along its own passage from the
+    of the linearized one, in turns first (:func:`in_turns`), each going on along its own passage from the
     start (after 100 steps that compile and warm up), so that a change of the machine's load falls on both
     alike. ``system``: the scenario's, if already built.
 
@@ -278,7 +278,7 @@ def nonlinear_over_linearized(scenario: Scenario, steps: int = 20, rounds: int =
     from catsim_core.solver.nonlinear import NonlinearStepper
 
     system = system or build_model(scenario).system
-    nl_t, lin_t = _in_turns(_passage_step(system, NonlinearStepper(system)),
+    nl_t, lin_t = in_turns(_passage_step(system, NonlinearStepper(system)),
                             _passage_step(system, LinearizedStepper(system)), steps, rounds)
     ratios = np.array(nl_t) / np.array(lin_t)
     return {"nonlinear_s_per_step": min(nl_t), "linearized_s_per_step": min(lin_t),
@@ -312,7 +312,7 @@ def _passage_step(system: System, stepper: Stepper) -> Callable[[], None]:
     return step
 
 
-def _in_turns(first: Callable[[], None], second: Callable[[], None], steps: int,
+def in_turns(first: Callable[[], None], second: Callable[[], None], steps: int,
               rounds: int) -> tuple[list[float], list[float]]:
     """Seconds per call of ``first`` and of ``second`` in each of ``rounds`` rounds of ``steps`` calls each.
 

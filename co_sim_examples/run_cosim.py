@@ -292,8 +292,6 @@ def overhead_in_turns(scenario: str | Path | None = None, *, fmu_dir: str | Path
 
 
 def _overhead_in_turns(scenario, fmu_dir, steps: int, rounds: int) -> dict[str, Any]:
-    import time
-
     from fmpy.fmi2 import fmi2Boolean, fmi2Real, fmi2True, fmi2Warning
 
     from co_sim_examples.host.coupling import COMPONENTS, CONNECTIONS
@@ -316,6 +314,7 @@ def _overhead_in_turns(scenario, fmu_dir, steps: int, rounds: int) -> dict[str, 
         record, record_boolean = np.zeros((steps, len(row))), np.zeros((steps, len(flags)), bool)
 
         # the FMU's packed catsim_core, imported by the FMU above
+        from catsim_core.bench import in_turns
         from catsim_core.model import build_model
         from catsim_core.scenario import load_scenario
         from catsim_core.solver.outputs import outputs
@@ -348,17 +347,13 @@ def _overhead_in_turns(scenario, fmu_dir, steps: int, rounds: int) -> dict[str, 
         def core_round() -> None:
             advance(stepper, state, nominal, state.step + steps, after_step=core_outputs)
 
-        times: tuple[list[float], list[float]] = ([], [])
-        for r in range(rounds):
-            for k in ((0, 1) if r % 2 == 0 else (1, 0)):
-                start = time.perf_counter()
-                (fmu_round, core_round)[k]()
-                times[k].append((time.perf_counter() - start) / steps)
+        # one call a round (a round of steps each), as catsim bench takes its turns
+        times = [np.array(t) / steps for t in in_turns(fmu_round, core_round, 1, rounds)]
     finally:
         slave.free()
-    ratios = np.array(times[0]) / np.array(times[1])
-    return {"fmu_us_per_step": 1e6 * min(times[0]), "core_us_per_step": 1e6 * min(times[1]),
-            "overhead_percent": 100.0 * (min(times[0]) / min(times[1]) - 1.0),
+    ratios = times[0] / times[1]
+    return {"fmu_us_per_step": 1e6 * float(times[0].min()), "core_us_per_step": 1e6 * float(times[1].min()),
+            "overhead_percent": float(100.0 * (times[0].min() / times[1].min() - 1.0)),
             "overhead_percent_median": float(100.0 * (np.median(ratios) - 1.0)),
             "overhead_percent_range": [float(100.0 * (ratios.min() - 1.0)), float(100.0 * (ratios.max() - 1.0))],
             "steps": steps, "rounds": rounds}
