@@ -268,7 +268,8 @@ def test_a_state_changed_by_hand_and_marked_gets_its_predictor_afresh() -> None:
 
 def test_a_kernels_cache_stamp_covers_the_sources_it_compiles_from(tmp_path) -> None:
     # the step solve holds the compiled active-set law solver in its cache entry: editing active_set.py (or the
-    # contact search's contact.py) must give _compiled.py's kernels another stamp, or a stale solve would run
+    # contact search's contact.py, or the wire points' wire_shape.py) must give _compiled.py's kernels another
+    # stamp, or a stale solve would run
     import shutil
     from pathlib import Path
 
@@ -279,10 +280,10 @@ def test_a_kernels_cache_stamp_covers_the_sources_it_compiles_from(tmp_path) -> 
     shutil.copytree(Path(catsim_core.__file__).parent, copy, ignore=shutil.ignore_patterns("__pycache__"))
     kernel = copy / "solver" / "_compiled.py"
     stamps = [source_stamp(kernel)]
-    for edited in (copy / "solver" / "active_set.py", copy / "contact.py", kernel):
+    for edited in (copy / "solver" / "active_set.py", copy / "contact.py", copy / "wire_shape.py", kernel):
         edited.write_text(edited.read_text() + "\n# edited\n")
         stamps.append(source_stamp(kernel))
-    assert len(set(stamps)) == 4
+    assert len(set(stamps)) == 5
     assert source_stamp(kernel) == stamps[-1]  # and it is a stamp: the same sources give the same one
 
 

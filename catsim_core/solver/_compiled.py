@@ -13,7 +13,7 @@ import numba as nb
 import numpy as np
 from numba.extending import overload
 
-from catsim_core import contact
+from catsim_core import contact, wire_shape
 from catsim_core.solver import active_set, twisted
 
 # fastmath for the reductions (the sweeps' dot products): reassociation lets them vectorise, contraction
@@ -27,6 +27,7 @@ _FLAGS = {"reassoc", "contract"}
 solve_laws = nb.njit(cache=True, nogil=True)(active_set.solve_laws)
 _crossing = nb.njit(cache=True, nogil=True)(contact.crossing)
 _window_extent = nb.njit(cache=True, nogil=True)(twisted.window_extent)
+_hermite_offsets = nb.njit(cache=True, nogil=True)(wire_shape.hermite_offsets)
 
 
 @nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
@@ -782,7 +783,8 @@ def solve_step(fac, rhs,  # noqa: C901
 # smooth wire of the damper's rate, the contact point): as plain Python floats these cost 10-20 us a call,
 # mostly numpy's per-call overhead. Each kernel does the arithmetic of its Python original
 # (wire_shape.offset_from_chord, wire_shape.smooth_offset, LineSystem.wire_point_m) in the same order and
-# without fastmath, so it gives the same numbers bit for bit (tests/test_wire_points.py).
+# without fastmath, with the Hermite offsets compiled from wire_shape.hermite_offsets itself, so it gives the
+# same numbers bit for bit (tests/test_wire_points.py).
 
 
 @nb.njit(cache=True, nogil=True)
@@ -799,10 +801,7 @@ def cubic_offset(node_dofs, axis, length, bend, element, s, u, static):  # pragm
     the cubic's point at ``s`` on ``element`` minus the displaced chord's (m), (3,)."""
     d = np.empty(12)
     _nodal(node_dofs[element], u, d)
-    r = 1.0 - s
-    h10 = s * r * r
-    h11 = -s * s * r
-    phi = h10 + h11
+    h10, h11, phi = _hermite_offsets(s)
     e0, e1, e2 = axis[element, 0], axis[element, 1], axis[element, 2]
     length_m = length[element]
     du0, du1, du2 = d[0] - d[6], d[1] - d[7], d[2] - d[8]
@@ -824,9 +823,7 @@ def cubic_offset(node_dofs, axis, length, bend, element, s, u, static):  # pragm
 @nb.njit(cache=True, nogil=True)
 def _smooth_offset(s, ends, lengths):  # pragma: no cover - compiled
     """:func:`catsim_core.wire_shape.smooth_offset` for ``ends`` (3, 2, 3) and ``lengths`` (3,), (3,)."""
-    r = 1.0 - s
-    h10 = s * r * r
-    h11 = -s * s * r
+    h10, h11, _ = _hermite_offsets(s)
     h_l, h, h_r = lengths[0], lengths[1], lengths[2]
     out = np.zeros(3)
     left = True
@@ -888,9 +885,7 @@ def cubic_unit_load(node_dofs, axis, length, element, s, normal):  # pragma: no 
     the constrained DOFs left out): the reduced DOFs (k,) and weights (k,) of a unit force along ``normal``
     at ``s`` on ``element``."""
     r = 1.0 - s
-    h10 = s * r * r
-    h11 = -s * s * r
-    phi = h10 + h11
+    h10, h11, phi = _hermite_offsets(s)
     n0, n1, n2 = normal[0], normal[1], normal[2]
     e0, e1, e2 = axis[element, 0], axis[element, 1], axis[element, 2]
     length_m = length[element]

@@ -24,10 +24,11 @@ def source_stamp(py_file: str | Path) -> str:
     A kernel that calls another compiled function (the step solve calls the active-set law solver, compiled
     from ``solver/active_set.py``; the contact search calls ``contact.crossing``) holds that function's code
     in its cache entry, and numba checks only the kernel's own file. So the stamp covers every source of
-    the kernel's folder and ``catsim_core/contact.py``: editing the law solver recompiles the step solve.
+    the kernel's folder, ``catsim_core/contact.py`` and ``catsim_core/wire_shape.py`` (the wire points' Hermite
+    offsets): editing the law solver recompiles the step solve.
     """
     path = Path(py_file)
-    files = sorted(path.parent.glob("*.py")) + [path.parent.parent / "contact.py"]
+    files = sorted(path.parent.glob("*.py")) + [path.parent.parent / name for name in ("contact.py", "wire_shape.py")]
     digest = hashlib.sha256()
     for f in [path, *files]:
         if f.is_file():

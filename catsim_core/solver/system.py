@@ -333,16 +333,14 @@ class LineSystem:
         if self.compiled_points:
             kernels, arrays = self._point_kernels
             point = kernels.wire_point(*arrays, element, s, u, self.wire_shape is not None)
-            if self.wire_surface_lift_m is not None:
-                point[2] += self.surface_lift_m(element, s)
-            return point
-        d = self.wire_dofs[element]
-        disp = np.where(d >= 0, u[np.maximum(d, 0)], 0.0)
-        x = self.wire_static_m[element] + disp
-        point = (1.0 - s) * x[0] + s * x[1]
-        if self.wire_shape is not None:
-            point += self.wire_shape.offset_m(element, s, u)
-        point[2] += self.surface_lift_m(element, s)
+        else:
+            d = self.wire_dofs[element]
+            x = self.wire_static_m[element] + np.where(d >= 0, u[np.maximum(d, 0)], 0.0)
+            point = (1.0 - s) * x[0] + s * x[1]
+            if self.wire_shape is not None:
+                point += self.wire_shape.offset_m(element, s, u)
+        if self.wire_surface_lift_m is not None:
+            point[2] += self.surface_lift_m(element, s)
         return point
 
 
