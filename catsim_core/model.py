@@ -37,7 +37,7 @@ from catsim_core.pantograph import PantographModel, build_pantograph
 from catsim_core.scenario import Scenario
 from catsim_core.solver.newmark import NewmarkConstants
 from catsim_core.solver.statics import StaticSolution, static_equilibrium
-from catsim_core.solver.system import CableSystem, LineSystem, PantographSystem, RunPlan, SolverOptions, System
+from catsim_core.solver.system import CableSystem, LineSystem, PantographSystem, RunPlan, SolverOptions, System, Ties
 from catsim_core.wire_shape import WireShape, beam_bends, joint_neighbours, rest_rotations, static_bends
 
 
@@ -153,7 +153,9 @@ def build_model(scenario: Scenario) -> Model:
     ops = beam_operators(st)
     static = static_equilibrium(st, ops)
     clamps = np.concatenate([ln.dropper_clamps for ln in network.lines])
-    free = st.band_equations(split=st.springs.node_a[clamps])  # dropper tops split: a narrower band
+    ties = scenario.solver.crossing_clamps == "ties"
+    # dropper tops split: a narrower band; the crossing clamps solved as ties need no place in it
+    free = st.band_equations(split=st.springs.node_a[clamps], off_band=network.crossing_springs if ties else None)
     reduced = -np.ones(st.n_dof, np.int64)  # int64 everywhere (numpy 1.x on Windows makes int 32-bit): the kernels' type
     reduced[free] = np.arange(len(free))
     cn = ocl.contact_nodes
@@ -231,7 +233,20 @@ def _line_system(scenario: Scenario, network: Network, ops: BeamOperators, stati
         cable=_cable_system(st, ops, static, free, reduced) if scenario.solver.mode == "nonlinear" else None,
         dof_node_m=st.positions_m[free // DOF_PER_NODE],
         dof_component=free % DOF_PER_NODE,
+        ties=_ties(st, network.crossing_springs, reduced) if scenario.solver.crossing_clamps == "ties" else None,
     )
+
+
+def _ties(st: Structure, springs: np.ndarray, reduced: np.ndarray) -> Ties | None:
+    """The crossing clamps' components between two free DOFs, as :class:`Ties` (None if there are none); a
+    component with a constrained end only touches its free end's diagonal and stays in the band."""
+    a = reduced[DOF_PER_NODE * st.springs.node_a[springs][:, None] + np.arange(3)]
+    b = reduced[DOF_PER_NODE * np.maximum(st.springs.node_b[springs], 0)[:, None] + np.arange(3)]
+    k = st.springs.stiffness_N_m[springs]
+    keep = (a >= 0) & (b >= 0) & (st.springs.node_b[springs] >= 0)[:, None] & (k > 0.0)
+    if not keep.any():
+        return None
+    return Ties(dof_a=a[keep], dof_b=b[keep], stiffness_N_m=k[keep].astype(float))
 
 
 def _contact_wire_bends(scenario: Scenario, network: Network, ops: BeamOperators,

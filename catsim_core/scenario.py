@@ -605,6 +605,12 @@ class SolverParams:
             "element mean (it keeps the raw force from rippling at the element-passing frequency and gives a "
             "point force inside an element the wire's softness the cubic lacks); or none, an analysis option: "
             "the raw force is rougher and the filtered statistics converge more slowly in h")
+    crossing_clamps: Literal["ties", "band"] = param(
+        "ties", choices=("ties", "band"),
+        doc="how the linearized step solves the clamps that join two lines at a crossing: as unknown forces "
+            "of the step, with each line numbered on its own and the band as narrow as one line's (ties); or "
+            "inside the banded matrix, the lines numbered side by side and the band about as wide as both "
+            "(band, the scheme before; the same solution to rounding)")
     tension_stiffness: Literal["consistent", "chord"] = param(
         "consistent", choices=("consistent", "chord"),
         doc="the wires' static tension in the line's operators: on the beams' cubics (the consistent geometric "

@@ -49,7 +49,7 @@ def test_the_equation_order_changes_only_the_rounding(monkeypatch, name, over):
 
     scenario = load_scenario(bundled_scenario(name), over)
     split = simulate(scenario)
-    monkeypatch.setattr(Structure, "band_equations", lambda self, split: self.free_dofs())
+    monkeypatch.setattr(Structure, "band_equations", lambda self, split, off_band=None: self.free_dofs())
     plain = simulate(scenario)
     assert split.n_dof == plain.n_dof
     f_split, f_plain = split.history.contact_force_N, plain.history.contact_force_N

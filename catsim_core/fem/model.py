@@ -128,13 +128,16 @@ class Structure:
         mask[self.fixed_dofs] = False
         return np.flatnonzero(mask)
 
-    def coupled_nodes(self) -> np.ndarray:
-        """Pairs of nodes joined by a beam or a spring (springs to the ground left out), (k, 2) int."""
+    def coupled_nodes(self, off_band: np.ndarray | None = None) -> np.ndarray:
+        """Pairs of nodes joined by a beam or a spring (springs to the ground left out, and the springs
+        ``off_band``, spring indices), (k, 2) int."""
         sp_ = self.springs
         tied = sp_.node_b >= 0
+        if off_band is not None:
+            tied[off_band] = False
         return np.concatenate([self.beams.nodes, np.stack([sp_.node_a[tied], sp_.node_b[tied]], 1)])
 
-    def band_equations(self, split: np.ndarray) -> np.ndarray:
+    def band_equations(self, split: np.ndarray, off_band: np.ndarray | None = None) -> np.ndarray:
         """The free DOFs in equation order for a narrow band: node by node, except the ``split`` nodes.
 
         A node in ``split`` (a dropper top, between the contact wire and messenger nodes of its station)
@@ -148,6 +151,8 @@ class Structure:
         ----------
         split : ndarray (k,) int
             Nodes whose DOFs are split.
+        off_band : ndarray (m,) int, optional
+            Springs the band need not hold (the crossing clamps a linearized step solves as ties).
 
         Returns
         -------
@@ -156,7 +161,7 @@ class Structure:
         """
         free = self.free_dofs()
         node = free // DOF_PER_NODE
-        pairs = self.coupled_nodes()
+        pairs = self.coupled_nodes(off_band)
         key = node.astype(float)
         for t in np.unique(split):
             mine = np.flatnonzero(node == t)

@@ -6,8 +6,12 @@ turnout, Koyama et al. 2021, section 4.2) a *crossing clamp* joins them: both li
 crossing point and a spring of the clamp's stiffness joins the two nodes, unloaded in the design state
 (both wires are in equilibrium there on their own, at their own heights).
 
-Merged nodes are renumbered by reverse Cuthill-McKee so the matrices stay banded when lines run side by
-side; a single line keeps its station-by-station numbering.
+Each line keeps its own station-by-station numbering, one line after the other: with the crossing clamps
+solved as ties (``solver.crossing_clamps = "ties"``, :class:`catsim_core.solver.system.Ties`) nothing else
+joins two lines, so the effective matrix is as narrow as one line's band. With ``"band"`` (the scheme
+before) the merged nodes are renumbered by reverse Cuthill-McKee so the clamps fall inside the band, which
+then holds the lines side by side wherever they run together (half-bandwidth 53 on the crossing, 26 on the
+3 km section's overlap, against 20).
 """
 
 from __future__ import annotations
@@ -152,7 +156,10 @@ def build_network(scenario: Scenario) -> Network:
     )
     n_springs_lines = int(spring_offsets[-1])
     beam_offsets = np.concatenate([[0], np.cumsum([len(st.beams.nodes) for st in st_list])])
-    structure, perm_inv = _renumber(structure)
+    if scenario.solver.crossing_clamps == "band":
+        structure, perm_inv = _renumber(structure)
+    else:
+        perm_inv = np.arange(structure.n_nodes)
     out_lines = []
     for k, b in enumerate(built):
         def m(nodes: np.ndarray, k: int = k) -> np.ndarray:

@@ -641,13 +641,15 @@ def line_solve(fac, rhs):  # pragma: no cover - compiled
 def solve_step(fac, rhs,  # noqa: C901
                zc, zc_start, zc_len, c_dofs, c_w,
                zd, zd_start, zd_len, g_dd, top, messenger, clamp_static, clamp_k, play_force, has_play, law_offset,
+               zt, zt_start, zt_len, g_tt, g_td, tie_kc,
                delta_base, rate_const, alpha, beta, local, pan_c, stop_excess, stop_k, stop_engaged,
                in_c, pen, slack, dt, frozen, saved):  # pragma: no cover - compiled
     """``LinearizedStepper._solve_step`` in one compiled call: the same steps in the same order.
 
     Forward sweep of ``rhs``; the compliance between the unknowns (contacts ``zc``, slack clamps ``zd``,
-    stoppers) from window dot products, the fixed clamp Gram matrix ``g_dd`` and the pantograph part
-    ``pan_c``; the active-set laws (:func:`solve_laws`); the window adds and the backward sweep; the
+    ties, stoppers) from window dot products, the fixed clamp and tie Gram matrices ``g_dd``, ``g_tt`` and
+    ``g_td`` (ties against clamps) and the pantograph part ``pan_c``; a tie ``t`` is a slack clamp of
+    stiffness ``tie_kc[t]`` whose window is ``zt[2t + 1]`` minus ``zt[2t]`` (``LineCondensation._ties``); the active-set laws (:func:`solve_laws`); the window adds and the backward sweep; the
     clamp check, and the step again from the same ``U^-T rhs`` with the new slack set while it changes.
     ``saved`` (at least ``n_c + n_d`` rows of the window length) keeps the values the window adds
     overwrite, so that a retry restores them exactly. On success ``rhs`` holds the total right-hand side
@@ -666,6 +668,7 @@ def solve_step(fac, rhs,  # noqa: C901
     """
     n_c = delta_base.shape[0]
     n_d = top.shape[0]
+    n_t = tie_kc.shape[0]
     n_st = stop_k.shape[0]
     y = line_forward(fac, rhs)
     delta_rhs = np.empty(n_c)
@@ -683,8 +686,8 @@ def solve_step(fac, rhs,  # noqa: C901
     iterations = 0
     touched = 0
     retries = 0
-    saved_start = np.empty(n_c + n_d, np.int64)
-    saved_len = np.empty(n_c + n_d, np.int64)
+    saved_start = np.empty(n_c + n_d + 2 * n_t, np.int64)
+    saved_len = np.empty(n_c + n_d + 2 * n_t, np.int64)
     for _retry in range(n_d + 2):
         n_saved = 0
         n_sl = 0
@@ -708,8 +711,9 @@ def solve_step(fac, rhs,  # noqa: C901
         if n_short:
             for c in range(n_c):
                 delta_star[c] = delta_base[c] - _window_dot(zc[c], zc_len[c], zc_start[c], y, y.shape[0], 0)
-        n_u = n_c + n_sl + n_st
-        s1 = n_c + n_sl
+        st0 = n_c + n_sl
+        s1 = st0 + n_t
+        n_u = s1 + n_st
         h = np.zeros((n_u, n_u))
         for c1 in range(n_c):
             for c2 in range(n_c):
@@ -720,21 +724,37 @@ def solve_step(fac, rhs,  # noqa: C901
                 g = _window_dot(zc[c1], zc_len[c1], zc_start[c1], zd[j], zd_len[j], zd_start[j])
                 h[c1, n_c + jj] = g
                 h[n_c + jj, c1] = g
+            for t in range(n_t):
+                g = (_window_dot(zc[c1], zc_len[c1], zc_start[c1], zt[2 * t + 1], zt_len[2 * t + 1], zt_start[2 * t + 1])
+                     - _window_dot(zc[c1], zc_len[c1], zc_start[c1], zt[2 * t], zt_len[2 * t], zt_start[2 * t]))
+                h[c1, st0 + t] = g
+                h[st0 + t, c1] = g
             for s in range(n_st):
                 h[c1, s1 + s] = pan_c[c1, n_c + s]
                 h[s1 + s, c1] = pan_c[n_c + s, c1]
         for j1 in range(n_sl):
             for j2 in range(n_sl):
                 h[n_c + j1, n_c + j2] = g_dd[sl[j1], sl[j2]]
+            for t in range(n_t):
+                h[n_c + j1, st0 + t] = g_td[t, sl[j1]]
+                h[st0 + t, n_c + j1] = g_td[t, sl[j1]]
+        for t1 in range(n_t):
+            for t2 in range(n_t):
+                h[st0 + t1, st0 + t2] = g_tt[t1, t2]
         for s in range(n_st):
             for s2 in range(n_st):
                 h[s1 + s, s1 + s2] = pan_c[n_c + s, n_c + s2]
-        t_star = np.empty(n_sl)
-        kc = np.empty(n_sl)
+        t_star = np.empty(n_sl + n_t)
+        kc = np.empty(n_sl + n_t)
         for jj in range(n_sl):
             j = sl[jj]
             t_star[jj] = clamp_static[j] + clamp_k[j] * _window_dot(zd[j], zd_len[j], zd_start[j], y, y.shape[0], 0)
             kc[jj] = clamp_k[j]
+        for t in range(n_t):
+            t_star[n_sl + t] = tie_kc[t] * (_window_dot(zt[2 * t + 1], zt_len[2 * t + 1], zt_start[2 * t + 1], y,
+                                                        y.shape[0], 0)
+                                            - _window_dot(zt[2 * t], zt_len[2 * t], zt_start[2 * t], y, y.shape[0], 0))
+            kc[n_sl + t] = tie_kc[t]
         nu, delta, new_in, new_pen, _touch, engaged, its, tch, status = solve_laws(
             h, delta_star, rate_const, alpha, beta, dt, t_star, kc, stop_excess, stop_k, in_c, pen, stop_engaged,
             frozen)
@@ -750,6 +770,11 @@ def solve_step(fac, rhs,  # noqa: C901
             j = sl[jj]
             saved_start[n_saved], saved_len[n_saved] = zd_start[j], zd_len[j]
             _add_window(y, zd[j], zd_len[j], zd_start[j], nu[n_c + jj], saved[n_saved])
+            n_saved += 1
+        for p in range(2 * n_t):  # -f on a tie's DOF a (row 2t), +f on b (row 2t + 1)
+            f = nu[st0 + p // 2] if p % 2 else -nu[st0 + p // 2]
+            saved_start[n_saved], saved_len[n_saved] = zt_start[p], zt_len[p]
+            _add_window(y, zt[p], zt_len[p], zt_start[p], f, saved[n_saved])
             n_saved += 1
         u_out = line_backward(fac, y)
         new_slack = np.empty(n_d, np.bool_)

@@ -135,9 +135,12 @@ class LineCondensation:
         The line-wide passes of the factorised ``S``.
     influence_tolerance : float
         Relative size below which a window's tail is dropped.
+    s_stiff : float
+        ``S = s_stiff K_s + K_c + s_mass M``: the factor by which a tie's spring (``line.ties``) enters the
+        step, its stiffness-proportional damping included.
     """
 
-    def __init__(self, line: LineSystem, kernels: LineKernels, influence_tolerance: float):
+    def __init__(self, line: LineSystem, kernels: LineKernels, influence_tolerance: float, s_stiff: float = 1.0):
         self.line = line
         self.kernels = kernels
         self.n = line.n
@@ -173,6 +176,43 @@ class LineCondensation:
         self._clamp_gram = gram([(int(self.clamp_start[j]), self.clamp_z[j]) for j in range(n_d)])
         # the clamp law's arrays for the kernels' slack check: tension = offset + k (u[messenger] - u[top])
         self.clamp_law = line.clamp_law
+        self._ties(line, s_stiff)
+
+    def _ties(self, line: LineSystem, s_stiff: float) -> None:
+        """The ties' windows and their fixed Gram matrices (:class:`catsim_core.solver.system.Ties`).
+
+        A tie's force ``f`` acts along ``w = e_b - e_a`` (``-f`` on its DOF a, ``+f`` on b) and is
+        ``-s_stiff k w^T u``: the spring with its damping, as ``S`` would carry it. That is a slack clamp's
+        law (``mu = T* + k_j w_j^T u``) with ``k_j = -s_stiff k`` and no static part, so the law solver takes a
+        tie as one more slack clamp. Its window ``F^-1 w`` is two windows far apart (the two lines are numbered
+        one after the other), one per DOF: rows ``2t`` (DOF a) and ``2t + 1`` (DOF b) of the packed windows.
+        """
+        ties = line.ties
+        n_t = 0 if ties is None else len(ties.dof_a)
+        self.tie_kc = np.zeros(n_t) if ties is None else -s_stiff * ties.stiffness_N_m
+        self._zt = np.zeros((2 * n_t, self.capacity))
+        self._zt_len = np.zeros(2 * n_t, np.int64)
+        self._zt_start = np.zeros(2 * n_t, np.int64)
+        pieces = []
+        for t in range(n_t):
+            for side, dof in enumerate((ties.dof_a[t], ties.dof_b[t])):  # type: ignore[union-attr]
+                start, z = self.forward_window(np.array([dof]), np.ones(1))
+                self._zt[2 * t + side, :len(z)] = z
+                self._zt_start[2 * t + side], self._zt_len[2 * t + side] = start, len(z)
+                pieces.append((int(start), self._zt[2 * t + side, :len(z)]))
+        # w_t = e_b - e_a: its products are the b piece's minus the a piece's
+        sign = np.zeros((n_t, 2 * n_t))
+        sign[np.arange(n_t), 2 * np.arange(n_t)] = -1.0
+        sign[np.arange(n_t), 2 * np.arange(n_t) + 1] = 1.0
+        self._tie_sign = sign
+        self.tie_pieces = pieces
+        self._tie_gram = sign @ gram(pieces) @ sign.T  # (n_t, n_t)
+        clamp_windows = [(int(self.clamp_start[j]), self.clamp_z[j]) for j in range(len(self.clamp_z))]
+        self._tie_clamp_gram = sign @ cross_gram(pieces, clamp_windows)  # (n_t, n_d)
+
+    def tie_products(self, windows: list[tuple[int, np.ndarray]]) -> np.ndarray:
+        """``z_t . z_k`` of every tie ``t`` with the vectors given on ``windows``, (n_t, len(windows))."""
+        return self._tie_sign @ cross_gram(self.tie_pieces, windows)
 
     def forward_window(self, dofs: np.ndarray, weights: np.ndarray) -> tuple[int, np.ndarray]:
         """``z = U^-T w`` (``F^-1 w`` with the two-sided factor) for a vector with entries ``weights`` at
@@ -231,16 +271,21 @@ class LineCondensation:
                 delta_star = prob.delta_base - np.array([z @ y[start:start + len(z)] for start, z in contact_windows])
             clamp_windows = [(int(self.clamp_start[j]), self.clamp_z[j]) for j in sl]
             h = self._compliance(prob, g_cc, contact_windows, clamp_windows, sl)
-            t_star = np.array([
+            # the ties are slack clamps of stiffness tie_kc and no static force, after the slack ones
+            t_star = np.concatenate([np.array([
                 line.clamp_static_N[j] + line.clamp_stiffness_N_m[j] * (z @ y[start:start + len(z)])
                 for j, (start, z) in zip(sl, clamp_windows)
-            ])
+            ], float), self.tie_kc * self.tie_products([(0, y)])[:, 0]])
             nu, delta, new_in, new_pen, _touch, engaged = solve_laws(
                 self.kernels, h, delta_star, prob.rate_const, prob.alpha, prob.beta, dt, t_star,
-                line.clamp_stiffness_N_m[sl], prob.stop_excess, prob.stop_k, in_c, pen, prob.stop_engaged, counters,
-                frozen=frozen)
+                np.concatenate([line.clamp_stiffness_N_m[sl], self.tie_kc]), prob.stop_excess, prob.stop_k, in_c,
+                pen, prob.stop_engaged, counters, frozen=frozen)
             for (start, z), val in zip(contact_windows + clamp_windows, nu):
                 add(start, val * z)
+            for t in range(len(self.tie_kc)):  # -f on the tie's DOF a, +f on b
+                f = nu[len(contact_windows) + len(sl) + t]
+                for side, (start, z) in enumerate(self.tie_pieces[2 * t:2 * t + 2]):
+                    add(start, (2 * side - 1) * f * z)
             u_new = self.kernels.backward(y)
             new_slack, changed = self.kernels.slack_clamps(u_new, self.clamp_law, slack)
             if frozen or not changed:
@@ -256,18 +301,26 @@ class LineCondensation:
 
     def _compliance(self, prob: StepProblem, g_cc: np.ndarray, contact_windows: list, clamp_windows: list,
                     sl: np.ndarray) -> np.ndarray:
-        """The condensed compliance between the step's unknowns: contacts, slack clamps, stoppers (m/N)."""
-        n_c, n_sl, n_st = len(contact_windows), len(sl), len(prob.stop_k)
-        n_u = n_c + n_sl + n_st
-        s0 = n_c + n_sl
+        """The condensed compliance between the step's unknowns: contacts, slack clamps, ties, stoppers (m/N)."""
+        n_c, n_sl, n_t, n_st = len(contact_windows), len(sl), len(self.tie_kc), len(prob.stop_k)
+        n_u = n_c + n_sl + n_t + n_st
+        s1 = n_c + n_sl
+        s0 = s1 + n_t
         h = np.zeros((n_u, n_u))
-        # the line's compliance between the unknowns, z_k . z_l; the clamps' among themselves is fixed
+        # the line's compliance between the unknowns, z_k . z_l; the clamps' and ties' among themselves is fixed
         h[:n_c, :n_c] = g_cc
         if n_sl:
             g_cj = cross_gram(contact_windows, clamp_windows)
-            h[:n_c, n_c:s0] = g_cj
-            h[n_c:s0, :n_c] = g_cj.T
-            h[n_c:s0, n_c:s0] = self._clamp_gram[sl][:, sl]
+            h[:n_c, n_c:s1] = g_cj
+            h[n_c:s1, :n_c] = g_cj.T
+            h[n_c:s1, n_c:s1] = self._clamp_gram[sl][:, sl]
+        if n_t:
+            g_ct = self.tie_products(contact_windows).T
+            h[:n_c, s1:s0] = g_ct
+            h[s1:s0, :n_c] = g_ct.T
+            h[n_c:s1, s1:s0] = self._tie_clamp_gram[:, sl].T
+            h[s1:s0, n_c:s1] = self._tie_clamp_gram[:, sl]
+            h[s1:s0, s1:s0] = self._tie_gram
         # the pantograph compliance couples contacts (first n_c) and stoppers (last n_st), not clamps
         pc = prob.pan_compliance
         h[:n_c, :n_c] += pc[:n_c, :n_c]
@@ -280,7 +333,10 @@ class LineCondensation:
 
     def _total_rhs(self, total: np.ndarray, contacts: list[Contact], nu: np.ndarray, sl: np.ndarray,
                    short: np.ndarray) -> None:
-        """Add the solved nonlinear forces to the right-hand side in place: ``S u = total``."""
+        """Add the solved nonlinear forces to the right-hand side in place: ``S u = total``.
+
+        The ties' forces are left out: ``total`` is then ``(S + s_stiff K_t) u``, the effective matrix with
+        the ties in it, from which the update takes ``K_s u`` (``K_s`` holds the ties)."""
         line = self.line
         n_c = len(contacts)
         for k, c in enumerate(contacts):
@@ -311,13 +367,15 @@ class LineCondensation:
             zc_start[k], zc_len[k] = c.start, len(c.z)
             c_dofs[k, :len(c.dofs)] = c.dofs
             c_w[k, :len(c.dofs)] = c.weights
-        if self._saved.shape[0] < n_c + len(self._zd_len):
-            self._saved = np.empty((n_c + len(self._zd_len) + 4, self.capacity))
+        rows = n_c + len(self._zd_len) + len(self._zt_len)
+        if self._saved.shape[0] < rows:
+            self._saved = np.empty((rows + 4, self.capacity))
         line = self.line
         solved = self.kernels.solve_step(
             rhs, zc, zc_start, zc_len, c_dofs, c_w,
             self._zd, self._zd_start, self._zd_len, self._clamp_gram, line.clamp_top, line.clamp_messenger,
             line.clamp_static_N, line.clamp_stiffness_N_m, self.play_force, self.has_play, self.clamp_law[2],
+            self._zt, self._zt_start, self._zt_len, self._tie_gram, self._tie_clamp_gram, self.tie_kc,
             prob.delta_base, prob.rate_const, prob.alpha, prob.beta, prob.local, prob.pan_compliance,
             prob.stop_excess, prob.stop_k, prob.stop_engaged, in_c, pen, slack, dt, frozen, self._saved)
         u_new, nu, delta, new_in, new_pen, engaged, used, new_slack, its, touched, retries, status = solved

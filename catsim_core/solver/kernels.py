@@ -414,8 +414,10 @@ def _warm_up(compiled, two_sided: bool) -> None:
     compiled.solve_step(fac, rhs,
                         np.ones((1, 2)), i1, i1 + 2, i1.reshape(1, 1), f1.reshape(1, 1),
                         np.ones((1, 2)), i1, i1 + 2, 0.5 * f1.reshape(1, 1), i1, i1 + 1, f1, f1, 0.0 * f1, b1, f1,
+                        np.ones((2, 2)), np.zeros(2, np.int64), np.ones(2, np.int64), 0.5 * f1.reshape(1, 1),
+                        0.1 * f1.reshape(1, 1), -f1,
                         0.0 * f1, 0.0 * f1, f1, 0.0 * f1, f1, np.eye(2), 0.0 * f1, f1, b1, b1, b1, b1, 1.0, False,
-                        np.zeros((2, 2)))
+                        np.zeros((4, 2)))
     compiled.predictor(z, z, z, z, z, z, z, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.zeros(2))
     # the wire points (LineSystem.compiled_points), with and without the cubic, on one element
     cubic = (np.full((1, 12), -1, np.int64), np.ones((1, 3)), np.ones(1), np.zeros((1, 2, 3)))

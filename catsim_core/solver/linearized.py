@@ -92,14 +92,21 @@ class LinearizedStepper:
                                            a1 * nm.c1, a1 * nm.c4, a1 * nm.c5)
             self.s_mass = nm.c0 + nm.c1 * a0
             self.s_stiff = 1.0 + nm.c1 * a1
-            s = self.s_stiff * line.k_struct + self.k_clamp + sp.diags(self.s_mass * line.mass)
+            k_band = line.k_struct
+            if line.ties is not None:
+                # the crossing clamps leave the band and become unknowns of the step (system.Ties); their
+                # K_t u, damping included, is s_stiff k (u_a - u_b) there
+                k_band = (k_band - line.ties.matrix(self.n)).tocsr()
+                k_band.eliminate_zeros()
+            s = self.s_stiff * k_band + self.k_clamp + sp.diags(self.s_mass * line.mass)
             self.s_diagonal = s.diagonal()  # (n,) the effective matrix's diagonal (N/m, N m)
             factor = BandedCholesky(s)
             self.kd = factor.bandwidth
             opts = system.options
             self.kernels = LineKernels(factor._factor, resolve_kernels(opts.kernels), opts.factor, opts.threads, s)
             self._newmark = (nm.c0, nm.c1, nm.c2, nm.c3, nm.c4, nm.c5)
-            self.condensation = LineCondensation(line, self.kernels, system.options.influence_tolerance)
+            self.condensation = LineCondensation(line, self.kernels, system.options.influence_tolerance,
+                                                 self.s_stiff)
             self.window = self.condensation.window
             self.kinematics = PanheadKinematics(system)
             self.search = ContactSearch(system, self.kinematics, self.kernels)

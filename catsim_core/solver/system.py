@@ -49,6 +49,36 @@ class CableSystem:
 
 
 @dataclass(frozen=True)
+class Ties:
+    """Springs between two lines, kept out of the banded effective matrix: the crossing clamps.
+
+    A clamp joins two lines that are numbered one after the other, so in the effective matrix it would
+    couple DOFs thousands of rows apart. Numbered side by side instead, the two lines' wires make a band as
+    wide as both (53 on the crossing against 20 for one line). The linearized stepper factorises the lines
+    without these springs and solves each one's force as an unknown of the step, like a slack dropper's
+    correction (:class:`catsim_core.solver.condensation.LineCondensation`): the same solution, with the
+    narrow band (``solver.crossing_clamps = "ties"``).
+
+    Attributes
+    ----------
+    dof_a, dof_b : ndarray (n_t,) int
+        Reduced DOFs of the two ends of each spring component (one per direction of a clamp, both free).
+    stiffness_N_m : ndarray (n_t,)
+        Its stiffness (N/m).
+    """
+
+    dof_a: np.ndarray
+    dof_b: np.ndarray
+    stiffness_N_m: np.ndarray
+
+    def matrix(self, n: int) -> sp.csr_matrix:
+        """The springs' stiffness matrix over the line's ``n`` reduced DOFs (N/m)."""
+        a, b, k = self.dof_a, self.dof_b, self.stiffness_N_m
+        rows, cols = np.concatenate([a, b, a, b]), np.concatenate([a, b, b, a])
+        return sp.csr_matrix((np.concatenate([k, k, -k, -k]), (rows, cols)), shape=(n, n))
+
+
+@dataclass(frozen=True)
 class LineSystem:
     """The lines' linear operators about their static state, the dropper clamps and the contact wires.
 
@@ -110,6 +140,8 @@ class LineSystem:
         :meth:`sliding_offset_m`, :meth:`wire_point_m`, :meth:`contact_element_vector` on the cubic) and the
         outputs' line-wide part (:meth:`support_uplift_and_dropper_force`) are computed by numba kernels
         (``solver.kernels`` resolved to ``"compiled"``): the same numbers, several times faster per call.
+    ties : Ties or None
+        Springs kept out of ``k_struct``'s band (the crossing clamps; in ``k_struct``, not in the factor).
     """
 
     mass: np.ndarray
@@ -138,6 +170,7 @@ class LineSystem:
     wire_shape: WireShape | None = None
     contact_kink: bool = True
     compiled_points: bool = False
+    ties: Ties | None = None
 
     @property
     def n(self) -> int:
