@@ -14,6 +14,9 @@ With one forward and one backward substitution over the whole line it is solved 
 4. backward: ``u_{n+1} = U^-1 (y + Z nu)``; the clamp tensions are checked on the result and the step is
    repeated with the new slack set if any clamp changed state.
 
+Springs joining two lines (the crossing clamps, :class:`catsim_core.solver.system.Ties`) are not in ``S``:
+each is one more unknown force, with the linear law of its spring, solved with the others.
+
 :meth:`LineCondensation.solve` has two implementations with the same steps in the same order: numpy
 (this module) and one compiled call (``_compiled.solve_step``), chosen with the kernels.
 """
@@ -121,7 +124,7 @@ class StepSolution:
     penetrating: np.ndarray
     slack: np.ndarray
     new_slack: np.ndarray
-    rhs: np.ndarray  # S u = rhs, nonlinear forces included
+    rhs: np.ndarray  # (S + s_stiff K_t) u = rhs, nonlinear forces included (LineCondensation._total_rhs)
     stop_engaged: np.ndarray
 
 
@@ -333,10 +336,10 @@ class LineCondensation:
 
     def _total_rhs(self, total: np.ndarray, contacts: list[Contact], nu: np.ndarray, sl: np.ndarray,
                    short: np.ndarray) -> None:
-        """Add the solved nonlinear forces to the right-hand side in place: ``S u = total``.
+        """Add the solved nonlinear forces but the ties' to the right-hand side in place.
 
-        The ties' forces are left out: ``total`` is then ``(S + s_stiff K_t) u``, the effective matrix with
-        the ties in it, from which the update takes ``K_s u`` (``K_s`` holds the ties)."""
+        ``total`` is then ``(S + s_stiff K_t) u``: the effective matrix with the ties in it (``S u`` on a line
+        without ties), from which the update takes ``K_s u`` (``K_s`` holds the ties' springs)."""
         line = self.line
         n_c = len(contacts)
         for k, c in enumerate(contacts):

@@ -12,7 +12,9 @@ points, and slack corrections ``mu_j`` that cancel the force of a dropper clamp 
 
 Newmark-beta (``NewmarkConstants``) turns each step into ``S u_{n+1} = r_n + B nu`` with a constant
 ``S = K + c1 C + c0 M``, factorised once as ``S = U^T U`` (banded Cholesky) and solved exactly with one
-forward and one backward substitution over the whole line (:mod:`catsim_core.solver.condensation`).
+forward and one backward substitution over the whole line (:mod:`catsim_core.solver.condensation`). The
+springs that join two lines (crossing clamps) are left out of the factor and solved among the unknowns
+``nu``, so that the band stays one line's (:class:`~catsim_core.solver.system.Ties`).
 
 A step is a short pipeline, each stage in its own module:
 
