@@ -649,9 +649,10 @@ def solve_step(fac, rhs,  # noqa: C901
     Forward sweep of ``rhs``; the compliance between the unknowns (contacts ``zc``, slack clamps ``zd``,
     ties, stoppers) from window dot products, the fixed clamp and tie Gram matrices ``g_dd``, ``g_tt`` and
     ``g_td`` (ties against clamps) and the pantograph part ``pan_c``; a tie ``t`` is a slack clamp of
-    stiffness ``tie_kc[t]`` whose window is ``zt[2t + 1]`` minus ``zt[2t]`` (``LineCondensation._ties``); the active-set laws (:func:`solve_laws`); the window adds and the backward sweep; the
-    clamp check, and the step again from the same ``U^-T rhs`` with the new slack set while it changes.
-    ``saved`` (at least ``n_c + n_d`` rows of the window length) keeps the values the window adds
+    stiffness ``tie_kc[t]`` whose window is ``zt[2t + 1]`` minus ``zt[2t]`` (``LineCondensation._ties``); the
+    active-set laws (:func:`solve_laws`); the window adds and the backward sweep; the clamp check, and the
+    step again from the same ``U^-T rhs`` with the new slack set while it changes.
+    ``saved`` (at least ``n_c + n_d + 2 n_t`` rows of the window length) keeps the values the window adds
     overwrite, so that a retry restores them exactly. On success ``rhs`` holds the total right-hand side
     (nonlinear forces included) and ``u_out`` the solution.
 

@@ -53,7 +53,9 @@ def solve_laws(h, delta_star, rate_const, alpha, beta, dt, t_star, kc,  # noqa: 
     dt : float
         Time step (s).
     t_star, kc : ndarray (n_sl,)
-        Clamp tension without the unknown forces (N) and clamp stiffness (N/m) of each slack clamp.
+        Clamp tension without the unknown forces (N) and clamp stiffness (N/m) of each slack clamp. A tie
+        (a crossing clamp kept out of the factor, ``condensation.LineCondensation._ties``) comes as one more
+        slack clamp, with no static tension and ``kc = -s_stiff k`` (negative).
     stop_excess, stop_k : ndarray (n_st,)
         Stopper travel beyond its limit without the unknown forces (m) and stopper stiffness (N/m).
     in_c, pen : ndarray (n_c,) bool

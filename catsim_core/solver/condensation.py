@@ -139,11 +139,11 @@ class LineCondensation:
     influence_tolerance : float
         Relative size below which a window's tail is dropped.
     s_stiff : float
-        ``S = s_stiff K_s + K_c + s_mass M``: the factor by which a tie's spring (``line.ties``) enters the
-        step, its stiffness-proportional damping included.
+        ``S = s_stiff K_s + K_c + s_mass M`` (the factor holds ``S`` without the ties' springs): the factor
+        by which a tie's spring (``line.ties``) enters the step, its stiffness-proportional damping included.
     """
 
-    def __init__(self, line: LineSystem, kernels: LineKernels, influence_tolerance: float, s_stiff: float = 1.0):
+    def __init__(self, line: LineSystem, kernels: LineKernels, influence_tolerance: float, s_stiff: float):
         self.line = line
         self.kernels = kernels
         self.n = line.n
@@ -307,23 +307,23 @@ class LineCondensation:
         """The condensed compliance between the step's unknowns: contacts, slack clamps, ties, stoppers (m/N)."""
         n_c, n_sl, n_t, n_st = len(contact_windows), len(sl), len(self.tie_kc), len(prob.stop_k)
         n_u = n_c + n_sl + n_t + n_st
-        s1 = n_c + n_sl
-        s0 = s1 + n_t
+        t0 = n_c + n_sl  # the ties start here, the stoppers at s0
+        s0 = t0 + n_t
         h = np.zeros((n_u, n_u))
         # the line's compliance between the unknowns, z_k . z_l; the clamps' and ties' among themselves is fixed
         h[:n_c, :n_c] = g_cc
         if n_sl:
             g_cj = cross_gram(contact_windows, clamp_windows)
-            h[:n_c, n_c:s1] = g_cj
-            h[n_c:s1, :n_c] = g_cj.T
-            h[n_c:s1, n_c:s1] = self._clamp_gram[sl][:, sl]
+            h[:n_c, n_c:t0] = g_cj
+            h[n_c:t0, :n_c] = g_cj.T
+            h[n_c:t0, n_c:t0] = self._clamp_gram[sl][:, sl]
         if n_t:
             g_ct = self.tie_products(contact_windows).T
-            h[:n_c, s1:s0] = g_ct
-            h[s1:s0, :n_c] = g_ct.T
-            h[n_c:s1, s1:s0] = self._tie_clamp_gram[:, sl].T
-            h[s1:s0, n_c:s1] = self._tie_clamp_gram[:, sl]
-            h[s1:s0, s1:s0] = self._tie_gram
+            h[:n_c, t0:s0] = g_ct
+            h[t0:s0, :n_c] = g_ct.T
+            h[n_c:t0, t0:s0] = self._tie_clamp_gram[:, sl].T
+            h[t0:s0, n_c:t0] = self._tie_clamp_gram[:, sl]
+            h[t0:s0, t0:s0] = self._tie_gram
         # the pantograph compliance couples contacts (first n_c) and stoppers (last n_st), not clamps
         pc = prob.pan_compliance
         h[:n_c, :n_c] += pc[:n_c, :n_c]

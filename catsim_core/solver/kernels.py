@@ -284,8 +284,9 @@ class LineKernels:
                             k: np.ndarray) -> None:
         """``rhs -= K_c u`` in place for the dropper clamps' springs ``k`` between ``top`` and ``messenger``.
 
-        ``S = s_stiff K_s + K_c + s_mass M``: with the clamps' forces taken out of the solved step's
-        right-hand side, :meth:`update` gets ``K_s u_{n+1} = (rhs - s_mass M u_{n+1}) / s_stiff`` exactly.
+        ``S = s_stiff K_s + K_c + s_mass M`` (the ties' springs in ``K_s``: the solved right-hand side leaves
+        their forces out, ``condensation.LineCondensation._total_rhs``): with the clamps' forces taken out of
+        it, :meth:`update` gets ``K_s u_{n+1} = (rhs - s_mass M u_{n+1}) / s_stiff`` exactly.
         Each node has one clamp, so no DOF repeats.
         """
         if self.kind == "compiled":

@@ -74,11 +74,12 @@ class LinearizedStepper:
     search : ContactSearch
     pantographs : PantographOperators
     s_mass, s_stiff : float
-        ``S = s_stiff K_s + K_c + s_mass M``.
+        ``S = s_stiff K_s + K_c + s_mass M``, the effective matrix; the factor holds ``S - s_stiff K_t``, the
+        springs of the line's ties (``line.ties``) left out.
     s_diagonal : ndarray (n,)
-        The diagonal of ``S`` (N/m on translations, N m on rotations).
+        The diagonal of ``S``, the ties' springs in it (N/m on translations, N m on rotations).
     kd : int
-        Half-bandwidth of ``S``.
+        Half-bandwidth of the factor.
     """
 
     def __init__(self, system: System):
@@ -102,6 +103,9 @@ class LinearizedStepper:
                 k_band.eliminate_zeros()
             s = self.s_stiff * k_band + self.k_clamp + sp.diags(self.s_mass * line.mass)
             self.s_diagonal = s.diagonal()  # (n,) the effective matrix's diagonal (N/m, N m)
+            if line.ties is not None:  # the diagonal of the whole S, as with the clamps in the band
+                np.add.at(self.s_diagonal, line.ties.dof_a, self.s_stiff * line.ties.stiffness_N_m)
+                np.add.at(self.s_diagonal, line.ties.dof_b, self.s_stiff * line.ties.stiffness_N_m)
             factor = BandedCholesky(s)
             self.kd = factor.bandwidth
             opts = system.options
