@@ -592,6 +592,15 @@ def _window_dot(za, la, sa, zb, lb, sb):  # pragma: no cover - compiled
     return t
 
 
+@nb.njit(cache=True, nogil=True)
+def _tie_dot(zt, zt_len, zt_start, t, z, length, start):  # pragma: no cover - compiled
+    """``z_t . z`` of tie ``t``, whose window is its b piece (row ``2t + 1`` of ``zt``) minus its a piece (row
+    ``2t``), with a vector ``z`` given on a window (values ``z[:length]`` from DOF ``start``)."""
+    b, a = 2 * t + 1, 2 * t
+    return (_window_dot(zt[b], zt_len[b], zt_start[b], z, length, start)
+            - _window_dot(zt[a], zt_len[a], zt_start[a], z, length, start))
+
+
 @nb.njit(cache=True, fastmath=_FLAGS, nogil=True)
 def _add_window(y, z, length, start, scale, saved_row):  # pragma: no cover - compiled
     """``y[start:start + length] += scale * z[:length]``, the values it overwrites kept in ``saved_row``."""
@@ -712,8 +721,8 @@ def solve_step(fac, rhs,  # noqa: C901
         if n_short:
             for c in range(n_c):
                 delta_star[c] = delta_base[c] - _window_dot(zc[c], zc_len[c], zc_start[c], y, y.shape[0], 0)
-        st0 = n_c + n_sl
-        s1 = st0 + n_t
+        t0 = n_c + n_sl  # the ties start here, the stoppers at s1
+        s1 = t0 + n_t
         n_u = s1 + n_st
         h = np.zeros((n_u, n_u))
         for c1 in range(n_c):
@@ -726,10 +735,9 @@ def solve_step(fac, rhs,  # noqa: C901
                 h[c1, n_c + jj] = g
                 h[n_c + jj, c1] = g
             for t in range(n_t):
-                g = (_window_dot(zc[c1], zc_len[c1], zc_start[c1], zt[2 * t + 1], zt_len[2 * t + 1], zt_start[2 * t + 1])
-                     - _window_dot(zc[c1], zc_len[c1], zc_start[c1], zt[2 * t], zt_len[2 * t], zt_start[2 * t]))
-                h[c1, st0 + t] = g
-                h[st0 + t, c1] = g
+                g = _tie_dot(zt, zt_len, zt_start, t, zc[c1], zc_len[c1], zc_start[c1])
+                h[c1, t0 + t] = g
+                h[t0 + t, c1] = g
             for s in range(n_st):
                 h[c1, s1 + s] = pan_c[c1, n_c + s]
                 h[s1 + s, c1] = pan_c[n_c + s, c1]
@@ -737,11 +745,11 @@ def solve_step(fac, rhs,  # noqa: C901
             for j2 in range(n_sl):
                 h[n_c + j1, n_c + j2] = g_dd[sl[j1], sl[j2]]
             for t in range(n_t):
-                h[n_c + j1, st0 + t] = g_td[t, sl[j1]]
-                h[st0 + t, n_c + j1] = g_td[t, sl[j1]]
+                h[n_c + j1, t0 + t] = g_td[t, sl[j1]]
+                h[t0 + t, n_c + j1] = g_td[t, sl[j1]]
         for t1 in range(n_t):
             for t2 in range(n_t):
-                h[st0 + t1, st0 + t2] = g_tt[t1, t2]
+                h[t0 + t1, t0 + t2] = g_tt[t1, t2]
         for s in range(n_st):
             for s2 in range(n_st):
                 h[s1 + s, s1 + s2] = pan_c[n_c + s, n_c + s2]
@@ -752,9 +760,7 @@ def solve_step(fac, rhs,  # noqa: C901
             t_star[jj] = clamp_static[j] + clamp_k[j] * _window_dot(zd[j], zd_len[j], zd_start[j], y, y.shape[0], 0)
             kc[jj] = clamp_k[j]
         for t in range(n_t):
-            t_star[n_sl + t] = tie_kc[t] * (_window_dot(zt[2 * t + 1], zt_len[2 * t + 1], zt_start[2 * t + 1], y,
-                                                        y.shape[0], 0)
-                                            - _window_dot(zt[2 * t], zt_len[2 * t], zt_start[2 * t], y, y.shape[0], 0))
+            t_star[n_sl + t] = tie_kc[t] * _tie_dot(zt, zt_len, zt_start, t, y, y.shape[0], 0)
             kc[n_sl + t] = tie_kc[t]
         nu, delta, new_in, new_pen, _touch, engaged, its, tch, status = solve_laws(
             h, delta_star, rate_const, alpha, beta, dt, t_star, kc, stop_excess, stop_k, in_c, pen, stop_engaged,
@@ -773,7 +779,7 @@ def solve_step(fac, rhs,  # noqa: C901
             _add_window(y, zd[j], zd_len[j], zd_start[j], nu[n_c + jj], saved[n_saved])
             n_saved += 1
         for p in range(2 * n_t):  # -f on a tie's DOF a (row 2t), +f on b (row 2t + 1)
-            f = nu[st0 + p // 2] if p % 2 else -nu[st0 + p // 2]
+            f = nu[t0 + p // 2] if p % 2 else -nu[t0 + p // 2]
             saved_start[n_saved], saved_len[n_saved] = zt_start[p], zt_len[p]
             _add_window(y, zt[p], zt_len[p], zt_start[p], f, saved[n_saved])
             n_saved += 1

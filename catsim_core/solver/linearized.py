@@ -95,17 +95,13 @@ class LinearizedStepper:
                                            a1 * nm.c1, a1 * nm.c4, a1 * nm.c5)
             self.s_mass = nm.c0 + nm.c1 * a0
             self.s_stiff = 1.0 + nm.c1 * a1
-            k_band = line.k_struct
+            s = self.s_stiff * line.k_struct + self.k_clamp + sp.diags(self.s_mass * line.mass)
+            self.s_diagonal = s.diagonal()  # (n,) the effective matrix's diagonal, the ties in it (N/m, N m)
             if line.ties is not None:
-                # the crossing clamps leave the band and become unknowns of the step (system.Ties); their
-                # K_t u, damping included, is s_stiff k (u_a - u_b) there
-                k_band = (k_band - line.ties.matrix(self.n)).tocsr()
-                k_band.eliminate_zeros()
-            s = self.s_stiff * k_band + self.k_clamp + sp.diags(self.s_mass * line.mass)
-            self.s_diagonal = s.diagonal()  # (n,) the effective matrix's diagonal (N/m, N m)
-            if line.ties is not None:  # the diagonal of the whole S, as with the clamps in the band
-                np.add.at(self.s_diagonal, line.ties.dof_a, self.s_stiff * line.ties.stiffness_N_m)
-                np.add.at(self.s_diagonal, line.ties.dof_b, self.s_stiff * line.ties.stiffness_N_m)
+                # the crossing clamps leave the factor and become unknowns of the step (system.Ties), their
+                # s_stiff k (u_a - u_b) solved there; their couplings cancel to exact zeros, dropped
+                s = (s - self.s_stiff * line.ties.matrix(self.n)).tocsr()
+                s.eliminate_zeros()
             factor = BandedCholesky(s)
             self.kd = factor.bandwidth
             opts = system.options
