@@ -108,7 +108,11 @@ def test_the_ties_compliances_are_w_transposed_s_inverse_w() -> None:
 
 def test_two_lines_without_a_clamp_keep_their_own_band() -> None:
     # the overlap: two tension lengths side by side over three spans, nothing joining them
-    assert (_stepper("overlap_section", "ties").kd, _stepper("overlap_section", "band").kd) == (20, 26)
+    # each line's own half-bandwidth, 20; the band scheme's is reverse Cuthill-McKee's on the merged lines,
+    # whose tie-breaking moves with scipy's version (26 before, 25 with scipy 1.17.1): wider, whatever it is
+    ties, band = _stepper("overlap_section", "ties").kd, _stepper("overlap_section", "band").kd
+    assert ties == 20
+    assert band > ties
 
 
 @pytest.mark.parametrize("kernels", ["numpy", pytest.param("compiled", marks=needs_numba)])

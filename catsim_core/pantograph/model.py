@@ -116,15 +116,25 @@ class PantographModel:
         return (self.uplift_load * (uplift_N - self.static_uplift_N) + self.head_load * self.static_uplift_N
                 + self.base_z_load * base_z_m + self.base_vz_load * base_vz_m_s)
 
-    def point_operator(self, element: int, r: float) -> np.ndarray:
-        """Translation of the point at ``r`` (0..1) on contact element ``element`` per unit q, shape (3, n)."""
-        t = np.zeros((3, self.n_dof))
-        for node, w in zip(self.elements[element], (1.0 - r, r)):
-            for k in range(3):
-                d = self.node_dofs[node, k]
-                if d >= 0:
-                    t[k, d] += w
-        return t
+    def point_load(self, element: int, r: float, direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The load vector ``a = ((1 - r) T_a + r T_b)^T n`` of a unit force along ``direction`` (pantograph
+        frame) at ``r`` (0..1) on contact element ``element``, as the DOFs it touches and their weights.
+
+        At most six entries (three translations of each end node). A DOF may appear twice (the lumped
+        models' nodes share the head's DOF): the weights of a DOF add up, so ``a @ x`` is ``weights @ x[dofs]``
+        and ``S^-1 a`` is ``weights @ S^-1[dofs]``, and the dense ``a`` is
+        ``np.bincount(dofs, weights, minlength=n)``.
+
+        Returns
+        -------
+        dofs : ndarray (k,) int
+        weights : ndarray (k,)
+            (N/N, or m/m as the translation of the point along ``direction`` per unit q).
+        """
+        d = self.node_dofs[self.elements[element]]  # (2, 3): the end nodes' x, y, z DOFs
+        w = np.multiply.outer((1.0 - r, r), direction)  # (2, 3)
+        keep = d >= 0
+        return d[keep], w[keep]
 
     def base_force_N(self, q: np.ndarray, v: np.ndarray, uplift_N: float, base_z_m: float,
                      base_vz_m_s: float) -> float:

@@ -440,6 +440,22 @@ def remove_clamp_forces(rhs, u, top, messenger, k):  # pragma: no cover - compil
         rhs[messenger[j]] += f
 
 
+@nb.njit(cache=True, nogil=True)
+def pantograph_rhs(loads, load_scale, mass, c_ptr, c_idx, c_val, q, qd, qdd, cm, cd, order, out):  # pragma: no cover
+    """``PantographOperators._frame_rhs``: a frame's right-hand side (diagonal mass, CSR damping) in one pass:
+    ``out[k] = r[order[k]]`` with ``r = loads @ load_scale + mass (cm . (q, q', q'')) + C (cd . (q, q', q''))``
+    (``order``: the banded factor's numbering)."""
+    for k in range(order.shape[0]):
+        i = order[k]
+        acc = 0.0
+        for p in range(c_ptr[i], c_ptr[i + 1]):
+            j = c_idx[p]
+            acc += c_val[p] * (cd[0] * q[j] + cd[1] * qd[j] + cd[2] * qdd[j])
+        f = loads[i, 0] * load_scale[0] + loads[i, 1] * load_scale[1] + loads[i, 2] * load_scale[2] \
+            + loads[i, 3] * load_scale[3]
+        out[k] = f + mass[i] * (cm[0] * q[i] + cm[1] * qd[i] + cm[2] * qdd[i]) + acc
+
+
 # The predictor and the update are elementwise (nothing to vectorise by reassociation) and written without
 # fastmath: the update forms the next step's predictor with the predictor's own expression, and without
 # contraction into fused multiply-adds both give the same bits, so a run restored from a saved state (which

@@ -397,6 +397,8 @@ def _warm_up(compiled, two_sided: bool) -> None:
     compiled.panhead_pairs(np.zeros((2, 3)), np.array([[0, 1]]), idx, idx, np.zeros((1, 2, 3)),
                            np.full((1, 2, 3), -1, np.int64), idx, z, np.zeros((0, 2)), False)
     compiled.remove_clamp_forces(z.copy(), z, idx, idx, z[:1])
+    compiled.pantograph_rhs(np.zeros((2, 4)), np.zeros(4), z, np.zeros(3, np.int32), np.zeros(0, np.int32), z[:0], z, z,
+                            z, np.zeros(3), np.zeros(3), np.arange(2, dtype=np.int64), np.zeros(2))
     compiled.newmark_update_predict(z, z, z, 0.0, 1.0, *(np.zeros(2) for _ in range(5)), *(0.0,) * 10, np.zeros(2))
     i1, f1, b1 = np.zeros(1, np.int64), np.ones(1), np.zeros(1, bool)
     fac = (rows, np.ones(2), rows, np.ones(2), np.zeros(3), np.zeros(3), np.zeros(2))

@@ -112,7 +112,7 @@ class LinearizedStepper:
             self.window = self.condensation.window
             self.kinematics = PanheadKinematics(system)
             self.search = ContactSearch(system, self.kinematics, self.kernels)
-            self.pantographs = PantographOperators(system)
+            self.pantographs = PantographOperators(system, self.kernels)
 
     # ---------------------------------------------------------------------------------------------- start
     def initial_state(self, inputs: list[PantographInputs] | None = None) -> State:
@@ -277,9 +277,10 @@ class LinearizedStepper:
                 key = (i, pair.line, pair.part)
                 if pair.gap_m > _REACH_M and key not in state.pairs:
                     continue
-                a = pan.point_operator(pair.pan_element, pair.r).T @ (rot.T @ pair.normal)
-                nz = np.flatnonzero(a)
-                b = a[nz] @ self.pantographs.s_inv_t[i][nz]  # S_p^-1 a
+                # the panhead point's load vector touches at most six DOFs: S_p^-1 a from their rows
+                p_dofs, p_w = pan.point_load(pair.pan_element, pair.r, rot.T @ pair.normal)
+                a = np.bincount(p_dofs, p_w, minlength=pan.n_dof)
+                b = p_w @ self.pantographs.s_inv_t[i][p_dofs]  # S_p^-1 a
                 dofs, w = sysm.line.contact_element_vector(pair.element, pair.s, pair.normal)
                 start, z = self.condensation.forward_window(dofs, w)
                 contacts.append(Contact(i, key, pair.element, pair.s, pair.normal, pair.gap_m, dofs, w, a, b, start, z))

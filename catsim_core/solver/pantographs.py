@@ -1,21 +1,77 @@
 """The pantographs' part of a step: Newmark predictors, responses to the contact and stopper forces, update.
 
-Each pantograph is small (a few to a few hundred DOFs) and solved densely with the line's Newmark
-constants: ``S_p q_{n+1} = f_{n+1} + M (c0 q + c2 q' + c3 q'') + C (c1 q + c4 q' + c5 q'') - sum a_c lambda_c
-- sum w_s mu_s`` with ``S_p = K + c1 C + c0 M`` inverted once. The contact forces couple them to the line
+Each pantograph is small (a few to a few hundred DOFs) and solved with the line's Newmark constants:
+``S_p q_{n+1} = f_{n+1} + M (c0 q + c2 q' + c3 q'') + C (c1 q + c4 q' + c5 q'') - sum a_c lambda_c
+- sum w_s mu_s`` with ``S_p = K + c1 C + c0 M`` factorised once. The contact forces couple them to the line
 only through their load vectors ``a_c`` on the panhead.
+
+A lumped chain (a few DOFs) keeps ``S_p^-1`` dense. A 3D frame (:mod:`catsim_core.pantograph.frame3d`, 330
+DOFs) solves its predictor with the banded Cholesky factor of ``S_p`` in reverse Cuthill-McKee order
+(half-bandwidth 65 in that order, 149 in the frame's): in the step's loop, where the line's passes have pushed the pantograph's
+matrices out of the cache, the dense inverse's 0.87 MB took longer to read than the factor's 0.17 MB takes
+to solve. The responses to the contact forces, ``S_p^-1 a`` for an ``a`` on at most six DOFs, stay a sum of
+a few rows of the dense inverse.
 """
 
 from __future__ import annotations
 
-import numpy as np
-import scipy.sparse as sp
+from dataclasses import dataclass
 
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+from scipy.linalg import lapack
+from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+from catsim_core.pantograph.model import PantographModel
+from catsim_core.solver.kernels import LineKernels
 from catsim_core.solver.state import PantographInputs, State
 from catsim_core.solver.system import System
 
 _DENSE_PANTOGRAPH_DOFS = 16
-"""Pantographs with more DOFs than this (3D frames) keep their damping matrix sparse."""
+"""Pantographs with more DOFs than this (3D frames) keep their damping matrix sparse and their ``S_p`` banded."""
+
+
+@dataclass(frozen=True)
+class _BandedFrame:
+    """A frame pantograph's ``S_p`` as a banded Cholesky factor in a numbering of small bandwidth.
+
+    Attributes
+    ----------
+    order : ndarray (n,) int
+        The factor's numbering: its row ``k`` is the pantograph's DOF ``order[k]``.
+    position : ndarray (n,) int
+        The inverse: DOF ``i`` is the factor's row ``position[i]``.
+    factor : ndarray (kd + 1, n)
+        Upper Cholesky factor in LAPACK band storage (Fortran order, as ``dpbtrs`` reads it).
+    loads : ndarray (n, 4)
+        ``uplift_load``, ``head_load``, ``base_z_load``, ``base_vz_load`` side by side: ``f(t) = loads @
+        (F_up - F_0, F_0, z_b, z_b')``.
+    mass : ndarray (n,)
+        The frame's diagonal mass (kg, kg m^2).
+    damping : scipy.sparse.csr_matrix (n, n)
+        (N s/m, N m s/rad).
+    """
+
+    order: np.ndarray
+    position: np.ndarray
+    factor: np.ndarray
+    loads: np.ndarray
+    mass: np.ndarray
+    damping: sp.csr_matrix
+
+    @classmethod
+    def of(cls, s_p: np.ndarray, model: PantographModel, mass: np.ndarray, damping: sp.csr_matrix) -> _BandedFrame:
+        order = reverse_cuthill_mckee(sp.csr_matrix(s_p), symmetric_mode=True).astype(np.int64)
+        permuted = s_p[np.ix_(order, order)]
+        rows, cols = np.nonzero(permuted)
+        kd = int(np.abs(rows - cols).max())
+        band = np.zeros((kd + 1, len(order)))
+        for k in range(kd + 1):  # upper storage: band[kd + i - j, j] = S[i, j] for i <= j
+            band[kd - k, k:] = np.diagonal(permuted, k)
+        return cls(order=order, position=np.argsort(order), factor=np.asfortranarray(sla.cholesky_banded(band)),
+                   loads=np.stack([model.uplift_load, model.head_load, model.base_z_load, model.base_vz_load], axis=1),
+                   mass=mass, damping=damping)
 
 
 class PantographOperators:
@@ -24,6 +80,9 @@ class PantographOperators:
     Parameters
     ----------
     system : System
+    kernels : LineKernels
+        With compiled kernels a frame's right-hand side is formed in one compiled pass
+        (``_compiled.pantograph_rhs``, the numpy expression's arithmetic in another order).
 
     Attributes
     ----------
@@ -38,9 +97,17 @@ class PantographOperators:
     stop_limit_m, stop_k : ndarray (n_s,)
     """
 
-    def __init__(self, system: System):
+    def __init__(self, system: System, kernels: LineKernels):
         nm = system.plan.newmark
         self.system = system
+        self._rhs_kernel = None
+        if kernels.kind == "compiled":
+            from catsim_core.solver import _compiled
+
+            self._rhs_kernel = _compiled.pantograph_rhs
+        self._cm = np.array([nm.c0, nm.c2, nm.c3])
+        self._cd = np.array([nm.c1, nm.c4, nm.c5])
+        self._frames: list[_BandedFrame | None] = []
         self.s_inv: list[np.ndarray] = []
         self.s_inv_t: list[np.ndarray] = []
         self._mass_diag: list[np.ndarray | None] = []
@@ -53,7 +120,10 @@ class PantographOperators:
             # a 3D frame's mass is diagonal and its damping sparse: stored so
             diag = np.diag(p.mass_kg).copy()
             self._mass_diag.append(diag if np.array_equal(p.mass_kg, np.diag(diag)) else None)
-            self._damping.append(sp.csr_matrix(p.damping) if p.n_dof > _DENSE_PANTOGRAPH_DOFS else p.damping)
+            csr = sp.csr_matrix(p.damping) if p.n_dof > _DENSE_PANTOGRAPH_DOFS else None
+            self._damping.append(p.damping if csr is None else csr)
+            self._frames.append(_BandedFrame.of(sp_, p, diag, csr)
+                                if csr is not None and self._mass_diag[-1] is not None else None)
         pans = [ps.model for ps in system.pantographs]
         self.stop_pan = np.concatenate([np.full(p.n_stoppers, i, int) for i, p in enumerate(pans)]).astype(int)
         self.stop_w = [p.stopper_w[j] for p in pans for j in range(p.n_stoppers)]
@@ -67,6 +137,15 @@ class PantographOperators:
         q_star = []
         for i, ps in enumerate(self.system.pantographs):
             pan, inp = ps.model, inputs[i]
+            frame = self._frames[i]
+            if frame is not None:
+                scale = np.array([ps.lift_N + inp.lift_N - pan.static_uplift_N, pan.static_uplift_N, inp.base_dz_m,
+                                  inp.base_vz_m_s])
+                rhs = self._frame_rhs(frame, scale, state.q[i], state.qd[i], state.qdd[i])
+                x, info = lapack.dpbtrs(frame.factor, rhs, overwrite_b=1)
+                assert info == 0, f"dpbtrs: argument {-info} illegal"
+                q_star.append(x[frame.position])
+                continue
             f = pan.force(ps.lift_N + inp.lift_N, inp.base_dz_m, inp.base_vz_m_s)
             mq = nm.c0 * state.q[i] + nm.c2 * state.qd[i] + nm.c3 * state.qdd[i]
             diag = self._mass_diag[i]
@@ -74,6 +153,20 @@ class PantographOperators:
                    + self._damping[i] @ (nm.c1 * state.q[i] + nm.c4 * state.qd[i] + nm.c5 * state.qdd[i]))
             q_star.append(self.s_inv[i] @ rhs)
         return q_star
+
+    def _frame_rhs(self, frame: _BandedFrame, scale: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                   qdd: np.ndarray) -> np.ndarray:
+        """A frame's Newmark right-hand side in its factor's numbering, ``r[frame.order]`` with ``r = frame.loads
+        @ scale + M (cm . (q, q', q'')) + C (cd . (q, q', q''))`` (N), (n,)."""
+        cm, cd, mass, damping = self._cm, self._cd, frame.mass, frame.damping
+        if self._rhs_kernel is not None:
+            out = np.empty(len(q))
+            self._rhs_kernel(frame.loads, scale, mass, damping.indptr, damping.indices, damping.data, q, qd, qdd,
+                             cm, cd, frame.order, out)
+            return out
+        r = (frame.loads @ scale + mass * (cm[0] * q + cm[1] * qd + cm[2] * qdd)
+             + damping @ (cd[0] * q + cd[1] * qd + cd[2] * qdd))
+        return r[frame.order]
 
     def compliance(self, owners: list[int], vectors: list[np.ndarray], responses: list[np.ndarray]) -> np.ndarray:
         """``v_k . S_p^-1 v_l`` between unknowns on the same pantograph, 0 across pantographs.
