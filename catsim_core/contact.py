@@ -267,8 +267,10 @@ class WireIndex:
         # for many steps (this cache is the only mutable part and holds derived data only)
         self._unions: dict[tuple[int, int, int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
-    def candidates(self, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray:
-        """Sorted indices of the elements whose padded plan box overlaps ``[box_lo, box_hi]`` (x, y), (k,)."""
+    def near(self, box_lo: np.ndarray, box_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The elements registered in the cells that ``[box_lo, box_hi]`` (x, y) touches, sorted, (k,), with
+        their padded plan boxes' corners, (k, 2) each: :meth:`candidates` before the boxes' own test (which
+        the compiled contact search runs itself). Read-only arrays, cached for the last cell ranges."""
         c = self._cell
         span = (math.floor(box_lo[0] / c), math.floor(box_hi[0] / c), math.floor(box_lo[1] / c),
                 math.floor(box_hi[1] / c))
@@ -284,7 +286,11 @@ class WireIndex:
                 self._unions.clear()
             # with the union its elements' boxes, gathered once for the many queries that fall in it
             hit = self._unions[span] = (e, self._lo[e], self._hi[e])
-        e, lo, hi = hit
+        return hit
+
+    def candidates(self, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray:
+        """Sorted indices of the elements whose padded plan box overlaps ``[box_lo, box_hi]`` (x, y), (k,)."""
+        e, lo, hi = self.near(box_lo, box_hi)
         if len(e) == 0:
             return e
         keep = (lo[:, 0] <= box_hi[0]) & (hi[:, 0] >= box_lo[0]) & (lo[:, 1] <= box_hi[1]) & (hi[:, 1] >= box_lo[1])

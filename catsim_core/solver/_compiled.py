@@ -382,20 +382,55 @@ def _nearest_per_part(found, gap, element_part, n_parts):  # pragma: no cover - 
 
 
 @nb.njit(cache=True, nogil=True)
-def panhead_pairs(nodes, elements, element_part, cand, wire_static, wire_dofs, wire_line, u, lift,
-                  several):  # pragma: no cover - compiled
-    """``ContactSearch.pairs`` after the candidates, in one call, operation for operation as the Python search.
+def head_nodes(origin, rot, nodes_m, node_dofs, q):  # pragma: no cover - compiled
+    """``PanheadKinematics.head_nodes`` with the same arithmetic, (n_nodes, 3) (m), and the nodes' plan box
+    ``(x_lo, y_lo, x_hi, y_hi)``, (4,)."""
+    k = nodes_m.shape[0]
+    out = np.empty((k, 3))
+    box = np.empty(4)
+    for i in range(k):
+        d0, d1, d2 = node_dofs[i, 0], node_dofs[i, 1], node_dofs[i, 2]
+        l0 = nodes_m[i, 0] + (q[d0] if d0 >= 0 else 0.0)
+        l1 = nodes_m[i, 1] + (q[d1] if d1 >= 0 else 0.0)
+        l2 = nodes_m[i, 2] + (q[d2] if d2 >= 0 else 0.0)
+        for c in range(3):
+            out[i, c] = origin[c] + l0 * rot[c, 0] + l1 * rot[c, 1] + l2 * rot[c, 2]
+        if i == 0 or out[i, 0] < box[0]:
+            box[0] = out[i, 0]
+        if i == 0 or out[i, 1] < box[1]:
+            box[1] = out[i, 1]
+        if i == 0 or out[i, 0] > box[2]:
+            box[2] = out[i, 0]
+        if i == 0 or out[i, 1] > box[3]:
+            box[3] = out[i, 1]
+    return out, box
 
-    The candidate elements' displaced ends; per OCL in increasing order (every candidate as one OCL unless
-    ``several``) the nearest crossing of each panhead element (``nearest_pairs``), a worn wire's running-surface
-    ``lift`` ((n_elements, 2) m, or (0, 2) for new wires) added to its gap, and per panhead part the crossing
-    with the smallest gap.
+
+@nb.njit(cache=True, nogil=True)
+def panhead_pairs(nodes, box, elements, element_part, near, near_lo, near_hi, wire_static, wire_dofs, wire_line, u,
+                  lift, several):  # pragma: no cover - compiled
+    """``ContactSearch.pairs`` after the head's nodes, in one call, operation for operation as the Python search.
+
+    The candidates: the elements ``near`` the nodes' plan ``box`` (``WireIndex.near``, with their padded
+    boxes' corners ``near_lo`` and ``near_hi``) whose box overlaps it (``WireIndex.candidates``). Their
+    displaced ends; per OCL in increasing order (every candidate as one OCL unless ``several``) the nearest
+    crossing of each panhead element (``nearest_pairs``), a worn wire's running-surface ``lift``
+    ((n_elements, 2) m, or (0, 2) for new wires) added to its gap, and per panhead part the crossing with the
+    smallest gap.
 
     Returns
     -------
     count, and per pair found (the first ``count`` rows): OCL, part, wire element, s, panhead element, r,
     normal (3,) and gap
     """
+    keep = np.empty(near.shape[0], np.bool_)
+    for i in range(near.shape[0]):
+        keep[i] = (near_lo[i, 0] <= box[2]) and (near_hi[i, 0] >= box[0]) and (near_lo[i, 1] <= box[3]) \
+            and (near_hi[i, 1] >= box[1])
+    cand = near[keep]
+    if cand.shape[0] == 0:
+        no = np.empty(0, np.int64)
+        return 0, no, no, no, np.empty(0), no, np.empty(0), np.empty((0, 3)), np.empty(0)
     m = elements.shape[0]
     ends = _displaced_ends(cand, wire_static, wire_dofs, u)
     head_a, head_b = np.empty((m, 3)), np.empty((m, 3))

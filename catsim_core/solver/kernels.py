@@ -394,8 +394,10 @@ def _warm_up(compiled, two_sided: bool) -> None:
     e3 = np.zeros((1, 3))
     compiled.nearest_pairs(np.zeros((1, 2, 3)), e3, e3, no.copy(), idx.copy(), z[:1].copy(), z[:1].copy(), e3.copy(),
                            z[:1].copy())
-    compiled.panhead_pairs(np.zeros((2, 3)), np.array([[0, 1]]), idx, idx, np.zeros((1, 2, 3)),
-                           np.full((1, 2, 3), -1, np.int64), idx, z, np.zeros((0, 2)), False)
+    compiled.head_nodes(np.zeros(3), np.eye(3), np.zeros((2, 3)), np.full((2, 3), -1, np.int64), z)
+    compiled.panhead_pairs(np.zeros((2, 3)), np.zeros(4), np.array([[0, 1]]), idx, idx, np.zeros((1, 2)),
+                           np.zeros((1, 2)), np.zeros((1, 2, 3)), np.full((1, 2, 3), -1, np.int64), idx, z,
+                           np.zeros((0, 2)), False)
     compiled.remove_clamp_forces(z.copy(), z, idx, idx, z[:1])
     compiled.pantograph_rhs(np.zeros((2, 4)), np.zeros(4), z, np.zeros(3, np.int32), np.zeros(0, np.int32), z[:0], z, z,
                             z, np.zeros(3), np.zeros(3), np.arange(2, dtype=np.int64), np.zeros(2))

@@ -371,8 +371,9 @@ def _last_penetration(line: LineSystem, c: Contact, last: PairState | None, move
     first order (README, "Convergence in element length and time step").
     """
     if along_path and last is not None:
+        flat = (0.0 if line.wire_surface_lift_m is None  # a new wire has no flat: its lift is 0 everywhere
+                else float(line.surface_lift_m(c.element, c.s) - line.surface_lift_m(last.element, last.s)))
         return (-last.gap_m + float(c.normal @ line.sliding_offset_m(c.element, c.s, u))
                 - float(last.normal @ line.sliding_offset_m(last.element, last.s, u))
-                - last.force_N * (local_m_N - last.local_m_N)
-                - float(line.surface_lift_m(c.element, c.s) - line.surface_lift_m(last.element, last.s)))
+                - last.force_N * (local_m_N - last.local_m_N) - flat)
     return -c.gap_m - moved_m - (0.0 if last is None else last.force_N) * local_m_N

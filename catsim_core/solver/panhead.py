@@ -103,8 +103,12 @@ class PanheadKinematics:
         return cache[x_p]
 
     def head_nodes(self, pan: int, origin: np.ndarray, rot: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """Global positions of the panhead's contact nodes displaced by ``q`` (m), (n_nodes, 3)."""
+        """Global positions of the panhead's contact nodes displaced by ``q`` (m), (n_nodes, 3).
+
+        ``origin + local @ rot.T`` written out term by term, in the order ``_compiled.head_nodes`` sums them:
+        the compiled contact search gets the same nodes bit for bit.
+        """
         p = self.system.pantographs[pan].model
         d = p.node_dofs
         local = p.nodes_m + np.where(d >= 0, q[np.maximum(d, 0)], 0.0)
-        return origin + local @ rot.T
+        return origin + local[:, 0:1] * rot[:, 0] + local[:, 1:2] * rot[:, 1] + local[:, 2:3] * rot[:, 2]

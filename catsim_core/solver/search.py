@@ -78,7 +78,8 @@ class ContactSearch:
             line = system.line
             lift = line.wire_surface_lift_m
             # the compiled search's arrays: its arithmetic is the Python search's (see _compiled.panhead_pairs)
-            self._compiled = (_compiled.panhead_pairs, [np.asarray(k, np.int64) for k in self._element_part],
+            self._compiled = (_compiled.head_nodes, _compiled.panhead_pairs,
+                              [np.asarray(k, np.int64) for k in self._element_part],
                               np.ascontiguousarray(line.wire_static_m, float),
                               np.ascontiguousarray(line.wire_dofs, np.int64),
                               np.ascontiguousarray(line.wire_line, np.int64),
@@ -104,12 +105,12 @@ class ContactSearch:
         line = self.system.line
         kin = self.kinematics
         origin, rot = kin.head_frame(pan, x_p, lever, pose)
+        if self._compiled is not None:
+            return self._pairs_compiled(pan, origin, rot, q, u)
         nodes = kin.head_nodes(pan, origin, rot, q)
         cand = line.wire_index.candidates(nodes[:, :2].min(axis=0), nodes[:, :2].max(axis=0))
         if len(cand) == 0:
             return []
-        if self._compiled is not None:
-            return self._pairs_compiled(pan, nodes, cand, u)
         d = line.wire_dofs[cand]
         ends = line.wire_static_m[cand] + np.where(d >= 0, u[np.maximum(d, 0)], 0.0)
         lines = line.wire_line[cand]
@@ -149,11 +150,19 @@ class ContactSearch:
             p.gap_m += float(p.normal @ line.wire_offset_m(p.element, p.s, u))
         return pairs
 
-    def _pairs_compiled(self, pan: int, nodes: np.ndarray, cand: np.ndarray, u: np.ndarray) -> list[Pair]:
-        """:meth:`pairs` from the candidates on, in one compiled call (the same numbers, a few times faster)."""
-        kernel, parts, static, dofs, lines, lift = self._compiled  # type: ignore[misc]
+    def _pairs_compiled(self, pan: int, origin: np.ndarray, rot: np.ndarray, q: np.ndarray,
+                        u: np.ndarray) -> list[Pair]:
+        """:meth:`pairs` from the head frame on in two compiled calls (the same numbers, a few times faster): the
+        head's nodes with their plan box, then the pairs among the elements the wire index holds near it."""
+        head, kernel, parts, static, dofs, lines, lift = self._compiled  # type: ignore[misc]
+        model = self.system.pantographs[pan].model
+        nodes, box = head(origin, rot, model.nodes_m, model.node_dofs, q)
+        near, near_lo, near_hi = self.system.line.wire_index.near(box[:2], box[2:])
+        if len(near) == 0:
+            return []
         count, w, part, element, s, pan_element, r, normal, gap = kernel(
-            nodes, self._elements[pan], parts[pan], cand, static, dofs, lines, u, lift, self._several_lines)
+            nodes, box, self._elements[pan], parts[pan], near, near_lo, near_hi, static, dofs, lines, u, lift,
+            self._several_lines)
         return self._on_cubic([Pair(int(w[k]), int(part[k]), int(element[k]), float(s[k]), int(pan_element[k]),
                                     float(r[k]), normal[k], float(gap[k])) for k in range(count)], u)
 
