@@ -270,7 +270,8 @@ class WireIndex:
     def near(self, box_lo: np.ndarray, box_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The elements registered in the cells that ``[box_lo, box_hi]`` (x, y) touches, sorted, (k,), with
         their padded plan boxes' corners, (k, 2) each: :meth:`candidates` before the boxes' own test (which
-        the compiled contact search runs itself). Read-only arrays, cached for the last cell ranges."""
+        the compiled contact search runs itself). The arrays are cached for the last cell ranges: not to be
+        changed."""
         c = self._cell
         span = (math.floor(box_lo[0] / c), math.floor(box_hi[0] / c), math.floor(box_lo[1] / c),
                 math.floor(box_hi[1] / c))

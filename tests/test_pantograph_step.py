@@ -1,6 +1,7 @@
-"""The pantographs' part of a step (:mod:`catsim_core.solver.pantographs`) on the 3D frame: the predictor from the
-banded factor of ``S_p`` against a dense solve of its definition, and a panhead point's load vector against
-the motion of the point it describes."""
+"""The pantographs' part of a step (:mod:`catsim_core.solver.pantographs`) and the panhead geometry the contact
+search starts from: the 3D frame's predictor from the banded factor of ``S_p`` against a dense solve of its
+definition, a panhead point's load vector against the motion of the point it describes, the compiled head nodes
+against the Python ones, and a diverged panhead stopping the step."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import pytest
 from catsim_core.accelerators import compiled_available
 from catsim_core.model import build_model
 from catsim_core.scenario import bundled_scenario, load_scenario
+from catsim_core.solver.errors import StepError
 from catsim_core.solver.linearized import LinearizedStepper
 from catsim_core.solver.state import PantographInputs
 
@@ -27,6 +29,7 @@ def test_frame_predictor_solves_its_newmark_equation(kernels: str) -> None:
     stepper = LinearizedStepper(model.system)
     ops = stepper.pantographs
     assert ops._frames[0] is not None  # the 330-DOF frame takes the banded path
+    assert (ops._rhs_kernel is not None) == (kernels == "compiled")
     state = stepper.initial_state()
     rng = np.random.default_rng(7)
     n = model.system.pantographs[0].model.n_dof
@@ -40,14 +43,18 @@ def test_frame_predictor_solves_its_newmark_equation(kernels: str) -> None:
     q, qd, qdd = state.q[0], state.qd[0], state.qdd[0]
     rhs = (f + p.mass_kg @ (nm.c0 * q + nm.c2 * qd + nm.c3 * qdd)
            + p.damping @ (nm.c1 * q + nm.c4 * qd + nm.c5 * qdd))
-    expected = np.linalg.solve(p.stiffness + nm.c1 * p.damping + nm.c0 * p.mass_kg, rhs)
+    s_p = p.stiffness + nm.c1 * p.damping + nm.c0 * p.mass_kg
+    expected = np.linalg.solve(s_p, rhs)
     np.testing.assert_allclose(q_star, expected, rtol=0.0, atol=1e-11 * np.abs(expected).max())
+    # the responses' rows S_p^-1 come from the same factor: S_p S_p^-1 = I
+    np.testing.assert_allclose(s_p @ ops.s_inv[0], np.eye(n), rtol=0.0, atol=1e-10)
 
 
-def test_point_load_is_the_points_translation_along_the_direction(crossing) -> None:
+@pytest.mark.parametrize("name", ["koyama2021_crossing", "en50318_2002"])
+def test_point_load_is_the_points_translation_along_the_direction(name: str) -> None:
     # a . q is the displacement along n of the point at r on the element: ((1 - r) x_a + r x_b) . n, each end
-    # node moved by q at its translation DOFs (model module docstring)
-    p = crossing.system.pantographs[0].model
+    # node moved by q at its translation DOFs (model module docstring); the lumped head's two nodes share a DOF
+    p = build_model(load_scenario(bundled_scenario(name))).system.pantographs[0].model
     rng = np.random.default_rng(3)
     q = rng.standard_normal(p.n_dof)
     n = np.array([0.1, -0.2, 0.97]) / np.linalg.norm([0.1, -0.2, 0.97])
@@ -59,3 +66,34 @@ def test_point_load_is_the_points_translation_along_the_direction(crossing) -> N
             a, b = p.elements[element]
             assert len(dofs) <= 6
             np.testing.assert_allclose(w @ q[dofs], ((1 - r) * moved[a] + r * moved[b]) @ n, rtol=1e-13, atol=1e-15)
+            dense = np.bincount(dofs, w, minlength=p.n_dof)
+            np.testing.assert_allclose(dense @ q, w @ q[dofs], rtol=1e-13, atol=1e-15)
+
+
+@needs_numba
+def test_compiled_head_nodes_are_the_python_ones_bit_for_bit(crossing) -> None:
+    from catsim_core.solver import _compiled
+
+    stepper = LinearizedStepper(crossing.system)
+    kin, p = stepper.kinematics, crossing.system.pantographs[0].model
+    rng = np.random.default_rng(11)
+    for trial in range(20):
+        origin = rng.normal(0.0, 50.0, 3)
+        rot, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+        rot.flags.writeable = trial % 2 == 0  # the kinematics' cached frames are read-only
+        q = rng.normal(0.0, 0.01, p.n_dof)
+        nodes, box = _compiled.head_nodes(origin, rot, p.nodes_m, np.asarray(p.node_dofs, np.int64), q)
+        expected = kin.head_nodes(0, origin, rot, q)
+        assert np.array_equal(nodes, expected)
+        assert np.array_equal(box, [*expected[:, :2].min(axis=0), *expected[:, :2].max(axis=0)])
+
+
+@pytest.mark.parametrize("kernels", ["numpy", pytest.param("compiled", marks=needs_numba)])
+def test_a_panhead_gone_to_nan_stops_the_step_with_a_step_error(kernels: str) -> None:
+    model = build_model(load_scenario(bundled_scenario("koyama2021_crossing"), [f"solver.kernels={kernels}"]))
+    stepper = LinearizedStepper(model.system)
+    state = stepper.initial_state()
+    p = model.system.pantographs[0].model
+    state.q[0][p.node_dofs[-1, 2]] = np.nan  # the last contact node's height
+    with pytest.raises(StepError, match="pantograph 1 at .* not finite"):
+        stepper.step(state, [PantographInputs()])

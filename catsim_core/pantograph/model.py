@@ -125,6 +125,15 @@ class PantographModel:
         and ``S^-1 a`` is ``weights @ S^-1[dofs]``, and the dense ``a`` is
         ``np.bincount(dofs, weights, minlength=n)``.
 
+        Parameters
+        ----------
+        element : int
+            Contact element (index into ``elements``).
+        r : float
+            Place of the point on it, 0 at its first node, 1 at its second.
+        direction : ndarray (3,)
+            Unit vector of the force in the pantograph frame (x running, y lateral, z up).
+
         Returns
         -------
         dofs : ndarray (k,) int

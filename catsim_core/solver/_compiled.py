@@ -384,10 +384,11 @@ def _nearest_per_part(found, gap, element_part, n_parts):  # pragma: no cover - 
 @nb.njit(cache=True, nogil=True)
 def head_nodes(origin, rot, nodes_m, node_dofs, q):  # pragma: no cover - compiled
     """``PanheadKinematics.head_nodes`` with the same arithmetic, (n_nodes, 3) (m), and the nodes' plan box
-    ``(x_lo, y_lo, x_hi, y_hi)``, (4,)."""
+    ``(x_lo, y_lo, x_hi, y_hi)``, (4,): all NaN if a node is not finite (a diverged pantograph)."""
     k = nodes_m.shape[0]
     out = np.empty((k, 3))
     box = np.empty(4)
+    finite = True
     for i in range(k):
         d0, d1, d2 = node_dofs[i, 0], node_dofs[i, 1], node_dofs[i, 2]
         l0 = nodes_m[i, 0] + (q[d0] if d0 >= 0 else 0.0)
@@ -395,6 +396,7 @@ def head_nodes(origin, rot, nodes_m, node_dofs, q):  # pragma: no cover - compil
         l2 = nodes_m[i, 2] + (q[d2] if d2 >= 0 else 0.0)
         for c in range(3):
             out[i, c] = origin[c] + l0 * rot[c, 0] + l1 * rot[c, 1] + l2 * rot[c, 2]
+            finite = finite and out[i, c] - out[i, c] == 0.0  # NaN and infinity fail
         if i == 0 or out[i, 0] < box[0]:
             box[0] = out[i, 0]
         if i == 0 or out[i, 1] < box[1]:
@@ -403,6 +405,8 @@ def head_nodes(origin, rot, nodes_m, node_dofs, q):  # pragma: no cover - compil
             box[2] = out[i, 0]
         if i == 0 or out[i, 1] > box[3]:
             box[3] = out[i, 1]
+    if not finite:
+        box[:] = np.nan
     return out, box
 
 

@@ -394,7 +394,10 @@ def _warm_up(compiled, two_sided: bool) -> None:
     e3 = np.zeros((1, 3))
     compiled.nearest_pairs(np.zeros((1, 2, 3)), e3, e3, no.copy(), idx.copy(), z[:1].copy(), z[:1].copy(), e3.copy(),
                            z[:1].copy())
-    compiled.head_nodes(np.zeros(3), np.eye(3), np.zeros((2, 3)), np.full((2, 3), -1, np.int64), z)
+    frozen_frame = np.eye(3)
+    frozen_frame.flags.writeable = False  # PanheadKinematics caches its frames read-only: another numba type
+    for frame in (np.eye(3), frozen_frame):
+        compiled.head_nodes(np.zeros(3), frame, np.zeros((2, 3)), np.full((2, 3), -1, np.int64), z)
     compiled.panhead_pairs(np.zeros((2, 3)), np.zeros(4), np.array([[0, 1]]), idx, idx, np.zeros((1, 2)),
                            np.zeros((1, 2)), np.zeros((1, 2, 3)), np.full((1, 2, 3), -1, np.int64), idx, z,
                            np.zeros((0, 2)), False)

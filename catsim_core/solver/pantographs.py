@@ -5,12 +5,12 @@ Each pantograph is small (a few to a few hundred DOFs) and solved with the line'
 - sum w_s mu_s`` with ``S_p = K + c1 C + c0 M`` factorised once. The contact forces couple them to the line
 only through their load vectors ``a_c`` on the panhead.
 
-A lumped chain (a few DOFs) keeps ``S_p^-1`` dense. A 3D frame (:mod:`catsim_core.pantograph.frame3d`, 330
-DOFs) solves its predictor with the banded Cholesky factor of ``S_p`` in reverse Cuthill-McKee order
-(half-bandwidth 65 in that order, 149 in the frame's): in the step's loop, where the line's passes have pushed the pantograph's
-matrices out of the cache, the dense inverse's 0.87 MB took longer to read than the factor's 0.17 MB takes
-to solve. The responses to the contact forces, ``S_p^-1 a`` for an ``a`` on at most six DOFs, stay a sum of
-a few rows of the dense inverse.
+A lumped chain (a few DOFs) keeps ``S_p^-1`` dense. A 3D frame (:mod:`catsim_core.pantograph.frame3d`) solves
+its predictor with the banded Cholesky factor of ``S_p`` in reverse Cuthill-McKee order, whose band is a
+fraction of the frame's own numbering's: in the step's loop, where the line's passes have pushed the
+pantograph's matrices out of the cache, the dense inverse took longer to read than the factor, a fifth of its
+size, takes to solve (README, "Speed"). The responses to the contact forces, ``S_p^-1 a`` for an ``a`` on at
+most six DOFs, are sums of a few rows of ``S_p^-1``, which for a frame is made from the same factor.
 """
 
 from __future__ import annotations
@@ -29,7 +29,8 @@ from catsim_core.solver.state import PantographInputs, State
 from catsim_core.solver.system import System
 
 _DENSE_PANTOGRAPH_DOFS = 16
-"""Pantographs with more DOFs than this (3D frames) keep their damping matrix sparse and their ``S_p`` banded."""
+"""Pantographs with more DOFs than this (3D frames) keep their damping matrix sparse and, with a diagonal mass,
+their ``S_p`` banded (:class:`_BandedFrame`)."""
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,8 @@ class _BandedFrame:
 
     @classmethod
     def of(cls, s_p: np.ndarray, model: PantographModel, mass: np.ndarray, damping: sp.csr_matrix) -> _BandedFrame:
+        """The factor of ``s_p`` (n, n) in reverse Cuthill-McKee order, with ``model``'s loads, the diagonal
+        ``mass`` (n,) and the sparse ``damping`` the right-hand side needs."""
         order = reverse_cuthill_mckee(sp.csr_matrix(s_p), symmetric_mode=True).astype(np.int64)
         permuted = s_p[np.ix_(order, order)]
         rows, cols = np.nonzero(permuted)
@@ -73,6 +76,16 @@ class _BandedFrame:
                    loads=np.stack([model.uplift_load, model.head_load, model.base_z_load, model.base_vz_load], axis=1),
                    mass=mass, damping=damping)
 
+    def solve_ordered(self, rhs: np.ndarray) -> np.ndarray:
+        """``S_p^-1 r`` for ``rhs = r[order]`` (consumed), in the pantograph's numbering, (n,) or (n, k)."""
+        x, info = lapack.dpbtrs(self.factor, rhs, overwrite_b=1)
+        assert info == 0, f"dpbtrs: argument {-info} illegal"
+        return x[self.position]
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """``S_p^-1 rhs``, (n,) or (n, k)."""
+        return self.solve_ordered(np.array(rhs[self.order], float, order="F"))
+
 
 class PantographOperators:
     """The fixed matrices of every pantograph's step and the stoppers of all of them in order.
@@ -82,7 +95,7 @@ class PantographOperators:
     system : System
     kernels : LineKernels
         With compiled kernels a frame's right-hand side is formed in one compiled pass
-        (``_compiled.pantograph_rhs``, the numpy expression's arithmetic in another order).
+        (``_compiled.pantograph_rhs``, the numpy expression's numbers to rounding).
 
     Attributes
     ----------
@@ -115,15 +128,17 @@ class PantographOperators:
         for ps in system.pantographs:
             p = ps.model
             sp_ = p.stiffness + nm.c1 * p.damping + nm.c0 * p.mass_kg
-            self.s_inv.append(np.linalg.inv(sp_))
-            self.s_inv_t.append(np.ascontiguousarray(self.s_inv[-1].T))
             # a 3D frame's mass is diagonal and its damping sparse: stored so
             diag = np.diag(p.mass_kg).copy()
             self._mass_diag.append(diag if np.array_equal(p.mass_kg, np.diag(diag)) else None)
             csr = sp.csr_matrix(p.damping) if p.n_dof > _DENSE_PANTOGRAPH_DOFS else None
             self._damping.append(p.damping if csr is None else csr)
-            self._frames.append(_BandedFrame.of(sp_, p, diag, csr)
-                                if csr is not None and self._mass_diag[-1] is not None else None)
+            frame = (_BandedFrame.of(sp_, p, diag, csr) if csr is not None and self._mass_diag[-1] is not None
+                     else None)
+            self._frames.append(frame)
+            # with a factor, the responses' rows come from it too: the same operator as the predictor's
+            self.s_inv.append(np.linalg.inv(sp_) if frame is None else frame.solve(np.eye(p.n_dof)))
+            self.s_inv_t.append(np.ascontiguousarray(self.s_inv[-1].T))
         pans = [ps.model for ps in system.pantographs]
         self.stop_pan = np.concatenate([np.full(p.n_stoppers, i, int) for i, p in enumerate(pans)]).astype(int)
         self.stop_w = [p.stopper_w[j] for p in pans for j in range(p.n_stoppers)]
@@ -142,9 +157,7 @@ class PantographOperators:
                 scale = np.array([ps.lift_N + inp.lift_N - pan.static_uplift_N, pan.static_uplift_N, inp.base_dz_m,
                                   inp.base_vz_m_s])
                 rhs = self._frame_rhs(frame, scale, state.q[i], state.qd[i], state.qdd[i])
-                x, info = lapack.dpbtrs(frame.factor, rhs, overwrite_b=1)
-                assert info == 0, f"dpbtrs: argument {-info} illegal"
-                q_star.append(x[frame.position])
+                q_star.append(frame.solve_ordered(rhs))
                 continue
             f = pan.force(ps.lift_N + inp.lift_N, inp.base_dz_m, inp.base_vz_m_s)
             mq = nm.c0 * state.q[i] + nm.c2 * state.qd[i] + nm.c3 * state.qdd[i]

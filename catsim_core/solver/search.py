@@ -11,11 +11,12 @@ modelled lines.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from catsim_core.solver.errors import ContactSearchError, DewirementError
+from catsim_core.solver.errors import ContactSearchError, DewirementError, StepError
 from catsim_core.solver.kernels import LineKernels
 from catsim_core.solver.panhead import PanheadKinematics
 from catsim_core.solver.state import NO_POSE, Pose
@@ -78,6 +79,9 @@ class ContactSearch:
             line = system.line
             lift = line.wire_surface_lift_m
             # the compiled search's arrays: its arithmetic is the Python search's (see _compiled.panhead_pairs)
+            # the panheads' nodes typed as the warm-up compiled them (lumped models build them as Python ints)
+            self._heads = [(np.ascontiguousarray(p.model.nodes_m, float),
+                            np.ascontiguousarray(p.model.node_dofs, np.int64)) for p in system.pantographs]
             self._compiled = (_compiled.head_nodes, _compiled.panhead_pairs,
                               [np.asarray(k, np.int64) for k in self._element_part],
                               np.ascontiguousarray(line.wire_static_m, float),
@@ -106,8 +110,10 @@ class ContactSearch:
         kin = self.kinematics
         origin, rot = kin.head_frame(pan, x_p, lever, pose)
         if self._compiled is not None:
-            return self._pairs_compiled(pan, origin, rot, q, u)
+            return self._pairs_compiled(pan, x_p, origin, rot, q, u)
         nodes = kin.head_nodes(pan, origin, rot, q)
+        if not np.isfinite(nodes).all():
+            raise _not_finite(pan, x_p)
         cand = line.wire_index.candidates(nodes[:, :2].min(axis=0), nodes[:, :2].max(axis=0))
         if len(cand) == 0:
             return []
@@ -150,13 +156,14 @@ class ContactSearch:
             p.gap_m += float(p.normal @ line.wire_offset_m(p.element, p.s, u))
         return pairs
 
-    def _pairs_compiled(self, pan: int, origin: np.ndarray, rot: np.ndarray, q: np.ndarray,
+    def _pairs_compiled(self, pan: int, x_p: float, origin: np.ndarray, rot: np.ndarray, q: np.ndarray,
                         u: np.ndarray) -> list[Pair]:
         """:meth:`pairs` from the head frame on in two compiled calls (the same numbers, a few times faster): the
         head's nodes with their plan box, then the pairs among the elements the wire index holds near it."""
         head, kernel, parts, static, dofs, lines, lift = self._compiled  # type: ignore[misc]
-        model = self.system.pantographs[pan].model
-        nodes, box = head(origin, rot, model.nodes_m, model.node_dofs, q)
+        nodes, box = head(origin, rot, *self._heads[pan], q)
+        if not math.isfinite(box[0]):
+            raise _not_finite(pan, x_p)
         near, near_lo, near_hi = self.system.line.wire_index.near(box[:2], box[2:])
         if len(near) == 0:
             return []
@@ -199,3 +206,10 @@ class ContactSearch:
                     f"the end of its collector (half width {half_width:.3f} m): the panhead has lost the wire "
                     "(dewirement; stagger, wind or lateral motion beyond the working width)")
         return ContactSearchError(f"{where} has no contact wire over its panhead: it has left the modelled lines")
+
+
+def _not_finite(pan: int, x_p: float) -> StepError:
+    """The error of a panhead whose nodes are not finite: its pantograph has diverged (the line's own check,
+    ``stepping.check_not_diverged``, runs every few steps and on the line's DOFs alone)."""
+    return StepError(f"pantograph {pan + 1} at {x_p:.2f} m: its panhead's position is not finite (NaN or infinite): "
+                     "the run has diverged")
