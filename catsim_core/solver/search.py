@@ -79,7 +79,7 @@ class ContactSearch:
             line = system.line
             lift = line.wire_surface_lift_m
             # the compiled search's arrays: its arithmetic is the Python search's (see _compiled.panhead_pairs)
-            # the panheads' nodes typed as the warm-up compiled them (lumped models build them as Python ints)
+            # the panheads' nodes typed as the warm-up compiled them (an int array is int32 on Windows, numpy 1)
             self._heads = [(np.ascontiguousarray(p.model.nodes_m, float),
                             np.ascontiguousarray(p.model.node_dofs, np.int64)) for p in system.pantographs]
             self._compiled = (_compiled.head_nodes, _compiled.panhead_pairs,
