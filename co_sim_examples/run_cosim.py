@@ -38,7 +38,7 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from co_sim_examples.host.coupling import BUNDLED, DIST, ROOT, ScenarioFacts, component_parameters, scenario_facts
-from co_sim_examples.host.master import cosimulate
+from co_sim_examples.host.master import CoSimulationError, cosimulate
 
 if TYPE_CHECKING:  # catsim_core is imported only after the FMUs are loaded (they bring their own copy)
     from catsim_core.statistics import ContactForceStatistics
@@ -439,8 +439,12 @@ def main(argv: list[str] | None = None) -> int:
         _print_benchmark(benchmark(args.scenario, fmu_dir=args.fmu_dir, stop_time_s=args.stop_time,
                                    repeat=args.repeat, catenary_only=args.catenary_only), args.repeat)
         return 0
-    r = run(args.scenario, fmu_dir=args.fmu_dir, stop_time_s=args.stop_time, out_dir=args.out,
-            plots=not args.no_plots)
+    try:
+        r = run(args.scenario, fmu_dir=args.fmu_dir, stop_time_s=args.stop_time, out_dir=args.out,
+                plots=not args.no_plots)
+    except CoSimulationError as err:  # an FMU refused a step: its reason, not a traceback
+        print(f"run_cosim: error: {err}", file=sys.stderr)
+        return 1
     print(f"{len(r.time_s) - 1} steps of {r.step_s} s in {r.wall_time_s:.1f} s (set-up {r.setup_time_s:.1f} s)")
     if r.statistics is not None:
         for key, value in r.statistics.as_dict().items():

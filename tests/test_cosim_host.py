@@ -324,10 +324,38 @@ def child_refused_step(dist):
 
     try:
         cosimulate(dist, {"tunnel_aero": {}}, step_s=-1e-3, n_steps=3)
-    except FMICallException as err:
-        return err.function, err.status
+    except FMICallException as err:  # still one for a master that catches fmpy's exception
+        return err.function, err.status, err.component, err.time_s, err.message, str(err)
     return None
 
 
 def test_master_raises_on_a_step_an_fmu_refuses(dist):
-    assert in_fresh_process(child_refused_step, dist) == ("fmi2DoStep", 2)  # fmi2Discard: a negative step
+    function, status, component, time_s, message, text = in_fresh_process(child_refused_step, dist)
+    assert (function, status, component, time_s) == ("fmi2DoStep", 2, "tunnel_aero", 0.0)  # fmi2Discard
+    # the FMU's own reason for refusing the negative step, in the error's text
+    assert message and message in text
+    assert text.startswith("tunnel_aero: fmi2DoStep at t = 0 s answered discard: ")
+
+
+def child_main(argv):
+    import contextlib
+    import io
+
+    sys.path.insert(0, str(ROOT))
+    from co_sim_examples import run_cosim
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        code = run_cosim.main(argv)
+    return code, err.getvalue()
+
+
+def test_run_cosim_answers_a_refused_step_with_one_line(dist, tmp_path):
+    # the FMUs are built for the EN 50318 line: the crossing's two OCLs do not fit, and the catenary says so
+    crossing = ROOT / "catsim_core" / "scenarios" / "koyama2021_crossing.toml"
+    code, err = in_fresh_process(child_main, ["--scenario", str(crossing), "--fmu-dir", str(dist), "--stop-time",
+                                              "0.01", "--no-plots", "--out", str(tmp_path / "out")])
+    assert code == 1
+    assert err.count("\n") == 1 and err.startswith("run_cosim: error: catenary: fmi2DoStep at t = 0 s answered ")
+    assert "does not fit this FMU" in err and "build_fmu.py --scenario" in err
+    assert not (tmp_path / "out").exists()  # nothing written for a run that did not happen

@@ -88,6 +88,10 @@ class Slave:
         self._thunks = thunks  # alive as long as the instance
         return cb
 
+    def last_complaint(self) -> str:
+        """The last message this instance logged with fmi2Discard, fmi2Error or fmi2Fatal ("" if none)."""
+        return next((text for status, _category, text in reversed(self.logs) if status >= 2), "")
+
     def refs(self, names: Iterable[str]) -> list[int]:
         """The value references of ``names``.
 

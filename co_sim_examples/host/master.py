@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from fmpy.fmi1 import FMICallException
 
 from co_sim_examples.host.coupling import COMPONENTS, CONNECTIONS, Component, Connection, connections_among
 
@@ -198,8 +199,10 @@ def cosimulate(fmu_dir: str | Path, parameters: Mapping[str, Mapping], *, step_s
     ------
     KeyError
         A name in ``parameters`` that is no component.
-    FMICallException
-        An FMI call that answered worse than fmi2Warning (fmi2Discard from a refused step, ...).
+    CoSimulationError
+        An FMI call of the communication loop that answered worse than fmi2Warning (fmi2Discard from a refused
+        step, ...): an ``FMICallException`` that also names the component, the time and the FMU's last error
+        or discard message.
     """
     from fmpy.fmi2 import fmi2Boolean, fmi2Real
 
@@ -235,7 +238,12 @@ def cosimulate(fmu_dir: str | Path, parameters: Mapping[str, Mapping], *, step_s
             prepare(t)()
         steps = [(slaves[name].fmu.dll.fmi2DoStep, slaves[name].fmu.component, [prepare(t).call for t in calls])
                  for name, calls in zip(plan.order, plan.after_step)]
-        rec, rec_boolean, wall, cpu = _loop(steps, real.values, boolean.values, start_time_s, step_s, n_steps)
+        try:
+            rec, rec_boolean, wall, cpu = _loop(steps, real.values, boolean.values, start_time_s, step_s, n_steps)
+        except _LoopFailure as failure:
+            name = plan.order[failure.component]
+            raise CoSimulationError(failure.function, failure.status, name, failure.time_s,
+                                    slaves[name].last_complaint()) from None
     finally:
         for s in slaves.values():
             s.free()
@@ -256,15 +264,49 @@ def _channels(present, plan, rec: np.ndarray, rec_boolean: np.ndarray) -> dict[s
     return channels
 
 
+class CoSimulationError(FMICallException):
+    """An FMI call of the communication loop that failed: which component, when, and what its FMU logged.
+
+    Attributes
+    ----------
+    function : str
+    status : int
+        (from ``FMICallException``)
+    component : str
+        The component whose call failed.
+    time_s : float
+        The communication point the step started from.
+    message : str
+        The component's last fmi2Discard, fmi2Error or fmi2Fatal log message ("" if it logged none).
+    """
+
+    def __init__(self, function: str, status: int, component: str, time_s: float, message: str):
+        super().__init__(function=function, status=status)
+        self.component, self.time_s, self.message = component, time_s, message
+
+    def __str__(self) -> str:
+        label = ["ok", "warning", "discard", "error", "fatal", "pending"][self.status] if 0 <= self.status < 6 else \
+            "illegal return code"
+        said = f": {self.message}" if self.message else " (the FMU logged no reason)"
+        return f"{self.component}: {self.function} at t = {self.time_s:.6g} s answered {label}{said}"
+
+
+class _LoopFailure(Exception):
+    """Raised by :func:`_loop`: the index of the failing component in ``steps``, the call, its status, the time."""
+
+    def __init__(self, component: int, function: str, status: int, time_s: float):
+        super().__init__(function)
+        self.component, self.function, self.status, self.time_s = component, function, status, time_s
+
+
 def _loop(steps, row: np.ndarray, row_boolean: np.ndarray, start_time_s: float, step_s: float, n_steps: int):
     """Step ``n_steps`` times; the rows after the transfers of each step, from the one before the first.
 
     ``steps``: per component, its fmi2DoStep, its fmi2Component and the ``PreparedCall.call`` tuples that
     follow its step. Returns the Real and Boolean records (n + 1 rows), the wall and the processor time.
+    A call answering worse than fmi2Warning raises :class:`_LoopFailure`.
     """
     from fmpy.fmi2 import fmi2True, fmi2Warning
-
-    from co_sim_examples.host.fmu import FMICallException
 
     rec = np.full((n_steps + 1, len(row)), np.nan)
     rec_boolean = np.zeros((n_steps + 1, len(row_boolean)), bool)
@@ -272,13 +314,13 @@ def _loop(steps, row: np.ndarray, row_boolean: np.ndarray, start_time_s: float, 
     t_loop, c_loop = time.perf_counter(), time.process_time()
     for i in range(n_steps):
         t = start_time_s + i * step_s
-        for do_step, component, transfers in steps:
+        for k, (do_step, component, transfers) in enumerate(steps):
             status = do_step(component, t, step_s, fmi2True)
             if status > fmi2Warning:
-                raise FMICallException(function="fmi2DoStep", status=status)
+                raise _LoopFailure(k, "fmi2DoStep", status, t)
             for function, args, name in transfers:
                 status = function(*args)
                 if status > fmi2Warning:
-                    raise FMICallException(function=name, status=status)
+                    raise _LoopFailure(k, name, status, t)
         rec[i + 1], rec_boolean[i + 1] = row, row_boolean
     return rec, rec_boolean, time.perf_counter() - t_loop, time.process_time() - c_loop
