@@ -432,14 +432,14 @@ def main(argv: list[str] | None = None) -> int:
                         help="with --benchmark: the FMU alone against the core in one process, in rounds taking turns")
     args = parser.parse_args(argv)
     _check_benchmark_options(parser, args)
-    if args.in_turns:
-        _print_in_turns(overhead_in_turns(args.scenario, fmu_dir=args.fmu_dir))
-        return 0
-    if args.benchmark:
-        _print_benchmark(benchmark(args.scenario, fmu_dir=args.fmu_dir, stop_time_s=args.stop_time,
-                                   repeat=args.repeat, catenary_only=args.catenary_only), args.repeat)
-        return 0
     try:
+        if args.in_turns:
+            _print_in_turns(overhead_in_turns(args.scenario, fmu_dir=args.fmu_dir))
+            return 0
+        if args.benchmark:
+            _print_benchmark(benchmark(args.scenario, fmu_dir=args.fmu_dir, stop_time_s=args.stop_time,
+                                       repeat=args.repeat, catenary_only=args.catenary_only), args.repeat)
+            return 0
         r = run(args.scenario, fmu_dir=args.fmu_dir, stop_time_s=args.stop_time, out_dir=args.out,
                 plots=not args.no_plots)
     except CoSimulationError as err:  # an FMU refused a step: its reason, not a traceback

@@ -359,3 +359,16 @@ def test_run_cosim_answers_a_refused_step_with_one_line(dist, tmp_path):
     assert err.count("\n") == 1 and err.startswith("run_cosim: error: catenary: fmi2DoStep at t = 0 s answered ")
     assert "does not fit this FMU" in err and "build_fmu.py --scenario" in err
     assert not (tmp_path / "out").exists()  # nothing written for a run that did not happen
+
+
+def test_a_cosimulation_error_survives_pickling_with_its_fields():
+    # the benchmark runs its masters in a process pool, which sends an exception back pickled
+    import pickle
+
+    from co_sim_examples.host.master import CoSimulationError
+
+    err = CoSimulationError("fmi2SetReal", 3, "car_body", 0.25, "input out of range")
+    back = pickle.loads(pickle.dumps(err))
+    assert (back.function, back.status, back.component, back.time_s, back.message) == \
+        ("fmi2SetReal", 3, "car_body", 0.25, "input out of range")
+    assert str(back) == "car_body: fmi2SetReal at t = 0.25 s answered error: input out of range"

@@ -284,6 +284,11 @@ class CoSimulationError(FMICallException):
         super().__init__(function=function, status=status)
         self.component, self.time_s, self.message = component, time_s, message
 
+    def __reduce__(self):
+        # picklable (the benchmark runs its masters in a process pool): rebuilt from its own fields, not from
+        # the message that BaseException keeps as its args
+        return type(self), (self.function, self.status, self.component, self.time_s, self.message)
+
     def __str__(self) -> str:
         label = ["ok", "warning", "discard", "error", "fatal", "pending"][self.status] if 0 <= self.status < 6 else \
             "illegal return code"
