@@ -372,3 +372,4 @@ def test_a_cosimulation_error_survives_pickling_with_its_fields():
     assert (back.function, back.status, back.component, back.time_s, back.message) == \
         ("fmi2SetReal", 3, "car_body", 0.25, "input out of range")
     assert str(back) == "car_body: fmi2SetReal at t = 0.25 s answered error: input out of range"
+    assert repr(back) == f"CoSimulationError({str(back)!r})"  # what a sweep's recorded failure shows

@@ -283,6 +283,7 @@ class CoSimulationError(FMICallException):
     def __init__(self, function: str, status: int, component: str, time_s: float, message: str):
         super().__init__(function=function, status=status)
         self.component, self.time_s, self.message = component, time_s, message
+        self.args = (str(self),)  # what repr and a task's recorded failure (dask) show
 
     def __reduce__(self):
         # picklable (the benchmark runs its masters in a process pool): rebuilt from its own fields, not from
