@@ -137,7 +137,7 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, ssp: 
         if not execution.step(n_steps):
             status = execution.status()
             raise RuntimeError(f"libcosim: simulation failed at t = {status.current_time} ns "
-                               f"(error code {status.error_code})")
+                               f"(error code {status.error_code}; the FMUs' reasons are in libcosim's log above)")
         wall = time.perf_counter() - t_loop
         time_ns, channels = _time_series(observer, where, n_steps)
         if not release:
@@ -186,7 +186,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ssp", help="run this SSP archive instead of writing one")
     parser.add_argument("--stop-time", type=float, default=0.3, help="simulated time (s)")
     args = parser.parse_args(argv)
-    r = run(args.scenario, ssp=args.ssp, stop_time_s=args.stop_time)
+    try:
+        r = run(args.scenario, ssp=args.ssp, stop_time_s=args.stop_time)
+    except RuntimeError as err:  # libcosim refused the run: one line, not a traceback
+        print(f"run_libcosim: error: {err}", file=sys.stderr)
+        return 1
     f = r.channels["catsim.pan1.contact_force"]
     print(f"{len(r.time_s) - 1} steps of {STEP_NS} ns in {r.wall_time_s:.1f} s (set-up {r.setup_time_s:.1f} s)")
     print(f"contact force: mean {f.mean():.3f} N, std {f.std():.3f} N, min {f.min():.3f} N, max {f.max():.3f} N")

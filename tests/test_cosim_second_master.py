@@ -121,3 +121,29 @@ def test_libcosim_matches_fmpy_master(dist, scenario, ssp):
     assert ch_l["catsim.pan1.position"][0] == ch_f["catsim.pan1.position"][0]
     np.testing.assert_allclose(ch_l["catsim.pan1.position"][1:], ch_f["catsim.pan1.position"][1:] - dx[1:] + dx[:-1],
                                rtol=0, atol=1e-11)
+
+
+def child_libcosim_main(ssp):
+    import contextlib
+    import io
+
+    sys.path.insert(0, str(ROOT))
+    from co_sim_examples.run_libcosim import main
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):  # libcosim's own log goes to the process's stderr, not here
+        code = main(["--ssp", str(ssp), "--stop-time", "0.01"])
+    return code, err.getvalue()
+
+
+@needs_libcosim
+def test_run_libcosim_answers_a_failed_run_with_one_line(dist, tmp_path):
+    # the FMUs are built for the EN 50318 line: the crossing's two OCLs do not fit them
+    sys.path.insert(0, str(ROOT))
+    from co_sim_examples.host.ssp import write_ssp
+
+    crossing = ROOT / "catsim_core" / "scenarios" / "koyama2021_crossing.toml"
+    bad = write_ssp(tmp_path / "crossing.ssp", dist, crossing, stop_time_s=0.01)
+    code, err = in_fresh_process(child_libcosim_main, bad)
+    assert code == 1
+    assert err.count("\n") == 1 and err.startswith("run_libcosim: error: libcosim: simulation failed at t = 0 ns")
