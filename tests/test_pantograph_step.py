@@ -1,7 +1,8 @@
 """The pantographs' part of a step (:mod:`catsim_core.solver.pantographs`) and the panhead geometry the contact
 search starts from: the 3D frame's predictor from the banded factor of ``S_p`` against a dense solve of its
 definition, a panhead point's load vector against the motion of the point it describes, the compiled head nodes
-against the Python ones, and a diverged panhead stopping the step."""
+against the Python ones, a pair's vectors in two compiled calls against the steps they replace, and a
+diverged panhead stopping the step."""
 
 from __future__ import annotations
 
@@ -86,6 +87,38 @@ def test_compiled_head_nodes_are_the_python_ones_bit_for_bit(crossing) -> None:
         expected = kin.head_nodes(0, origin, rot, q)
         assert np.array_equal(nodes, expected)
         assert np.array_equal(box, [*expected[:, :2].min(axis=0), *expected[:, :2].max(axis=0)])
+
+
+@needs_numba
+@pytest.mark.parametrize("name", ["en50318_2002", "koyama2021_crossing"])
+def test_a_pairs_vectors_in_two_compiled_calls_are_the_step_by_step_ones_bit_for_bit(name: str) -> None:
+    # the lumped head (two nodes sharing a DOF) and the 3D frame: every pair of 120 steps, both ways
+    model = build_model(load_scenario(bundled_scenario(name)))
+    stepper = LinearizedStepper(model.system)
+    fused = stepper._fused_vectors
+    assert fused is not None  # compiled kernels, two-sided factor, contact on the cubic: the default
+    state = stepper.initial_state()
+    inputs = [PantographInputs() for _ in model.system.pantographs]
+    plan, compared = model.system.plan, 0
+    for _ in range(120):
+        stepper.step(state, inputs)
+        x_next = plan.pantograph_x_m(state.step + 1)
+        for i, ps in enumerate(model.system.pantographs):
+            lever = state.head_reference_m[i] - ps.model.base_height_m
+            pose = inputs[i].pose()
+            _origin, rot = stepper.kinematics.head_frame(i, x_next[i], lever, pose)
+            for pair in stepper.search.pairs(i, x_next[i], state.u, state.q[i], lever, pose):
+                stepper._fused_vectors = None
+                expected = stepper._pair_vectors(i, pair, rot)
+                stepper._fused_vectors = fused
+                got = stepper._pair_vectors(i, pair, rot)
+                for x, y in zip(got, expected):
+                    assert np.array_equal(x, y)
+                a, b = got[:2]
+                s_inv = stepper.pantographs.s_inv[i]
+                np.testing.assert_allclose(b, s_inv @ a, rtol=0.0, atol=1e-14 * np.abs(s_inv).max())
+                compared += 1
+    assert compared >= 120
 
 
 @pytest.mark.parametrize("kernels", ["numpy", pytest.param("compiled", marks=needs_numba)])

@@ -362,6 +362,7 @@ def test_two_sided_runs_give_the_one_sided_contact_force(threads: int, monkeypat
     # EN 50318 from 240 to 300 m: the pantograph runs into the middle of the line, where its contact windows
     # hold the two-sided factor's middle block; slack droppers and re-solves on the way. The contact force
     # within 1e-9 of its peak of the one-sided factor's (the windows' dropped tails differ, below 1e-10)
+    from catsim_core.solver import _compiled
     from catsim_core.solver.twisted import TwistedCholesky
 
     over = ["operation.start_m=240", "operation.end_m=300", "output.statistics_start_m=250",
@@ -369,13 +370,21 @@ def test_two_sided_runs_give_the_one_sided_contact_force(threads: int, monkeypat
     path = bundled_scenario("en50318_2002")
     one = simulate(load_scenario(path, over + ["solver.factor=one_sided"]))
     middle = []
-    window = TwistedCholesky.window
+    window, fused = TwistedCholesky.window, _compiled.cubic_load_window
 
     def spy(self, dofs, weights, length, compiled=None):
         middle.append(self.window_extent(int(dofs.min()), int(dofs.max()), length)[4])
         return window(self, dofs, weights, length, compiled)
 
+    def fused_spy(*args):  # a contact's window made in one call with its load (LinearizedStepper._pair_vectors)
+        dofs, w, start, z = fused(*args)
+        fac = args[6]
+        m, kd = fac[14], fac[10].shape[0]
+        middle.append(start <= m and start + len(z) >= m + kd)
+        return dofs, w, start, z
+
     monkeypatch.setattr(TwistedCholesky, "window", spy)
+    monkeypatch.setattr(_compiled, "cubic_load_window", fused_spy)
     two = simulate(load_scenario(path, over + ["solver.factor=two_sided", f"solver.threads={threads}"]))
     assert sum(middle) > 100, (sum(middle), len(middle))  # contact windows held the middle block
     peak = np.abs(one.history.contact_force_N).max()

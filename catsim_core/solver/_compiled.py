@@ -1001,6 +1001,43 @@ def cubic_unit_load(node_dofs, axis, length, element, s, normal):  # pragma: no 
 
 
 @nb.njit(cache=True, nogil=True)
+def cubic_load_window(node_dofs, axis, length, element, s, normal, fac, window):  # pragma: no cover - compiled
+    """A contact's line vectors in one call: :func:`cubic_unit_load` (the reduced DOFs and weights of a unit
+    force along ``normal`` at ``s`` on the cubic of ``element``) and :func:`twisted_window` of that load,
+    ``(start, z)`` with ``z = F^-1 w`` on its window of at most ``window`` rows past the load. Returns
+    ``dofs, weights, start, z``: the numbers of the two calls one after the other."""
+    dofs, w = cubic_unit_load(node_dofs, axis, length, element, s, normal)
+    start, z = twisted_window(fac, dofs, w, window)
+    return dofs, w, start, z
+
+
+@nb.njit(cache=True, nogil=True)
+def pantograph_point_response(node_dofs, elements, s_inv_t, element, r, direction):  # pragma: no cover - compiled
+    """A contact's pantograph vectors in one call: the load vector ``a`` (n,) of a unit force along
+    ``direction`` (pantograph frame) at ``r`` on panhead element ``element``, and ``b = S_p^-1 a`` (n,).
+
+    ``a`` is :meth:`PantographModel.point_load` added up as ``np.bincount`` adds it (a DOF two nodes share
+    gets its weights in the nodes' order); ``b`` is the weights times the rows of ``s_inv_t`` (``S_p^-1``
+    transposed, C order) they touch, summed in the same order.
+    """
+    n = s_inv_t.shape[0]
+    a = np.zeros(n)
+    b = np.zeros(n)
+    for e in range(2):
+        coef = 1.0 - r if e == 0 else r
+        node = elements[element, e]
+        for k in range(3):
+            dof = node_dofs[node, k]
+            if dof >= 0:
+                w = coef * direction[k]
+                a[dof] += w
+                row = s_inv_t[dof]
+                for j in range(n):
+                    b[j] += w * row[j]
+    return a, b
+
+
+@nb.njit(cache=True, nogil=True)
 def support_uplift_and_dropper_force(u, support, messenger, top, offset, k):  # pragma: no cover - compiled
     """The outputs' line-wide part: ``u`` at each support's DOF (0 where constrained), and each dropper's force
     ``max(offset + k (u[messenger] - u[top]), 0)`` (:meth:`LineSystem.clamp_tension_N`)."""

@@ -229,6 +229,11 @@ class LineKernels:
         out = self._c.solve_step(self._fac, rhs, *problem)
         return (self._u, *out)
 
+    @property
+    def compiled_factor(self) -> tuple:
+        """The factor's arrays as the compiled sweeps and windows take them (compiled kernels only)."""
+        return self._fac
+
     def nearest(self, ends: np.ndarray, strip_a: np.ndarray, strip_b: np.ndarray) -> NearestPairs:
         """:func:`catsim_core.contact.nearest_contact_pairs` of the wire elements ``ends[i, 0] -> ends[i, 1]``
         ((k, 2, 3), m) and the panhead elements ``strip_a -> strip_b`` ((m, 3), m)."""
@@ -435,6 +440,11 @@ def _warm_up(compiled, two_sided: bool) -> None:
                                 0, 0.5, z, with_cubic)
         compiled.wire_point(np.full((1, 2, 3), -1, np.int64), np.zeros((1, 2, 3)), *cubic, 0, 0.5, z, with_cubic)
     compiled.cubic_unit_load(*cubic[:3], 0, 0.5, np.ones(3))
+    if two_sided:  # a contact's line vectors in one call, on the small factor above (every DOF inside it)
+        every_dof = np.arange(12, dtype=np.int64).reshape(1, 12)
+        compiled.cubic_load_window(every_dof, *cubic[1:3], 0, 0.5, np.ones(3), fac, 4)
+    compiled.pantograph_point_response(np.zeros((2, 3), np.int64), np.array([[0, 1]], np.int64), np.eye(1), 0, 0.5,
+                                       np.ones(3))
     compiled.support_uplift_and_dropper_force(z, idx, idx, idx, z[:1], z[:1])
     compiled.newmark_update(z, z, z, 0.0, 1.0, *(np.zeros(2) for _ in range(6)), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     one, yes = np.ones(1), np.ones(1, bool)

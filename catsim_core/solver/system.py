@@ -255,8 +255,8 @@ class LineSystem:
         """
         if self.wire_shape is not None:
             if self.compiled_points:
-                kernels, arrays = self._point_kernels
-                return kernels.cubic_unit_load(*arrays[2:5], element, s, normal)
+                kernels, _ = self._point_kernels
+                return kernels.cubic_unit_load(*self.cubic_load_arrays, element, s, normal)
             return self.wire_shape.unit_load(element, s, normal)
         w = np.concatenate([(1.0 - s) * normal, s * normal])
         dofs = self.wire_dofs[element].ravel()
@@ -326,6 +326,12 @@ class LineSystem:
         # slope the strip slides over
         ends = np.where(np.isnan(static[element]), np.nan, disp)
         return smooth_offset(s, ends, lengths[element]) - self.wire_shape.displacement_offset_m(element, s, u)
+
+    @property
+    def cubic_load_arrays(self) -> tuple:
+        """What the compiled ``cubic_unit_load`` takes before the element (with ``compiled_points`` and a
+        ``wire_shape``): each element's 12 reduced DOFs, its axis (3,) and its length (m)."""
+        return self._point_kernels[1][2:5]
 
     @cached_property
     def _point_kernels(self) -> tuple:
