@@ -254,3 +254,13 @@ def test_a_separate_cluster_runs_the_study_and_a_killed_worker_loses_nothing(tmp
 def test_a_missing_study_file_is_called_a_study_file(tmp_path):
     code, _, stderr = _main(["sweep", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "out")])
     assert code == 2 and stderr.strip() == f"catsim: error: study file not found: {tmp_path / 'nope.toml'}"
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).parents[1] / "catsim_core" / "sweeps").glob("*.toml")),
+                         ids=lambda p: p.stem)
+def test_every_shipped_study_loads_with_its_cases_checked(path: Path) -> None:
+    # the loader checks every key and value as --set does, before any run
+    study = load_study(path)
+    assert len(study.cases) >= 6
+    assert len({c.case_id for c in study.cases}) == len(study.cases)
+    assert [c.invalid for c in study.cases] == [""] * len(study.cases)  # every combination builds
