@@ -95,7 +95,7 @@ def test_a_pairs_vectors_in_two_compiled_calls_are_the_step_by_step_ones_bit_for
     # the lumped head (two nodes sharing a DOF) and the 3D frame: every pair of 120 steps, both ways
     model = build_model(load_scenario(bundled_scenario(name)))
     stepper = LinearizedStepper(model.system)
-    fused = stepper._fused_vectors
+    fused = stepper.pair_vectors.fused
     assert fused is not None  # compiled kernels, two-sided factor, contact on the cubic: the default
     state = stepper.initial_state()
     inputs = [PantographInputs() for _ in model.system.pantographs]
@@ -108,10 +108,10 @@ def test_a_pairs_vectors_in_two_compiled_calls_are_the_step_by_step_ones_bit_for
             pose = inputs[i].pose()
             _origin, rot = stepper.kinematics.head_frame(i, x_next[i], lever, pose)
             for pair in stepper.search.pairs(i, x_next[i], state.u, state.q[i], lever, pose):
-                stepper._fused_vectors = None
-                expected = stepper._pair_vectors(i, pair, rot)
-                stepper._fused_vectors = fused
-                got = stepper._pair_vectors(i, pair, rot)
+                stepper.pair_vectors.fused = None
+                expected = stepper.pair_vectors.of(i, pair, rot)
+                stepper.pair_vectors.fused = fused
+                got = stepper.pair_vectors.of(i, pair, rot)
                 for x, y in zip(got, expected):
                     assert np.array_equal(x, y)
                 a, b = got[:2]

@@ -376,7 +376,7 @@ def test_two_sided_runs_give_the_one_sided_contact_force(threads: int, monkeypat
         middle.append(self.window_extent(int(dofs.min()), int(dofs.max()), length)[4])
         return window(self, dofs, weights, length, compiled)
 
-    def fused_spy(*args):  # a contact's window made in one call with its load (LinearizedStepper._pair_vectors)
+    def fused_spy(*args):  # a contact's window made in one call with its load (PairVectors.of)
         dofs, w, start, z = fused(*args)
         fac = args[6]
         m, kd = fac[14], fac[10].shape[0]

@@ -23,8 +23,9 @@ A step is a short pipeline, each stage in its own module:
 2. kinematics and contact search: the panheads' frames at the new position and the pairs of wire and
    panhead elements that cross (:mod:`~catsim_core.solver.panhead`, :mod:`~catsim_core.solver.search`),
    frozen within the step as in the paper;
-3. condensation: each pair's load vectors and window ``U^-T w``, the pantographs' predictors and
-   compliances (:mod:`~catsim_core.solver.pantographs`), gathered in a :class:`StepProblem`;
+3. condensation: each pair's load vectors and window ``U^-T w`` (:mod:`~catsim_core.solver.pair_vectors`),
+   the pantographs' predictors and compliances (:mod:`~catsim_core.solver.pantographs`), gathered in a
+   :class:`StepProblem`;
 4. the laws: the exact solve of the condensed problem with penalty contact, tension-only droppers and
    stoppers (:meth:`LineCondensation.solve`);
 5. the update: Newmark update of line and pantographs and the new law states (:meth:`LinearizedStepper.update`).
@@ -43,6 +44,7 @@ from catsim_core.solver.banded import BandedCholesky
 from catsim_core.solver.blas import OneBlasThread
 from catsim_core.solver.condensation import Contact, LineCondensation, StepProblem, StepSolution
 from catsim_core.solver.kernels import LineKernels, resolve_kernels
+from catsim_core.solver.pair_vectors import PairVectors
 from catsim_core.solver.panhead import PanheadKinematics
 from catsim_core.solver.pantographs import PantographOperators
 from catsim_core.solver.search import ContactSearch, Pair
@@ -113,7 +115,7 @@ class LinearizedStepper:
             self.kinematics = PanheadKinematics(system)
             self.search = ContactSearch(system, self.kinematics, self.kernels)
             self.pantographs = PantographOperators(system, self.kernels)
-            self._fused_vectors = self._fused_vector_arrays()
+            self.pair_vectors = PairVectors(system, self.kernels, self.condensation, self.pantographs)
 
     # ---------------------------------------------------------------------------------------------- start
     def initial_state(self, inputs: list[PantographInputs] | None = None) -> State:
@@ -278,7 +280,7 @@ class LinearizedStepper:
                 key = (i, pair.line, pair.part)
                 if pair.gap_m > _REACH_M and key not in state.pairs:
                     continue
-                a, b, dofs, w, start, z = self._pair_vectors(i, pair, rot)
+                a, b, dofs, w, start, z = self.pair_vectors.of(i, pair, rot)
                 contacts.append(Contact(i, key, pair.element, pair.s, pair.normal, pair.gap_m, dofs, w, a, b, start, z))
                 shift = 0.0
                 if pose != state.poses[i]:
@@ -291,46 +293,6 @@ class LinearizedStepper:
                     shift = float(pair.normal @ ((1 - pair.r) * (new[na] - old[na]) + pair.r * (new[nb] - old[nb])))
                 moved.append(shift)
         return contacts, moved
-
-    def _pair_vectors(self, i: int, pair: Pair, rot: np.ndarray) -> tuple:
-        """A pair's vectors: on pantograph ``i`` the load vector ``a`` of a unit force along the pair's normal
-        and ``b = S_p^-1 a``; on the line its load vector (``dofs``, ``w``) and window (``start``, ``z =
-        F^-1 w``). With the compiled kernels, the two-sided factor and the cubic, two compiled calls
-        (:func:`_compiled.pantograph_point_response`, :func:`_compiled.cubic_load_window`) do what the steps
-        below do, the same sums in the same order."""
-        pan = self.system.pantographs[i].model
-        direction = rot.T @ pair.normal  # the normal in the pantograph's frame
-        fused = self._fused_vectors
-        if fused is not None:
-            kernel_p, kernel_l, pan_arrays, line_arrays, fac, window = fused
-            a, b = kernel_p(*pan_arrays[i], self.pantographs.s_inv_t[i], pair.pan_element, pair.r, direction)
-            dofs, w, start, z = kernel_l(*line_arrays, pair.element, pair.s, pair.normal, fac, window)
-            return a, b, dofs, w, start, z
-        # the panhead point's load vector touches at most six DOFs: S_p^-1 a from their rows, added one by one
-        # as the compiled call adds them (a matrix product may sum them otherwise, a few units in the last place)
-        p_dofs, p_w = pan.point_load(pair.pan_element, pair.r, direction)
-        a = np.bincount(p_dofs, p_w, minlength=pan.n_dof)
-        rows = self.pantographs.s_inv_t[i]
-        b = np.zeros(pan.n_dof)
-        for dof, weight in zip(p_dofs.tolist(), p_w.tolist()):
-            b += weight * rows[dof]
-        dofs, w = self.system.line.contact_element_vector(pair.element, pair.s, pair.normal)
-        start, z = self.condensation.forward_window(dofs, w)
-        return a, b, dofs, w, start, z
-
-    def _fused_vector_arrays(self) -> tuple | None:
-        """What :meth:`_pair_vectors` passes its two compiled calls, or None where they do not apply (numpy
-        kernels, the one-sided factor, contact on the chords): the kernels, each pantograph's node DOFs and
-        contact elements, the cubic's arrays, the factor and the window length."""
-        line, k = self.system.line, self.kernels
-        if k.kind != "compiled" or k.twisted is None or line.wire_shape is None or not line.compiled_points:
-            return None
-        from catsim_core.solver import _compiled
-
-        pans = tuple((np.ascontiguousarray(p.model.node_dofs, np.int64),
-                      np.ascontiguousarray(p.model.elements, np.int64)) for p in self.system.pantographs)
-        return (_compiled.pantograph_point_response, _compiled.cubic_load_window, pans, line.cubic_load_arrays,
-                k.compiled_factor, self.condensation.window)
 
     def update(self, state: State, prob: StepProblem, sol: StepSolution) -> None:
         """Newmark update of line and pantographs and the new law states: ``state`` becomes step ``prob.step``."""

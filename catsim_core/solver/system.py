@@ -255,8 +255,7 @@ class LineSystem:
         """
         if self.wire_shape is not None:
             if self.compiled_points:
-                kernels, _ = self._point_kernels
-                return kernels.cubic_unit_load(*self.cubic_load_arrays, element, s, normal)
+                return self._point_kernels[0].cubic_unit_load(*self.cubic_load_arrays, element, s, normal)
             return self.wire_shape.unit_load(element, s, normal)
         w = np.concatenate([(1.0 - s) * normal, s * normal])
         dofs = self.wire_dofs[element].ravel()
@@ -329,8 +328,7 @@ class LineSystem:
 
     @property
     def cubic_load_arrays(self) -> tuple:
-        """What the compiled ``cubic_unit_load`` takes before the element (with ``compiled_points`` and a
-        ``wire_shape``): each element's 12 reduced DOFs, its axis (3,) and its length (m)."""
+        """The compiled ``cubic_unit_load``'s arrays before the element: 12 reduced DOFs, axis, length (m)."""
         return self._point_kernels[1][2:5]
 
     @cached_property
