@@ -317,6 +317,20 @@ def test_two_sided_sweeps_solve_the_banded_system_as_the_one_sided_cholesky(kind
 
 
 @pytest.mark.parametrize("kind", KINDS)
+def test_a_load_on_no_free_dof_has_an_empty_window(kind: str) -> None:
+    # an element held at both ends has no reduced DOF: its window is empty, not read from past an array's end
+    s, factor, _tw = _twisted(60, 3)
+    k = LineKernels(factor, kind, "two_sided", 1, s)  # type: ignore[arg-type]
+    start, z = k.window(np.zeros(0, np.int64), np.zeros(0), 25)
+    assert (start, len(z)) == (0, 0)
+    if kind == "compiled":  # the kernel itself, as a pair's vectors call it (PairVectors)
+        from catsim_core.solver import _compiled
+
+        start, z = _compiled.twisted_window(k.compiled_factor, np.zeros(0, np.int64), np.zeros(0), 25)
+        assert (start, len(z)) == (0, 0)
+
+
+@pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("kd", [3, 11])
 def test_two_sided_windows_are_the_forward_solve_where_it_is_not_zero(kind: str, kd: int) -> None:
     # a load in the top part spreads down to the middle block, one in the bottom part up to it, one that

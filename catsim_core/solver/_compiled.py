@@ -252,6 +252,8 @@ def twisted_window(fac, dofs, weights, length):  # pragma: no cover - compiled
     """
     f_top, d_top, f_bot, d_bot, x_top, x_bottom, lower = fac[0], fac[1], fac[2], fac[3], fac[8], fac[9], fac[10]
     m, n, kd = fac[14], fac[13].shape[0], x_top.shape[0]
+    if dofs.shape[0] == 0:  # a load on constrained DOFs only: no window (dofs[0] below would read past the end)
+        return 0, np.zeros(0)
     lo, hi = dofs[0], dofs[0]
     for i in range(dofs.shape[0]):
         lo, hi = min(lo, dofs[i]), max(hi, dofs[i])
@@ -1003,9 +1005,9 @@ def cubic_unit_load(node_dofs, axis, length, element, s, normal):  # pragma: no 
 @nb.njit(cache=True, nogil=True)
 def cubic_load_window(node_dofs, axis, length, element, s, normal, fac, window):  # pragma: no cover - compiled
     """A contact's line vectors in one call: :func:`cubic_unit_load` (the reduced DOFs and weights of a unit
-    force along ``normal`` at ``s`` on the cubic of ``element``) and :func:`twisted_window` of that load,
-    ``(start, z)`` with ``z = F^-1 w`` on its window of at most ``window`` rows past the load. Returns
-    ``dofs, weights, start, z``: the numbers of the two calls one after the other."""
+    force along ``normal`` at ``s`` on the cubic of ``element``) and :func:`twisted_window` of that load for the
+    window length ``window``, ``(start, z)`` with ``z = F^-1 w`` on its window (``TwistedCholesky.window``).
+    Returns ``dofs, weights, start, z``: the numbers of the two calls one after the other."""
     dofs, w = cubic_unit_load(node_dofs, axis, length, element, s, normal)
     start, z = twisted_window(fac, dofs, w, window)
     return dofs, w, start, z
