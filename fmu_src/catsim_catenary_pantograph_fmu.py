@@ -25,9 +25,11 @@ from catsim_fmu_requirements import check_host
 
 check_host("CatenaryPantograph")  # before any third-party import: a host without numpy gets the message
 
+import importlib
 import json
 import math
 import re
+import sys
 import warnings
 from dataclasses import dataclass, fields
 from operator import attrgetter
@@ -412,6 +414,7 @@ class CatenaryPantograph(CatsimSlave):
         key = (path, tuple(sorted(chosen.items())))
         if self._built_for == key:
             return
+        import_core_from(self.resources)
         from catsim_core.model import build_model
         from catsim_core.scenario import load_scenario
         from catsim_core.solver.errors import StepError
@@ -505,6 +508,29 @@ class CatenaryPantograph(CatsimSlave):
         uplift = self._base_uplift_N[i] + self._input(i, "lift_N")
         return self._model.pantographs[i].base_force_N(st.q[i], st.qd[i], uplift, self._input(i, "base_dz_m"),
                                                         self._input(i, "base_vz_m_s"))
+
+
+def import_core_from(resources: str) -> None:
+    """Make ``catsim_core`` import from this instance's ``resources`` when the copy the host imported before is
+    gone.
+
+    pythonfmu imports an FMU's modules by name, so a host's first instance of the FMU fixes where
+    ``catsim_core`` comes from: its extraction. A master that extracts the FMU for each run and deletes the
+    folder afterwards (``fmpy.simulate_fmu`` does) leaves the package in ``sys.modules`` with its files gone,
+    and the next instance's model then fails to read the package's own data (the pantograph catalogue, the
+    bundled scenarios a ``base`` names). Then the stale modules are dropped and imported again from this
+    extraction. A copy whose files are still there (another live extraction, or a developer's install
+    imported first) is kept: the FMU runs the code the host already has, as before (fmu_src/README.md).
+    """
+    package = sys.modules.get("catsim_core")
+    origin = getattr(package, "__file__", None)
+    if package is None or origin is None or Path(origin).is_file():
+        return
+    for name in [n for n in sys.modules if n == "catsim_core" or n.startswith("catsim_core.")]:
+        del sys.modules[name]
+    if resources not in sys.path:
+        sys.path.insert(0, resources)
+    importlib.invalidate_caches()
 
 
 def _checked_state(cls, saved: dict, reference):

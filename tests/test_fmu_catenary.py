@@ -138,6 +138,19 @@ def child_two_instances(fmu, scenario):
     return np.array(out_a), np.array(out_b), out_solo
 
 
+def child_simulate_twice(fmu, scenario):
+    """``fmpy.simulate_fmu`` twice in one host, as a parameter loop does: each run extracts the FMU and deletes the
+    folder afterwards. Forces of each run and where catsim_core came from after it."""
+    from fmpy import simulate_fmu
+
+    runs = []
+    for static_uplift in (120.0, 120.0, 140.0):
+        r = simulate_fmu(str(fmu), stop_time=0.005, output_interval=1e-3, output=["pan1.contact_force"],
+                         start_values={"scenario": str(scenario), "static_uplift": static_uplift})
+        runs.append((r["pan1.contact_force"].copy(), sys.modules["catsim_core"].__file__))
+    return runs
+
+
 def child_misuse(fmu, scenario):
     """Statuses and log lines of calls an FMU must refuse."""
     from co_sim_examples.host.fmu import FMICallException  # noqa: F401 (after _slave put ROOT on sys.path)
@@ -493,6 +506,20 @@ def test_two_instances_are_independent(fmu, scenario):
     np.testing.assert_array_equal(out_a, solo)
     assert out_b[0, 0] == pytest.approx(160.0)  # static contact force = the overriding static uplift
     assert out_a[0, 0] == pytest.approx(120.0)
+
+
+def test_a_second_run_after_the_first_extraction_is_deleted_builds_its_model(fmu, tmp_path):
+    # before: the second simulate_fmu found catsim_core's modules of the deleted first extraction in sys.modules
+    # and failed to read the package's data (FileNotFoundError ... resources/catsim_core/scenarios): a scenario
+    # that starts from a shipped one reads it there
+    scenario = tmp_path / "from_shipped.toml"
+    scenario.write_text('base = "en50318_2002"\n[operation]\nstart_m = 230.0\nend_m = 300.0\n'
+                        '[output]\nstatistics_start_m = 240.0\nstatistics_end_m = 290.0\n')
+    (first, file1), (second, file2), (third, file3) = in_fresh_process(child_simulate_twice, fmu, scenario)
+    assert first[0] == pytest.approx(120.0) and third[0] == pytest.approx(140.0)  # the static contact force
+    np.testing.assert_array_equal(first, second)
+    assert len({file1, file2, file3}) == 3  # each run imported the core from its own extraction
+    assert all("resources" in Path(f).parts for f in (file1, file2, file3))
 
 
 def test_misuse_is_refused_not_crashing(fmu, scenario):
