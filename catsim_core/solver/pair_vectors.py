@@ -2,8 +2,9 @@
 pair's normal and ``b = S_p^-1 a``, on the line the load vector ``w`` of that force on the wire and its window
 ``z = F^-1 w`` (stage 3 of the step, :mod:`catsim_core.solver.linearized`).
 
-Step by step that is five Python-level calls a pair, each cheap, together 30-50 us inside the stepping loop,
-where the line's passes have just pushed the interpreter's objects out of the caches. With the compiled
+Step by step that is five Python-level calls a pair, each cheap, together 50 us a step on EN 50318 and 96 us
+on the crossing (its two pairs) inside the stepping loop, where the line's passes have just pushed the
+interpreter's objects out of the caches (measured by leaving them out). With the compiled
 kernels, the two-sided factor and the contact on the beam's cubic, two compiled calls make the same numbers
 (:func:`~catsim_core.solver._compiled.pantograph_point_response`,
 :func:`~catsim_core.solver._compiled.cubic_load_window`); ``tests/test_pantograph_step.py`` holds the two ways
