@@ -522,9 +522,8 @@ def import_core_from(resources: str) -> None:
     extraction. A copy whose files are still there (another live extraction, or a developer's install
     imported first) is kept: the FMU runs the code the host already has, as before (fmu_src/README.md).
     """
-    package = sys.modules.get("catsim_core")
-    origin = getattr(package, "__file__", None)
-    if package is None or origin is None or Path(origin).is_file():
+    origin = getattr(sys.modules.get("catsim_core"), "__file__", None)
+    if origin is None or Path(origin).is_file():  # not imported yet, or its files are there
         return
     for name in [n for n in sys.modules if n == "catsim_core" or n.startswith("catsim_core.")]:
         del sys.modules[name]

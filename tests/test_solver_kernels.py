@@ -317,13 +317,14 @@ def test_two_sided_sweeps_solve_the_banded_system_as_the_one_sided_cholesky(kind
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_a_load_on_no_free_dof_has_an_empty_window(kind: str) -> None:
+@pytest.mark.parametrize("factor_kind", ["one_sided", "two_sided"])
+def test_a_load_on_no_free_dof_has_an_empty_window(kind: str, factor_kind: str) -> None:
     # an element held at both ends has no reduced DOF: its window is empty, not read from past an array's end
     s, factor, _tw = _twisted(60, 3)
-    k = LineKernels(factor, kind, "two_sided", 1, s)  # type: ignore[arg-type]
+    k = LineKernels(factor, kind, factor_kind, 1, s)  # type: ignore[arg-type]
     start, z = k.window(np.zeros(0, np.int64), np.zeros(0), 25)
     assert (start, len(z)) == (0, 0)
-    if kind == "compiled":  # the kernel itself, as a pair's vectors call it (PairVectors)
+    if kind == "compiled" and factor_kind == "two_sided":  # the kernel itself, as a pair's vectors call it (PairVectors)
         from catsim_core.solver import _compiled
 
         start, z = _compiled.twisted_window(k.compiled_factor, np.zeros(0, np.int64), np.zeros(0), 25)

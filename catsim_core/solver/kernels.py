@@ -178,6 +178,8 @@ class LineKernels:
         Two-sided: ``F^-1 w``, which spreads from the load towards the middle block and stops there
         (:meth:`TwistedCholesky.window`); at most :meth:`window_capacity` long.
         """
+        if len(dofs) == 0:  # a load on constrained DOFs only (an element held at both ends): no window
+            return 0, np.zeros(0)
         if self.twisted is not None:
             return self.twisted.window(dofs, weights, length, self._fac if self.kind == "compiled" else None)
         start = int(dofs.min())
@@ -440,11 +442,12 @@ def _warm_up(compiled, two_sided: bool) -> None:
                                 0, 0.5, z, with_cubic)
         compiled.wire_point(np.full((1, 2, 3), -1, np.int64), np.zeros((1, 2, 3)), *cubic, 0, 0.5, z, with_cubic)
     compiled.cubic_unit_load(*cubic[:3], 0, 0.5, np.ones(3))
-    if two_sided:  # a contact's line vectors in one call, on the small factor above (every DOF inside it)
+    if two_sided:  # a contact pair's vectors in two calls (PairVectors, the two-sided factor only), on the small
+        # factor above (every DOF inside it)
         every_dof = np.arange(12, dtype=np.int64).reshape(1, 12)
         compiled.cubic_load_window(every_dof, *cubic[1:3], 0, 0.5, np.ones(3), fac, 4)
-    compiled.pantograph_point_response(np.zeros((2, 3), np.int64), np.array([[0, 1]], np.int64), np.eye(1), 0, 0.5,
-                                       np.ones(3))
+        compiled.pantograph_point_response(np.zeros((2, 3), np.int64), np.array([[0, 1]], np.int64), np.eye(1), 0,
+                                           0.5, np.ones(3))
     compiled.support_uplift_and_dropper_force(z, idx, idx, idx, z[:1], z[:1])
     compiled.newmark_update(z, z, z, 0.0, 1.0, *(np.zeros(2) for _ in range(6)), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     one, yes = np.ones(1), np.ones(1, bool)

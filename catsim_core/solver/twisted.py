@@ -234,8 +234,6 @@ class TwistedCholesky:
         rows from the load (see the module docstring). The chains run on LAPACK, or with ``compiled`` (the
         arrays of :meth:`compiled_arrays`) the whole window is one call of ``_compiled.twisted_window``.
         """
-        if len(dofs) == 0:  # a load on constrained DOFs only (an element held at both ends)
-            return 0, np.zeros(0)
         if compiled is not None:
             # in one compiled call: the Python steps below cost more than the chains themselves
             from catsim_core.solver import _compiled
