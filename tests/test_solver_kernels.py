@@ -496,6 +496,43 @@ def test_the_compiled_search_finds_the_python_searchs_pairs_bit_for_bit(name, ov
     assert {w for w, _ in seen} == set(range(len(system.line.line_names)))  # pairs on every OCL
 
 
+def _blas_counts() -> list[int]:
+    from threadpoolctl import threadpool_info
+
+    return [lib["num_threads"] for lib in threadpool_info()
+            if lib["user_api"] == "blas" and lib["num_threads"] is not None]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_step_puts_blas_on_one_thread_only_with_the_numpy_kernels(kind: str) -> None:
+    # LAPACK's banded solve slows down on a second thread; the compiled steps call no threaded routine, and an
+    # FMU would pay the limit's inquiry and changes at every fmi2DoStep for nothing
+    from threadpoolctl import threadpool_limits
+
+    from catsim_core.model import build_model
+    from catsim_core.solver.stepping import advance, make_stepper
+
+    over = ["operation.start_m=240", "operation.end_m=300", "output.statistics_start_m=250",
+            "output.statistics_end_m=290", f"solver.kernels={kind}"]
+    stepper = make_stepper(build_model(load_scenario(bundled_scenario("en50318_2002"), over)).system)
+    st = stepper.initial_state()
+    with threadpool_limits(limits=2, user_api="blas"):
+        before = _blas_counts()
+        if not before:
+            pytest.skip("threadpoolctl finds no BLAS library here")
+        seen = []
+        solve = stepper.condensation.solve
+
+        def spy(*args, **kwargs):
+            seen.append(_blas_counts())
+            return solve(*args, **kwargs)
+
+        stepper.condensation.solve = spy
+        advance(stepper, st, [PantographInputs()], 2)
+        assert seen == ([[1] * len(before)] * 2 if kind == "numpy" else [before] * 2)
+        assert _blas_counts() == before
+
+
 def test_one_blas_thread_inside_restores_the_counts_after_and_asks_nothing_when_nested() -> None:
     from threadpoolctl import threadpool_info, threadpool_limits
 

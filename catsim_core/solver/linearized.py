@@ -116,6 +116,8 @@ class LinearizedStepper:
             self.search = ContactSearch(system, self.kinematics, self.kernels)
             self.pantographs = PantographOperators(system, self.kernels)
             self.pair_vectors = PairVectors(system, self.kernels, self.condensation, self.pantographs)
+        # the factorisation above needed one BLAS thread; the compiled steps call no threaded BLAS routine
+        self.blas.needed = self.kernels.kind == "numpy"
 
     # ---------------------------------------------------------------------------------------------- start
     def initial_state(self, inputs: list[PantographInputs] | None = None) -> State:
