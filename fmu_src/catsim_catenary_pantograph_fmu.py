@@ -34,7 +34,7 @@ import warnings
 from dataclasses import dataclass, fields
 from operator import attrgetter
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 from catsim_fmi_common import CatsimSlave, StepDiscarded, VarSpec
@@ -395,7 +395,7 @@ class CatenaryPantograph(CatsimSlave):
             return
         self._build()
         reference = self._state if self._state is not None else self._stepper.initial_state(self._inputs())
-        self._state = _checked_state(type(reference), saved, reference)
+        self._state = _checked_state(type(reference), saved, reference, self._model.system)
         self._outputs = None
 
     # ---------------------------------------------------------------------------------------------- model
@@ -532,11 +532,14 @@ def import_core_from(resources: str) -> None:
     importlib.invalidate_caches()
 
 
-def _checked_state(cls, saved: dict, reference):
-    """A ``cls`` (the solver's State) from its saved fields, each of the reference state's kind and shape.
+def _checked_state(cls, saved: dict, reference, system):
+    """A ``cls`` (the solver's State) from its saved fields, each of the reference state's kind and shape, its
+    indices inside ``system`` (the model's :class:`~catsim_core.solver.system.System`).
 
     A state file is checked field by field against the model it is restored into: an array of another shape or
-    type would otherwise reach the solver's compiled kernels.
+    type, or a contact pair's element outside the model's wires, would otherwise reach the solver's compiled
+    kernels, which do not check their indices (an element index of 10**12 ended the host with a segmentation
+    fault at the next fmi2GetReal).
     """
     names = list(cls.SAVED)
     if sorted(saved) != sorted(names):
@@ -544,7 +547,81 @@ def _checked_state(cls, saved: dict, reference):
     expected = reference.saved()
     for name in names:
         _check_like(name, saved[name], expected[name])
+    _check_indices(saved, system)
     return cls.from_saved(saved)
+
+
+def _check_indices(saved: dict, system) -> None:
+    """The step, counters, poses and contact pairs of a saved state are of their kinds and inside ``system``."""
+    _index("step", saved["step"], 2**62)
+    counters = saved["counters"]
+    if not isinstance(counters, dict) or not all(isinstance(k, str) for k in counters):
+        _refuse(f"saved counters {counters!r}: names and integers needed")
+    for k, v in counters.items():
+        _index(f"counters[{k!r}]", v, 2**62)
+    # a NaN position would reach the compiled search's grid as an index
+    for name in ("u", "v", "a", "ks_u", "ks_v", "ks_a", "head_reference_m", "q", "qd", "qdd"):
+        arrays = saved[name] if isinstance(saved[name], list) else [saved[name]]
+        if not all(np.isfinite(x).all() for x in arrays):
+            _refuse(f"saved {name} is not finite")
+    _check_poses(saved["poses"], len(system.pantographs))
+    if not isinstance(saved["pairs"], dict):
+        _refuse("saved pairs: a map of contact pairs needed")
+    for key, value in saved["pairs"].items():
+        _check_pair(key, value, system)
+
+
+def _check_poses(poses, n_pantographs: int) -> None:
+    """Saved base poses: one of five finite numbers per pantograph."""
+    if not isinstance(poses, (list, tuple)) or len(poses) != n_pantographs:
+        _refuse(f"saved poses: {n_pantographs} needed, one per pantograph")
+    for i, pose in enumerate(poses):
+        if not isinstance(pose, (list, tuple)) or len(pose) != 5:
+            _refuse(f"saved poses[{i}] = {pose!r}: five numbers needed")
+        for k, x in enumerate(pose):
+            _real(f"poses[{i}][{k}]", x)
+
+
+def _check_pair(key, value, system) -> None:
+    """A saved contact pair ``key: value`` (``State.saved``'s form) names a pantograph, OCL, panhead part and
+    wire element of ``system``, and its numbers are finite and in range."""
+    pans, line = system.pantographs, system.line
+    if not isinstance(key, (list, tuple)) or len(key) != 3:
+        _refuse(f"saved pair {key!r}: (pantograph, OCL, panhead part) needed")
+    i, w, part = key
+    _index(f"pair {key!r} pantograph", i, len(pans))
+    _index(f"pair {key!r} OCL", w, len(line.line_names))
+    _index(f"pair {key!r} panhead part", part, len(pans[i].part_kind))
+    if not isinstance(value, (list, tuple)) or len(value) != 8:
+        _refuse(f"saved pair {key!r}: eight fields needed")
+    in_contact, penetrating, force, gap, element, s, normal, local = value
+    if not isinstance(in_contact, bool) or not isinstance(penetrating, bool):
+        _refuse(f"saved pair {key!r}: its contact flags must be true or false")
+    _real(f"pair {key!r} force_N", force, 0.0)
+    _real(f"pair {key!r} gap_m", gap)
+    _index(f"pair {key!r} element", element, len(line.wire_dofs))
+    if int(line.wire_line[element]) != w:
+        _refuse(f"saved pair {key!r}: element {element} is not on OCL {w}")
+    _real(f"pair {key!r} s", s, 0.0, 1.0)
+    _real(f"pair {key!r} local_m_N", local, 0.0)
+    if not isinstance(normal, np.ndarray) or normal.shape != (3,) or normal.dtype != float \
+            or not np.isfinite(normal).all():
+        _refuse(f"saved pair {key!r}: its normal must be three finite numbers")
+
+
+def _real(name: str, x, low: float = -math.inf, high: float = math.inf) -> None:
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or not low <= x <= high:
+        _refuse(f"saved {name} = {x!r}: a finite number in [{low}, {high}] is needed")
+
+
+def _index(name: str, x, n: int) -> None:
+    if isinstance(x, bool) or not isinstance(x, int) or not 0 <= x < n:
+        _refuse(f"saved {name} = {x!r}: an integer from 0 to {n - 1} is needed")
+
+
+def _refuse(text: str) -> NoReturn:
+    """A saved state that does not fit the model: ValueError (``fmi2SetFMUstate`` logs it and refuses)."""
+    raise ValueError(text)
 
 
 def _check_like(name: str, value, ref) -> None:

@@ -464,21 +464,35 @@ class CatsimSlave(Fmi2Slave):
             return RefusedState(f"fmi2GetFMUstate had failed: {type(err).__name__}: {err}")
 
     def _set_fmu_state(self, state):
+        why = self._state_refusal(state)
+        if why is not None:
+            self.log_error(f"fmi2SetFMUstate: {why}; the instance is left as it was")
+            return
+        # all or nothing: the parameters, the model built for them and the state are applied one after the
+        # other, and any of them may refuse the state (a scenario file gone since, an array of another
+        # size, an index outside the model); the instance then gets back every attribute it had. The steps
+        # rebind attributes and change no object in place, so a shallow copy of them is the whole instance.
+        before = dict(vars(self))
         try:
-            why = self._state_refusal(state)
-            if why is not None:
-                self.log_error(f"fmi2SetFMUstate: {why}; the instance is left as it was")
-                return
-            for s in self.specs:
-                if s.causality != "output" and s.name in state["values"]:
-                    setattr(self, s.attr, state["values"][s.name])
-            self.set_by_master = set(state["set_by_master"])
-            self._load(state["model"])
-            self.clock = Clock(*state["clock"])
-            self.phase = Phase[state["phase"]]
+            self._apply_state(state)
         except Exception as err:  # noqa: BLE001
-            self.phase = Phase.FAILED
-            self.log_error(f"fmi2SetFMUstate failed: {type(err).__name__}: {err}")
+            vars(self).clear()
+            vars(self).update(before)
+            self.log_error(f"fmi2SetFMUstate refused: {type(err).__name__}: {err}; the instance is left as it was")
+
+    def _apply_state(self, state) -> None:
+        """The steps of :meth:`_set_fmu_state` for a state of this FMU; raises where the state does not fit."""
+        values = state["values"]
+        for s in self.specs:
+            if s.causality != "output" and s.name in values:
+                setattr(self, s.attr, _checked_value(s, values[s.name]))
+        self.set_by_master = set(state["set_by_master"])
+        clock = [float(x) for x in state["clock"]]
+        if len(clock) != 3 or not all(map(math.isfinite, clock)) or clock[1] <= 0.0:
+            raise ValueError(f"saved clock {state['clock']!r}: three finite times (s) with a positive step needed")
+        self._load(state["model"])
+        self.clock = Clock(*clock)
+        self.phase = Phase[state["phase"]]
 
     def _state_refusal(self, state) -> str | None:
         if isinstance(state, RefusedState):
@@ -518,6 +532,15 @@ class CatsimSlave(Fmi2Slave):
             return RefusedState(str(err))
         except Exception as err:  # noqa: BLE001
             return RefusedState(f"unreadable state: {type(err).__name__}: {err}")
+
+
+def _checked_value(spec: VarSpec, value):
+    """A saved parameter's or input's ``value`` if it is of the variable's kind (a state file is data from
+    outside); ValueError naming the variable otherwise."""
+    kinds = {"Real": (int, float), "Integer": (int,), "Boolean": (bool,), "String": (str,)}[spec.kind]
+    if not isinstance(value, kinds) or (spec.kind in ("Real", "Integer") and isinstance(value, bool)):
+        raise ValueError(f"saved {spec.name} = {value!r}: a {spec.kind} value is needed")
+    return float(value) if spec.kind == "Real" else value
 
 
 def _attr_getter(slave, attr: str):

@@ -703,6 +703,78 @@ def test_state_files_are_data_not_code(fmu, scenario, tmp_path):
     assert len([m for m in errors if m.startswith("fmi2SetFMUstate")]) == 5
 
 
+def child_crafted_states(fmu, scenario):
+    """States of this FMU whose arrays have the right types but whose contents do not fit the model, each set,
+    then the outputs and train_speed read; then a step on from 1 ms against the same step from the good state."""
+    s = _slave(fmu, "crafted")
+    s.initialize(parameters={"scenario": str(scenario)})
+    s.fmu.doStep(0.0, 1e-3)
+    import catsim_fmi_common as common  # the FMU's own module, on the path since its instantiation
+
+    good = s.fmu.serializeFMUstate(s.fmu.getFMUstate())
+    refs, speed_ref = s.refs(OUTPUTS), [s.vr["train_speed"]]
+    before, speed = s.fmu.getReal(refs), s.fmu.getReal(speed_ref)[0]
+    s.fmu.doStep(1e-3, 1e-3)
+    expected_next = s.fmu.getReal(refs)
+    s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(good))
+
+    def pair_field(k, value):
+        def change(st):
+            pairs = st["model"]["stepper_state"]["pairs"]
+            key = next(iter(pairs))
+            fields = list(pairs[key])
+            fields[k] = value
+            pairs[key] = tuple(fields)
+        return change
+
+    def not_finite(st):
+        saved = st["model"]["stepper_state"]
+        saved["u"] = saved["u"].copy()
+        saved["u"][5] = math.nan
+
+    def short_array_and_speed(st):
+        st["values"]["train_speed"] = 50.0
+        st["model"]["stepper_state"]["v"] = st["model"]["stepper_state"]["v"][:-1]
+
+    def scenario_gone(st):
+        st["values"]["scenario"] = "/no/such/scenario.toml"
+
+    results = {}
+    for name, change in (("element", pair_field(4, 10**12)), ("s", pair_field(5, 2.0)), ("u", not_finite),
+                         ("short", short_array_and_speed), ("scenario", scenario_gone)):
+        st = common.state_from_bytes(good)
+        change(st)
+        s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(common.state_to_bytes(st)))
+        results[name] = (s.fmu.getReal(refs), s.fmu.getReal(speed_ref)[0])
+    step = s.fmu.doStep(1e-3, 1e-3)  # still where it was: the next step continues from 1 ms
+    after = s.fmu.getReal(refs)
+    errors = [m for level, _c, m in s.logs if level == 3]
+    s.free()
+    return before, speed, results, step, after, expected_next, errors
+
+
+def test_a_state_that_does_not_fit_the_model_is_refused_and_the_instance_left_as_it_was(fmu, scenario):
+    """A state file is data from outside: a contact pair on element 10**12 (before, the host ended with a
+    segmentation fault at the next fmi2GetReal, the compiled kernels reading far outside the wires), a position
+    on an element outside 0..1, a NaN displacement, an array one short together with another train speed, a
+    scenario file gone since: each is refused with an fmi2Error line naming what does not fit, and the
+    instance keeps its parameters (train_speed read 50 after the short array before), its model and its state:
+    the next step gives the same numbers as from the good state."""
+    before, speed, results, step, after, expected_next, errors = in_fresh_process(child_crafted_states, fmu,
+                                                                                 scenario)
+    assert results == dict.fromkeys(results, (before, speed))
+    assert step is None  # fmpy returns None on fmi2OK
+    assert after == expected_next
+    text = "\n".join(errors)
+    assert len([m for m in errors if m.startswith("fmi2SetFMUstate refused")]) == 5, text
+    assert errors[0].count("the instance is left as it was") == 1
+    assert "element = 1000000000000: an integer from 0 to" in text
+    assert "s = 2.0: a finite number in [0.0, 1.0] is needed" in text
+    assert "saved u is not finite" in text
+    assert "saved v: ndarray of shape" in text
+    assert "/no/such/scenario.toml" in text
+
+
 def child_input_out_of_range(fmu, scenario):
     s = _slave(fmu, "range")
     s.initialize(parameters={"scenario": str(scenario)})
