@@ -50,10 +50,17 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variab
 from pythonfmu.enums import Fmi2Status
 
 GRID_TOLERANCE = 1e-6
-"""Fraction of an internal step by which ``t + h`` may fall short of a grid point and still reach it."""
+"""Fraction of an internal step by which ``t + h`` may fall short of a grid point and still reach it (plus the
+rounding of ``t + h - t0`` itself, a few units in the last place of ``t``: :meth:`Clock.target_step`)."""
 
 COMM_POINT_TOLERANCE_S = 1e-9
-"""Largest mismatch (s) between ``currentCommunicationPoint`` and the end of the previous step."""
+"""Largest mismatch (s) between ``currentCommunicationPoint`` and the end of the previous step, per second of
+time up to :data:`COMM_POINT_TOLERANCE_CAP_S` (a master that forms ``t = n h`` differs from the FMU's ``t + h``
+by a few units in the last place), and never less than 16 units in the last place of ``t``."""
+
+COMM_POINT_TOLERANCE_CAP_S = 1e-6
+"""The relative tolerance's cap (s): at a start time of 1e8 s it would otherwise let a gap of 0.1 s pass as
+continuing the previous step."""
 
 
 def escape_log(text: str) -> str:
@@ -144,14 +151,18 @@ class Clock:
             return f"fmi2DoStep(currentCommunicationPoint={t!r}, communicationStepSize={h!r}): non-finite time"
         if h <= 0.0:
             return f"fmi2DoStep: communicationStepSize = {h!r} s; it must be positive"
-        if abs(t - self.comm_time_s) > COMM_POINT_TOLERANCE_S * max(1.0, abs(t)):
+        tolerance = max(min(COMM_POINT_TOLERANCE_S * max(1.0, abs(t)), COMM_POINT_TOLERANCE_CAP_S),
+                        16.0 * math.ulp(t))
+        if abs(t - self.comm_time_s) > tolerance:
             return (f"fmi2DoStep: currentCommunicationPoint = {t!r} s does not continue the previous step, "
                     f"which ended at {self.comm_time_s!r} s (restore a state with fmi2SetFMUstate to go back)")
         return None
 
     def target_step(self, t: float, h: float) -> int:
         """Index of the last internal grid point ``t_n <= t + h``."""
-        return math.floor((t + h - self.start_s) / self.dt_s + GRID_TOLERANCE)
+        # t + h rounds to the spacing of floats at t: at t = 1e8 s that is 1.5e-8 s, 1.5e-5 of a 1 ms step
+        rounding = 4.0 * math.ulp(abs(t) + abs(h)) / self.dt_s
+        return math.floor((t + h - self.start_s) / self.dt_s + GRID_TOLERANCE + rounding)
 
     def time_of(self, n: int) -> float:
         return self.start_s + n * self.dt_s

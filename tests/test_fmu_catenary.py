@@ -428,6 +428,42 @@ def child_schedules(fmu, scenarios, schedules, inputs):
     return results
 
 
+def child_start_times(fmu, scenario, starts, steps):
+    """Per start time t0: ``steps`` communication steps of 1 ms, t = t0 + k h as a master forms it, the outputs
+    at each point; then a step that starts 50 ms after the last one ended, and its status."""
+    results = {}
+    for t0 in starts:
+        s = _slave(fmu, f"t0-{t0:g}")
+        s.initialize(start_time=t0, parameters={"scenario": str(scenario)})
+        out = _run(s, [t0 + k * 1e-3 for k in range(steps + 1)])
+        try:
+            s.fmu.doStep(t0 + (steps + 50) * 1e-3, 1e-3)
+            gap = 0, ""
+        except Exception as err:  # noqa: BLE001
+            gap = err.status, s.messages()
+        results[t0] = (out, gap)
+        s.free()
+    return results
+
+
+def test_a_large_start_time_keeps_the_grid_and_refuses_a_gap(fmu, scenario):
+    """t0 = 1e8 s (a clock in seconds since some epoch): before, t + h - t0 rounded below the grid point at 8 of
+    30 points (the force of the step before), and a step 50 ms after the previous one's end was taken as
+    continuing it (a relative tolerance of 1e-9 s per second is 0.1 s there). Now the force is t0 = 0's at every
+    point, bit for bit, the position to the rounding of t - t0 (1.5e-8 s at 1e8 s, times 83.3 m/s), and the gap
+    is refused."""
+    starts = (0.0, 1e6, 1e8)
+    results = in_fresh_process(child_start_times, fmu, scenario, starts, 30)
+    force, position = OUTPUTS.index("pan1.contact_force"), OUTPUTS.index("pan1.position")
+    reference = results[0.0][0]
+    for t0 in starts:
+        out, gap = results[t0]
+        np.testing.assert_array_equal(out[:, force], reference[:, force])
+        np.testing.assert_allclose(out[:, position], reference[:, position], rtol=0.0,
+                                   atol=4 * math.ulp(t0) * 300.0 / 3.6 + 1e-12)
+        assert gap[0] == 2 and "does not continue the previous step" in gap[1], (t0, gap)  # refused: fmi2Discard
+
+
 INTERNAL_STEPS_S = (0.5e-3, 1e-3, 2e-3)
 
 
