@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -421,7 +422,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", help="scenario TOML (default: bundled EN 50318 line)")
     parser.add_argument("--fmu-dir", default=str(DIST), help="folder with the three FMUs (default: dist/)")
     parser.add_argument("--out", default=str(ROOT / "results" / "cosim"), help="output folder")
-    parser.add_argument("--stop-time", type=float, help="simulated time (s); default: the whole passage")
+    parser.add_argument("--stop-time", type=_stop_time, help="simulated time (s); default: the whole passage")
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument("--benchmark", action="store_true", help="time the co-simulation against the core")
     parser.add_argument("--repeat", type=int, default=1,
@@ -452,6 +453,17 @@ def main(argv: list[str] | None = None) -> int:
     for f in r.files.values():
         print(f"wrote {f}")
     return 0
+
+
+def _stop_time(text: str) -> float:
+    """``--stop-time``: a finite, positive number of seconds (argparse turns the ValueError into a usage line)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value <= 0.0:
+        raise argparse.ArgumentTypeError(f"{text!r}: a simulated time in s, finite and > 0")
+    return value
 
 
 def _check_benchmark_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:

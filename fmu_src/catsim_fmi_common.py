@@ -87,6 +87,9 @@ class VarSpec:
         Start value of parameters and inputs.
     min, max, nominal : float or None
         Declared range (checked at run time for inputs and parameters) and nominal size.
+    min_exclusive : bool
+        A parameter that must be above ``min``, not at it (a mass, a wavelength that divides): FMI 2 declares
+        ``min`` inclusive, so the description says so and the setter refuses ``min`` itself.
     depends_on : tuple of str
         Outputs only: the inputs they depend on directly within a communication step (feedthrough).
     relative : bool
@@ -102,6 +105,7 @@ class VarSpec:
     min: float | None = None
     max: float | None = None
     nominal: float | None = None
+    min_exclusive: bool = False
     depends_on: tuple[str, ...] = ()
     relative: bool = False
 
@@ -114,7 +118,7 @@ class VarSpec:
         """The declared range, e.g. ``[-0.5, 0.5] m``."""
         lo = "-inf" if self.min is None else repr(self.min)
         hi = "inf" if self.max is None else repr(self.max)
-        return f"[{lo}, {hi}]" + (f" {self.unit}" if self.unit else "")
+        return f"{'(' if self.min_exclusive else '['}{lo}, {hi}]" + (f" {self.unit}" if self.unit else "")
 
 
 class Phase(Enum):
@@ -262,7 +266,8 @@ class CatsimSlave(Fmi2Slave):
                 variability = Fmi2Variability.fixed if s.causality == "parameter" else (
                     Fmi2Variability.continuous if s.kind == "Real" else Fmi2Variability.discrete)
                 var_cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}[s.kind]
-                var = var_cls(s.name, causality=causality, variability=variability, description=s.description,
+                description = s.description + (f" (> {s.min:g})" if s.min_exclusive else "")
+                var = var_cls(s.name, causality=causality, variability=variability, description=description,
                               getter=_attr_getter(self, s.attr), setter=_attr_setter(self, s))
             self.register_variable(var)
             self._spec_of[var.value_reference] = s
@@ -568,7 +573,7 @@ def _attr_setter(slave: CatsimSlave, spec: VarSpec):
         if spec.causality == "parameter" and spec.kind in ("Real", "Integer"):
             value = float(value) if spec.kind == "Real" else int(value)
             if not math.isfinite(value) or not (spec.min is None or value >= spec.min) \
-                    or not (spec.max is None or value <= spec.max):
+                    or (spec.min_exclusive and value == spec.min) or not (spec.max is None or value <= spec.max):
                 slave.log_error(f"parameter {spec.name} = {value!r} {spec.unit} is outside its range "
                                 f"{spec.range_text()}; the value is ignored (it stays {getattr(slave, spec.attr)!r})")
                 return

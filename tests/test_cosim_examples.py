@@ -331,3 +331,50 @@ def test_example_fmus_restore_a_saved_state_bit_identically(dist, name, paramete
     on, again, other = in_fresh_process(child_state_round_trip, dist / name, parameters, inputs, 300, 400)
     assert on == again == other
     assert len({tuple(r) for r in on}) > 100  # the outputs change over those steps
+
+
+def child_car_body_at_zero(fmu, names):
+    """CarBody with each of ``names`` set to 0 (its declared, exclusive minimum), one instance after the other:
+    the log lines of each, and the bounce output after 10 steps."""
+    sys.path.insert(0, str(ROOT))
+    from co_sim_examples.host.fmu import Slave
+
+    results = {}
+    for name in names:
+        s = Slave(fmu, name)
+        s.initialize(parameters={name: 0.0})
+        for i in range(10):
+            s.fmu.doStep(i * 1e-3, 1e-3)
+        results[name] = (s.messages(), s.fmu.getReal(s.refs(["pan_base.dz"]))[0], s.fmu.getReal(s.refs([name]))[0])
+    return results
+
+
+def test_car_body_parameters_that_divide_refuse_zero_by_name(dist):
+    """A mass, an inertia, a spring, a lever or a wavelength of 0 sits on the declared minimum (FMI 2 declares
+    min inclusive) but divides: before, initialisation failed with a bare ZeroDivisionError; now the value is
+    refused at once with a line naming the parameter and its range (0.0, inf], and the model runs with the value
+    it had."""
+    from fmpy import read_model_description
+
+    names = ["mass", "pitch_inertia", "roll_inertia", "bogie_half_distance", "spring_half_spacing",
+             "spring_stiffness", "vertical_wavelength", "cross_level_wavelength"]
+    results = in_fresh_process(child_car_body_at_zero, dist / "CarBody.fmu", names)
+    starts = {v.name: float(v.start) for v in read_model_description(str(dist / "CarBody.fmu")).modelVariables
+              if v.name in names}
+    for name, (log, dz, value) in results.items():
+        assert f"parameter {name} = 0.0 " in log and "is outside its range (0.0, inf]" in log, log
+        assert "ZeroDivisionError" not in log
+        assert np.isfinite(dz)
+        assert value == starts[name]
+
+
+@pytest.mark.parametrize("value", ["-1", "0", "nan", "inf", "abc"])
+def test_a_stop_time_that_is_no_positive_time_is_a_usage_error(value, capsys):
+    """Before, a negative or NaN --stop-time ended in a traceback from deep in the master (np.full with a
+    negative size, int(nan)); now argparse's usage line names the option and what it takes, exit code 2."""
+    from co_sim_examples.run_cosim import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--stop-time", value, "--no-plots"])
+    assert exit_info.value.code == 2
+    assert f"argument --stop-time: {value!r}: a simulated time in s, finite and > 0" in capsys.readouterr().err
