@@ -378,3 +378,18 @@ def test_a_stop_time_that_is_no_positive_time_is_a_usage_error(value, capsys):
         main(["--stop-time", value, "--no-plots"])
     assert exit_info.value.code == 2
     assert f"argument --stop-time: {value!r}: a simulated time in s, finite and > 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("folder", ["jürgen", "pct%41"])
+def test_an_extraction_folder_pythonfmu_cannot_load_from_is_refused_before_instantiation(dist, tmp_path, folder):
+    """pythonfmu 0.7.0's native library does not decode a percent-encoded resource URI: from such a folder it
+    ends the host with a segmentation fault inside fmi2Instantiate (seen for a non-ASCII letter and a '%',
+    with this FMU and with a ten-line pythonfmu FMU). The examples' host refuses the folder first, by name."""
+    from fmpy import extract
+
+    from co_sim_examples.host.fmu import Slave
+
+    unzip = tmp_path / folder / "cp"
+    extract(str(dist / "TunnelAero.fmu"), str(unzip))
+    with pytest.raises(ValueError, match="needs percent-encoding .* extract it to a folder whose path is plain ASCII"):
+        Slave(dist / "TunnelAero.fmu", "x", unzip_dir=str(unzip))

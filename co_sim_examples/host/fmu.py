@@ -26,7 +26,29 @@ from fmpy.fmi2 import (
     fmi2Warning,
 )
 
-__all__ = ["FMICallException", "PreparedCall", "Slave"]
+__all__ = ["FMICallException", "PreparedCall", "Slave", "check_extraction_path"]
+
+
+def check_extraction_path(unzip_dir: str | Path) -> None:
+    """Refuse an extraction folder whose ``file:`` URI needs percent-encoding (a character outside ASCII, such
+    as the ``ü`` of a user folder, or a ``%``).
+
+    The resource location fmpy passes to ``fmi2Instantiate`` is that URI, and pythonfmu 0.7.0's native library
+    does not decode it: it finds no slave class under the encoded path and then calls a null pointer, ending the
+    host process with a segmentation fault before any of the FMU's Python runs (a ten-line pythonfmu FMU does
+    the same). A path with a space works.
+
+    Raises
+    ------
+    ValueError
+        Naming the folder and what to do instead.
+    """
+    uri = Path(unzip_dir).resolve().as_uri()
+    if "%" in uri.replace("%20", ""):
+        raise ValueError(f"the FMU would be extracted to {str(unzip_dir)!r}, whose URI {uri!r} needs "
+                         "percent-encoding (a character outside ASCII or a '%'): pythonfmu's native library "
+                         "cannot load an FMU from there and would end this process; extract it to a folder whose "
+                         "path is plain ASCII (set TMPDIR, or pass unzip_dir)")
 
 
 class Slave:
@@ -64,6 +86,7 @@ class Slave:
             unzip_dir = extract(str(fmu))
             atexit.register(shutil.rmtree, unzip_dir, ignore_errors=True)
         self.unzip_dir = unzip_dir
+        check_extraction_path(unzip_dir)
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self._integers = {v.name for v in md.modelVariables if v.type == "Integer"}
         self.depends_on = {u.variable.name: tuple(d.name for d in (u.dependencies or ())) for u in md.outputs}
