@@ -209,3 +209,26 @@ def test_a_line_dof_is_described_by_its_component_and_its_nodes_position(tmp_pat
     x, y, z = line.dof_node_m[k]
     assert line.dof_component[k] == 2 and z == pytest.approx(5.3, abs=1e-9)
     assert line.describe_dof(k) == f"line DOF {k} (uz of the node at x = {x:.2f} m, y = {y:+.3f} m, z = 5.300 m)"
+
+
+def test_a_dewirement_names_the_collector_reach_on_the_wire_s_side() -> None:
+    """The crossing's 3D panhead moved sideways by its base (0 to -0.44 m over 44 ms) loses the side line's wire at
+    +0.801 m. Its contact elements reach 0.799 m on that side and 0.802 m on the other: before, the message gave the
+    larger, 'beyond the end of its collector (half width 0.802 m)' for a wire 0.801 m out. The reach it names is
+    now the wire's side's, and the wire is beyond it."""
+    import re
+
+    from catsim_core.model import build_model
+    from catsim_core.solver.errors import DewirementError
+    from catsim_core.solver.state import PantographInputs
+    from catsim_core.solver.stepping import advance, make_stepper
+
+    model = build_model(load_scenario(bundled_scenario("koyama2021_crossing")))
+    stepper = make_stepper(model.system)
+    state = stepper.initial_state()
+    with pytest.raises(DewirementError) as caught:
+        advance(stepper, state, lambda n: [PantographInputs(base_dy_m=-min(0.95, 10.0 * n * 1e-3))], 100)
+    found = re.search(r"is ([-+]\d\.\d{3}) m from the panhead's centre, beyond the end of its collector \(half "
+                      r"width (\d\.\d{3}) m on that side\)", str(caught.value))
+    assert found, str(caught.value)
+    assert abs(float(found[1])) > float(found[2])

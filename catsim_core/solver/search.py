@@ -187,7 +187,9 @@ class ContactSearch:
         where = f"pantograph {pan + 1} at {x_p + pose[0]:.2f} m, t = {t_s:.4f} s"
         origin, rot = self.kinematics.head_frame(pan, x_p, lever, pose)
         local_head = (self.kinematics.head_nodes(pan, origin, rot, q) - origin) @ rot
-        half_width = float(np.abs(local_head[:, 1]).max())
+        # the collector's lateral reach on each side of its centre (a rolled base or a 3D frame's horns need
+        # not be symmetric): a wire is beyond the end on its own side
+        reach_left, reach_right = float(local_head[:, 1].max()), float(-local_head[:, 1].min())
         reach = np.array([WIRE_SEARCH_RADIUS_M, WIRE_SEARCH_RADIUS_M])
         cand = line.wire_index.candidates(origin[:2] - reach, origin[:2] + reach)
         if cand.size:
@@ -201,10 +203,16 @@ class ContactSearch:
                 y = (1 - w) * local[spans, 0, 1] + w * local[spans, 1, 1]
                 k = int(np.argmin(np.abs(y)))
                 name = line.line_names[int(line.wire_line[cand[spans[k]]])]
+                side = reach_left if y[k] > 0.0 else reach_right
+                if abs(y[k]) > side:
+                    where_wire = f"beyond the end of its collector (half width {side:.3f} m on that side)"
+                else:  # within the lateral reach, but crossing no contact element (between parts, or below one)
+                    where_wire = (f"within its collector's lateral reach ({-reach_right:+.3f} to {reach_left:+.3f} m) "
+                                  "but crossing none of its contact elements")
                 return DewirementError(
-                    f"{where}: the contact wire of OCL {name!r} is {y[k]:+.3f} m from the panhead's centre, beyond "
-                    f"the end of its collector (half width {half_width:.3f} m): the panhead has lost the wire "
-                    "(dewirement; stagger, wind or lateral motion beyond the working width)")
+                    f"{where}: the contact wire of OCL {name!r} is {y[k]:+.3f} m from the panhead's centre, "
+                    f"{where_wire}: the panhead has lost the wire (dewirement; stagger, wind or lateral motion "
+                    "beyond the working width)")
         return ContactSearchError(f"{where} has no contact wire over its panhead: it has left the modelled lines")
 
 
