@@ -35,6 +35,7 @@ from catsim_core.ocl.layout import OclModel
 from catsim_core.ocl.network import Network, build_network, track_alignments
 from catsim_core.pantograph import PantographModel, build_pantograph
 from catsim_core.scenario import Scenario
+from catsim_core.solver.errors import StaticConvergenceError
 from catsim_core.solver.newmark import NewmarkConstants
 from catsim_core.solver.statics import StaticSolution, static_equilibrium
 from catsim_core.solver.system import CableSystem, LineSystem, PantographSystem, RunPlan, SolverOptions, System, Ties
@@ -145,13 +146,42 @@ class Model:
         return self.system.plan.n_steps
 
 
+def _no_equilibrium_hint(scenario: Scenario) -> str:
+    """What most likely took the equilibrium away: a wire between fixed terminations that a temperature rise
+    has left without most of its tension (its share ``EA alpha dT / T``); else where to look."""
+    d_t = scenario.environment.temperature_change_K
+    worst = (0.0, "", "")
+    for k, ln in enumerate(scenario.ocls):
+        if d_t <= 0.0 or "fixed" not in (ln.termination_start, ln.termination_end):
+            continue
+        for name in ("contact_wire", "messenger"):
+            wire = getattr(ln, name)
+            kind = wire.resolved()
+            share = kind.ea_N * kind.thermal_expansion_1_K * d_t / wire.tension_N
+            where = f"lines[{k}].{name}" if len(scenario.ocls) > 1 else f"line.{name}"
+            if share > worst[0]:
+                loss = kind.ea_N * kind.thermal_expansion_1_K * d_t
+                worst = (share, where, f"{loss:.0f} N of {where}'s {wire.tension_N:.0f} N tension")
+    share, _where, text = worst
+    if share > 0.5:
+        return (f". environment.temperature_change_K = {d_t:g} K takes {text} between fixed terminations "
+                f"(EA alpha dT, {100 * share:.0f} %): the wire sags without end. Compensated terminations "
+                "(termination_start/end = \"compensated\") keep the tension, or give a smaller change")
+    return (". Look at the wires' tensions, the terminations, environment.temperature_change_K and "
+            "environment.cross_wind_speed_m_s")
+
+
 def build_model(scenario: Scenario) -> Model:
     """Lay out the lines, find their static equilibrium and assemble the operators."""
     network = build_network(scenario)
     ocl = network.lines[0]
     st = network.structure
     ops = beam_operators(st)
-    static = static_equilibrium(st, ops)
+    try:
+        static = static_equilibrium(st, ops)
+    except StaticConvergenceError as err:
+        raise StaticConvergenceError(f"the lines have no static equilibrium: {err}{_no_equilibrium_hint(scenario)}") \
+            from None
     clamps = np.concatenate([ln.dropper_clamps for ln in network.lines])
     ties = scenario.solver.crossing_clamps == "ties"
     # dropper tops split: a narrower band; the crossing clamps solved as ties need no place in it

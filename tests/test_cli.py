@@ -278,6 +278,24 @@ def test_run_contact_search_error_is_one_line(tmp_path: Path, monkeypatch: pytes
     assert not (tmp_path / "summary.json").exists()
 
 
+def test_a_line_without_static_equilibrium_is_one_line_naming_the_temperature(short_run: dict[str, Any]) -> None:
+    """+80 K (inside the allowed -80..80 K) between the EN 50318 line's fixed ends takes EA alpha dT = 16,320 N of
+    the messenger's 16,000 N tension: no static equilibrium. Before, the run ended in a StaticConvergenceError
+    traceback; now one line says why and what to change (exit 2), and the user's files stay."""
+    summary = short_run["out"] / "summary.json"
+    before = (summary.read_bytes(), summary.stat().st_mtime_ns)
+    code, _, stderr = _main(["run", SCENARIO, "--out", str(short_run["out"]), *_sets(SHORT),
+                             "--set", "environment.temperature_change_K=80"])
+    assert code == 2
+    line = _assert_one_error_line("\n".join(ln for ln in stderr.strip().splitlines()
+                                            if not ln.startswith("catsim: warning: ")))
+    ea_alpha = 1.2e7 * 17e-6  # the catalogue's EN50318-messenger: EA (N) times its expansion (1/K)
+    assert f"environment.temperature_change_K = 80 K takes {ea_alpha * 80:.0f} N of line.messenger's 16000 N" \
+        in line, line
+    assert "no static equilibrium" in line and "fixed terminations" in line
+    assert (summary.read_bytes(), summary.stat().st_mtime_ns) == before
+
+
 @pytest.mark.parametrize("mode", ["linearized", "nonlinear"])
 def test_dewirement_stops_the_run_with_one_line(short_run: dict[str, Any], mode: str) -> None:
     """The stagger (0.45 m) beyond the collector's half width (0.4 m): the wire slips off the strip's end. The run

@@ -1,4 +1,5 @@
-"""The ways a time step can fail: what ``catsim run`` reports as one error line and the FMU as fmi2Discard.
+"""The ways a time step can fail: what ``catsim run`` reports as one error line and the FMU as fmi2Discard; and
+the static solve's failure, which the command line reports the same way.
 
 Kept apart from the steppers so that the command line and the FMU can name them without importing the
 solver (which pulls in scipy and the model).
@@ -6,7 +7,7 @@ solver (which pulls in scipy and the model).
 
 from __future__ import annotations
 
-__all__ = ["ContactSearchError", "DewirementError", "StepError"]
+__all__ = ["ContactSearchError", "DewirementError", "StaticConvergenceError", "StepError"]
 
 
 class StepError(RuntimeError):
@@ -23,3 +24,7 @@ class DewirementError(ContactSearchError):
     Without a crossing there is no contact pair, so the panhead would rise freely past the wire and meet it
     again from above; such a run is no passage, and its statistics would be meaningless.
     """
+
+
+class StaticConvergenceError(RuntimeError):
+    """Newton-Raphson did not reach the static equilibrium (the inputs may have none: a wire without tension)."""

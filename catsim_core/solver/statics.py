@@ -13,6 +13,7 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 from catsim_core.fem.model import BeamOperators, Structure, element_forces, spring_clamp_forces, tangent_stiffness
+from catsim_core.solver.errors import StaticConvergenceError
 
 
 @dataclass(frozen=True)
@@ -35,10 +36,6 @@ class StaticSolution:
     slack: np.ndarray
     iterations: int
     residual_N: float
-
-
-class StaticConvergenceError(RuntimeError):
-    """Newton-Raphson did not reach equilibrium."""
 
 
 def static_equilibrium(
