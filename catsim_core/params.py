@@ -111,6 +111,8 @@ def _show(value: Any) -> str:
         return f'"{value}"'
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
+    if isinstance(value, int) and abs(value) > 10**30:  # a whole number past any float's reach: its size
+        return f"{'-' if value < 0 else ''}{str(abs(value))[0]}e{len(str(abs(value))) - 1} (a whole number)"
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_show(v) for v in value) + "]"
     if isinstance(value, Mapping):
@@ -280,7 +282,11 @@ def _coerce_float(value: Any, key: str, meta: Mapping[str, Any], source: str | N
     if not _is_number(value):
         raise _wrong_type(key, value, meta, source, "a number" + _in_unit(meta))
     _check_range(value, key, meta, source)
-    return float(value)
+    try:
+        return float(value)
+    except OverflowError:  # a whole number beyond 1.8e308, in a field without a maximum
+        raise _message(key, value, meta.get("unit", ""), "is too large", "must be a finite number",
+                       meta.get("doc", ""), source) from None
 
 
 def _unknown_key_text(cls: type, path: str, name: str, names: list[str], source: str | None) -> str:

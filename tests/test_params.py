@@ -300,3 +300,13 @@ def test_typed_values_load_as_their_overrides_do() -> None:
         load_scenario(en, values={"operation.speed_km_h": -5.0})
     with pytest.raises(ParameterError, match=r"pantographs\[3\]"):
         load_scenario(en, values={"pantographs[3].static_uplift_N": 100.0})
+
+
+def test_a_whole_number_beyond_any_float_is_refused_by_name():
+    """TOML and --set read 1 followed by 400 zeros as an int; a float field without a maximum passed the range
+    check and then float() raised OverflowError, a traceback. Now the loader's message, with the number's size."""
+    t = line_table()
+    t["contact"]["tension_N"] = 10**400
+    err = load_error(t)
+    assert str(err) == "contact.tension_N = 1e400 (a whole number) N is too large: must be a finite number (wire tension)"
+    assert err.key == "contact.tension_N"
