@@ -208,13 +208,15 @@ def _write_run(out: Path, scenario_file: Path, overrides: list[str], scenario: S
 
     written.append(write_json(out / "summary.json", run_summary(scenario_file, overrides, scenario, result,
                                                                  warnings_shown)))
-    if plots and plotting.plots_available():
-        written += _write_plots(out, scenario, result)
-    # an earlier run's plots would sit beside this run's data as if they showed it
-    for name in PLOT_FILES:
-        if out / name not in written:
-            with contextlib.suppress(FileNotFoundError):
-                (out / name).unlink()
+    try:
+        if plots and plotting.plots_available():
+            written += _write_plots(out, scenario, result)
+    finally:
+        # an earlier run's plots would sit beside this run's data as if they showed it, also when drawing failed
+        for name in PLOT_FILES:
+            if out / name not in written:
+                with contextlib.suppress(FileNotFoundError):
+                    (out / name).unlink()
     return written
 
 

@@ -84,6 +84,11 @@ class SpeedWarning(InputWarning):
     """The train speed is a large fraction of the contact wire's wave speed."""
 
 
+
+MIN_PASSAGE_STEPS = 15
+"""Fewest steps of a passage: with its first sample, 16 samples, one more than the 15 by which the statistics'
+fourth-order zero-phase Butterworth filter pads the record (:func:`catsim_core.statistics.lowpass_zero_phase`)."""
+
 @dataclass(frozen=True, kw_only=True)
 class WireParams:
     """A wire of the line: catalogue type, tension and optional overrides of catalogue values."""
@@ -704,6 +709,7 @@ class Scenario:
             raise parameter_error("output.statistics_start_m/statistics_end_m",
                                   [self.output.statistics_start_m, self.output.statistics_end_m], "m",
                                   f"inside the run [{self.operation.start_m}, {self.operation.end_m}] m")
+        self._check_sampling()
         shortest = min(ln.span_length_m for ln in self.ocls)
         if self.solver.element_length_m > shortest / 4:
             raise parameter_error("solver.element_length_m", self.solver.element_length_m, "m",
@@ -714,6 +720,29 @@ class Scenario:
             raise parameter_error("operation.speed_km_h", self.operation.speed_km_h, "km/h",
                                   f"below the contact wire's wave speed sqrt(T / rho_A) = {c * 3.6:.1f} km/h "
                                   "(the line cannot carry a pantograph faster than its waves)")
+
+    def _check_sampling(self) -> None:
+        """The statistics' samples: the filter's cut-off below the Nyquist frequency of the step, a passage of at
+        least :data:`MIN_PASSAGE_STEPS` steps (its zero-phase filter pads the record by 15 samples on each side
+        and needs more than that) and a window at least one step's travel long, so that it holds a sample.
+        Checked here, before the run: after it, the statistics would fail or come out empty."""
+        dt, out, op = self.solver.time_step_s, self.output, self.operation
+        if out.filter_cutoff_Hz >= 0.5 / dt:
+            raise parameter_error("output.filter_cutoff_Hz", out.filter_cutoff_Hz, "Hz",
+                                  f"< the Nyquist frequency of the step, 1 / (2 solver.time_step_s) = {0.5 / dt:g} Hz")
+        travel = op.speed_m_s * dt
+        if travel <= 0.0:  # a standing train (the FMU): no passage, no statistics
+            return
+        if (op.end_m - op.start_m) / travel < MIN_PASSAGE_STEPS - 1e-9:
+            raise parameter_error("operation.end_m", op.end_m, "m",
+                                  f">= operation.start_m + {MIN_PASSAGE_STEPS} steps' travel = "
+                                  f"{op.start_m + MIN_PASSAGE_STEPS * travel:.6g} m (a step is {travel:.4g} m at "
+                                  f"{op.speed_km_h:g} km/h; the statistics' zero-phase filter needs more than 15 "
+                                  "samples)")
+        if out.statistics_end_m - out.statistics_start_m < travel:
+            raise parameter_error("output.statistics_end_m", out.statistics_end_m, "m",
+                                  f">= statistics_start_m + one step's travel = {out.statistics_start_m + travel:.6g} "
+                                  f"m ({travel:.4g} m at {op.speed_km_h:g} km/h), so that the window holds a sample")
 
     def _check_names(self) -> None:
         """One of [line] / [[lines]]; distinct OCL and track names; every track and line a table names exists."""

@@ -257,6 +257,44 @@ def test_run_bad_set(tmp_path: Path, override: str, named: str) -> None:
     assert named in _assert_one_error_line(stderr)
 
 
+@pytest.mark.parametrize(("overrides", "message"), [
+    # a window of 0.01 m at 300 km/h and 1 ms (0.0833 m a step): before, an empty statistics list and exit 0, or
+    # with plots an IndexError after the data files were written
+    (["operation.start_m=230", "operation.end_m=250", "output.statistics_start_m=240.01",
+      "output.statistics_end_m=240.02"],
+     "output.statistics_end_m = 240.02 m is not allowed: >= statistics_start_m + one step's travel = 240.093 m"),
+    # before, refused by the filter after the whole passage had run
+    (["solver.time_step_s=0.005", "output.filter_cutoff_Hz=150"],
+     ("output.filter_cutoff_Hz = 150.0 Hz is not allowed: < the Nyquist frequency of the step, "
+      "1 / (2 solver.time_step_s) = 100 Hz")),
+    (["operation.start_m=240", "operation.end_m=240.5", "output.statistics_start_m=240",
+      "output.statistics_end_m=240.5"],
+     f"operation.end_m = 240.5 m is not allowed: >= operation.start_m + 15 steps' travel = {240 + 15 / 3.6 * 0.3:.6g} m"),
+])
+def test_a_run_whose_statistics_would_have_no_samples_is_refused_at_load(tmp_path: Path, overrides: list[str],
+                                                                         message: str) -> None:
+    """The statistics need a cut-off below the step's Nyquist frequency, a passage of 15 steps or more (16
+    samples: the zero-phase filter pads by 15) and a window of at least one step's travel; the loader says so
+    before the run, naming the key."""
+    code, _, stderr = _main(["run", SCENARIO, "--out", str(tmp_path / "out"), *_sets(overrides)])
+    assert code == 2
+    assert message in _assert_one_error_line(stderr)
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_passage_of_fifteen_steps_is_enough_for_the_statistics() -> None:
+    """The fewest steps the loader lets through (15, ``MIN_PASSAGE_STEPS``) give the filter the 16 samples it
+    needs: the statistics of such a run come out."""
+    from catsim_core.scenario import MIN_PASSAGE_STEPS, load_scenario
+    from catsim_core.simulation import simulate
+
+    end = 240 + MIN_PASSAGE_STEPS * 300 / 3.6 * 1e-3
+    scenario = load_scenario(SCENARIO, overrides=["operation.start_m=240", f"operation.end_m={end!r}",
+                                                  "output.statistics_start_m=240", f"output.statistics_end_m={end!r}"])
+    result = simulate(scenario)
+    assert result.statistics[0].contact_force.n_samples == MIN_PASSAGE_STEPS + 1
+
+
 def test_run_bad_set_keeps_previous_results(short_run: dict[str, Any]) -> None:
     summary = short_run["out"] / "summary.json"
     before = summary.read_bytes(), summary.stat().st_mtime_ns
