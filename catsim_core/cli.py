@@ -159,9 +159,21 @@ def _table(rows: Sequence[Sequence[str]], right: Sequence[bool]) -> str:
 
 
 def _check_json_target(path: str | None) -> None:
-    """Fail before a long run, not after it, when the ``--json`` file cannot be written."""
-    if path is not None and not Path(path).resolve().parent.is_dir():
-        raise ValueError(f"folder of the --json file does not exist: {Path(path).parent}")
+    """Fail before a long run, not after it, when the ``--json`` file cannot be written: a folder that does not
+    exist, a target that is a folder, or a folder that takes no new file (tried with an empty one)."""
+    if path is None:
+        return
+    target = Path(path)
+    if not target.resolve().parent.is_dir():
+        raise ValueError(f"folder of the --json file does not exist: {target.parent}")
+    if target.is_dir():
+        raise ValueError(f"--json {path} is a folder: give a file name, e.g. {target / 'report.json'}")
+    probe = target.with_name(f".{target.name}.{os.getpid()}.probe")
+    try:
+        probe.touch()
+        probe.unlink()
+    except OSError as err:
+        raise ValueError(f"--json {path} cannot be written: {err.strerror or err}") from None
 
 
 # -- catsim run -------------------------------------------------------------------------------------------
@@ -409,9 +421,16 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             report = validation.validate_measured(args.reference, mode=args.mode, progress=bar.update)
         else:
             report = validation.validate_en50318(mode=args.mode, progress=bar.update, reference=args.reference)
-    if args.json is not None:
+    _print_validation(report, validation.SHIPPED_REFERENCE)
+    if args.json is not None:  # after the report: a file that cannot be written after all loses nothing shown
         write_json(args.json, report)
-    if report["reference"] == validation.SHIPPED_REFERENCE:
+        print(f"wrote {args.json}")
+    return 0 if report["pass"] else 1
+
+
+def _print_validation(report: Mapping[str, Any], shipped: str) -> None:
+    """The validation report as the command prints it: the reference, every case's table, the verdict."""
+    if report["reference"] == shipped:
         counts = report["cases"][0]["inputs_provenance"] if report["cases"] else {}
         print(f"reference: the shipped reconstruction of the EN 50318:2002 case and its acceptance ranges "
               f"(inputs by provenance: {', '.join(f'{n} [{k}]' for k, n in counts.items() if k != 'untagged')}, "
@@ -438,9 +457,6 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         print(f"{report['standard']}: PASS ({len(report['cases'])} cases, all {n_total} quantities in range)")
     else:
         print(f"{report['standard']}: FAIL ({n_failed} of {n_total} quantities out of range)")
-    if args.json is not None:
-        print(f"wrote {args.json}")
-    return 0 if report["pass"] else 1
 
 
 # -- catsim bench -----------------------------------------------------------------------------------------

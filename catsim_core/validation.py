@@ -135,12 +135,19 @@ def validate_en50318(
         speeds = {}
         for k, entry in enumerate(ref["entries"]):
             speed = _number(entry, "speed_km_h", f"[[ranges]] {k + 1}", source)
+            if speed in speeds:  # the later would replace the earlier, and its ranges go unchecked
+                raise ParameterError(f"[[ranges]] {k + 1}: speed_km_h = {entry['speed_km_h']!r} repeats an earlier "
+                                     f"entry's speed; give each speed's ranges in one [[ranges]] [in {source}]",
+                                     key="speed_km_h", value=speed, source=str(source))
             speeds[speed] = {q: _bounds(entry[q], f"[[ranges]] {k + 1}: {q}", source)
                              for q in entry if q != "speed_km_h"}
     provenance = input_provenance(table, source)
+    # every case's scenario first: a bad speed in the last case is refused before the first case runs
+    scenarios = {v: load_scenario_table(table, source, [f"operation.speed_km_h={v!r}", f"solver.mode={mode}"])
+                 for v in speeds}
     cases = []
     for speed_km_h, ranges in speeds.items():
-        scenario = load_scenario_table(table, source, [f"operation.speed_km_h={speed_km_h!r}", f"solver.mode={mode}"])
+        scenario = scenarios[speed_km_h]
         result = simulate(scenario, progress=_reporter(progress, f"{speed_km_h:g} km/h"))
         stats = result.statistics[0]
         values = {**stats.contact_force.as_dict(), "max_uplift_at_support_mm": stats.max_uplift_at_support_mm}
@@ -183,19 +190,15 @@ def validate_measured(reference: str | Path, mode: Literal["linearized", "nonlin
     by_speed: dict[float, list[tuple[int, Mapping[str, Any]]]] = {}
     for k, entry in enumerate(ref["entries"]):
         by_speed.setdefault(_number(entry, "speed_km_h", f"[[sections]] {k + 1}", source), []).append((k, entry))
-    cases: list[dict[str, Any]] = []
+    # every case's scenario and windows first: a bad entry is refused before the first case runs
+    planned = {}
     for speed_km_h, entries in by_speed.items():
         scenario = load_scenario_table(ref["scenario"], source,
                                        [f"operation.speed_km_h={speed_km_h!r}", f"solver.mode={mode}"])
-        windows = []
-        for k, entry in entries:
-            where = f"[[sections]] {k + 1}"
-            a, b = (_number(entry, key, where, source) for key in ("statistics_start_m", "statistics_end_m"))
-            if not scenario.operation.start_m <= a < b <= scenario.operation.end_m:
-                raise ParameterError(f"{where}: the window {a:g} .. {b:g} m must lie inside the run "
-                                     f"{scenario.operation.start_m:g} .. {scenario.operation.end_m:g} m "
-                                     f"[in {source}]", key="statistics_start_m", value=[a, b], source=str(source))
-            windows.append((a, b))
+        planned[speed_km_h] = (scenario, [_section_window(scenario, entry, k, source) for k, entry in entries])
+    cases: list[dict[str, Any]] = []
+    for speed_km_h, entries in by_speed.items():
+        scenario, windows = planned[speed_km_h]
         model = build_model(scenario)
         result = simulate(scenario, model=model, progress=_reporter(progress, f"{speed_km_h:g} km/h"))
         for (k, entry), window in zip(entries, windows):
@@ -259,7 +262,28 @@ def _load_reference(path: str | Path, entries: str) -> dict[str, Any]:
             if q not in keys and q not in QUANTITIES:
                 raise ParameterError(f"[[{entries}]] {k + 1}: unknown quantity {q!r}; allowed: "
                                      f"{', '.join(keys + QUANTITIES)} [in {source}]", key=q, source=str(source))
+        if not any(q in QUANTITIES for q in row):  # an entry that checks nothing would pass
+            raise ParameterError(f"[[{entries}]] {k + 1} gives no quantity to check; give one or more of "
+                                 f"{', '.join(QUANTITIES)} [in {source}]", key=entries, source=str(source))
     return {"standard": str(table.get("standard", "reference")), "scenario": dict(scenario), "entries": rows}
+
+
+def _section_window(scenario: Any, entry: Mapping[str, Any], k: int, source: Path) -> tuple[float, float]:
+    """A ``[[sections]]`` entry's window (m): inside the run, and at least one step's travel long so that it
+    holds a sample."""
+    where = f"[[sections]] {k + 1}"
+    a, b = (_number(entry, key, where, source) for key in ("statistics_start_m", "statistics_end_m"))
+    op = scenario.operation
+    if not op.start_m <= a < b <= op.end_m:
+        raise ParameterError(f"{where}: the window {a:g} .. {b:g} m must lie inside the run {op.start_m:g} .. "
+                             f"{op.end_m:g} m [in {source}]", key="statistics_start_m", value=[a, b],
+                             source=str(source))
+    travel = op.speed_m_s * scenario.solver.time_step_s
+    if b - a < travel:
+        raise ParameterError(f"{where}: the window {a:g} .. {b:g} m must be at least one step's travel long, "
+                             f"{travel:.4g} m, so that it holds a sample [in {source}]", key="statistics_end_m",
+                             value=[a, b], source=str(source))
+    return a, b
 
 
 def _number(entry: Mapping[str, Any], key: str, where: str, source: Path) -> float:

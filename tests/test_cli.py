@@ -425,6 +425,11 @@ def test_validate_json_folder_checked_first(tmp_path: Path, monkeypatch: pytest.
     code, _, stderr = _main(["validate", "en50318", "--json", str(tmp_path / "no" / "such" / "r.json")])
     assert code == 2
     assert "--json" in _assert_one_error_line(stderr)
+    # an existing folder: before, the whole validation ran and the report was lost, with an error naming an
+    # internal temporary file
+    code, _, stderr = _main(["validate", "en50318", "--json", str(tmp_path)])
+    assert code == 2
+    assert f"--json {tmp_path} is a folder: give a file name" in _assert_one_error_line(stderr)
 
 
 def test_validation_ranges_are_read_only() -> None:

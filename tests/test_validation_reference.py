@@ -109,3 +109,32 @@ def test_bad_reference_files_name_what_is_wrong(tmp_path):
     bad.write_text('standard = "x"\n[[ranges]]\nspeed_km_h = 250.0\n')
     with pytest.raises(ParameterError, match=r"needs a \[scenario\] table"):
         validate_en50318(reference=bad)
+
+
+def test_a_reference_that_would_check_less_than_it_says_is_refused(tmp_path, monkeypatch):
+    """Before, a second [[ranges]] at the same speed replaced the first (whose failing range then went unchecked)
+    and an entry without quantities passed with 'all 0 quantities in range'; a bad speed in the last entry, or a
+    section window too short to hold a sample, was found only after the cases before it had run. Each is now
+    refused before any case runs."""
+    from catsim_core import validation
+
+    ran = []
+    monkeypatch.setattr(validation, "simulate", lambda *a, **k: ran.append(a) or pytest.fail("a case ran"))
+    bad = tmp_path / "bad.toml"
+    bad.write_text(SCENARIO + "\n[[ranges]]\nspeed_km_h = 250.0\nmean_N = [0.0, 1.0]\n"
+                   "\n[[ranges]]\nspeed_km_h = 250\nmean_N = [110.0, 130.0]\n")
+    with pytest.raises(ParameterError, match=r"\[\[ranges\]\] 2: speed_km_h = 250 repeats an earlier entry's speed"):
+        validate_en50318(reference=bad)
+    bad.write_text(SCENARIO + "\n[[ranges]]\nspeed_km_h = 250.0\n")
+    with pytest.raises(ParameterError, match=r"\[\[ranges\]\] 1 gives no quantity to check; give one or more of "
+                                             r"mean_N"):
+        validate_en50318(reference=bad)
+    bad.write_text(SCENARIO + "\n[[ranges]]\nspeed_km_h = 250.0\nmean_N = [0.0, 1.0]\n"
+                   "\n[[ranges]]\nspeed_km_h = 500.0\nmean_N = [0.0, 1.0]\n")
+    with pytest.raises(ParameterError, match=r"operation.speed_km_h = 500.0 km/h is not allowed"):
+        validate_en50318(reference=bad)
+    sections = _sections(tmp_path / "sections.toml", [(60.0, 90.0, {}), (70.0, 70.05, {})])
+    with pytest.raises(ParameterError, match=r"\[\[sections\]\] 2: the window 70 .. 70.05 m must be at least one "
+                                             r"step's travel long, 0.1389 m"):
+        validate_measured(sections)
+    assert ran == []
