@@ -243,7 +243,10 @@ def load_study(path: str | Path) -> Study:
     if unknown:
         raise ParameterError(f"unknown key {unknown[0]!r} in the study file; allowed: {', '.join(STUDY_KEYS)} "
                              f"[in {source}]", key=unknown[0], source=str(source))
-    scenario = _resolve_scenario(table.get("scenario", ""), source, "scenario")
+    if "scenario" not in table:
+        raise ParameterError(f"missing required key scenario in the study file: the name of a shipped scenario or a "
+                             f"scenario file [in {source}]", key="scenario", source=str(source))
+    scenario = _resolve_scenario(table["scenario"], source, "scenario")
     grid = table.get("grid", {})
     explicit = table.get("cases", [])
     _check_part_types(grid, explicit, source)

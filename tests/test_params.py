@@ -310,3 +310,13 @@ def test_a_whole_number_beyond_any_float_is_refused_by_name():
     err = load_error(t)
     assert str(err) == "contact.tension_N = 1e400 (a whole number) N is too large: must be a finite number (wire tension)"
     assert err.key == "contact.tension_N"
+
+
+def test_a_line_override_on_a_scenario_of_lines_says_to_index_them():
+    """``line.presag_m`` on a scenario with [[lines]] made a [line] table beside them, and the loader then said
+    'missing required key line.n_spans'; now the override is refused with the key to use."""
+    table = {"lines": [{"name": "a"}, {"name": "b"}]}
+    with pytest.raises(ParameterError, match=r"this scenario has \[\[lines\]\], not \[line\]: give the OCL's index, "
+                                             r"lines\[0\]\.presag_m"):
+        apply_overrides(table, ["line.presag_m=0.01"])
+    assert "line" not in table

@@ -264,3 +264,11 @@ def test_every_shipped_study_loads_with_its_cases_checked(path: Path) -> None:
     assert len(study.cases) >= 6
     assert len({c.case_id for c in study.cases}) == len(study.cases)
     assert [c.invalid for c in study.cases] == [""] * len(study.cases)  # every combination builds
+
+
+def test_a_study_without_a_scenario_says_the_key_is_missing(tmp_path):
+    """Before: 'scenario = \'\' has the wrong type' for a key the file does not have."""
+    study = tmp_path / "study.toml"
+    study.write_text('[grid]\n"operation.speed_km_h" = [250.0]\n')
+    with pytest.raises(ParameterError, match=r"missing required key scenario in the study file"):
+        load_study(study)
