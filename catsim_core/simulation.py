@@ -135,6 +135,7 @@ def simulate(
         if model is None:
             model = build_model(scenario)
         state = evaluate_static_state(scenario, model)
+        state.check_speed()
         warn_static_state(state)
         stepper = make_stepper(model.system)
         st = stepper.initial_state(None if inputs is None else list(inputs(0)))

@@ -35,10 +35,13 @@ touches it (:attr:`catsim_core.model.Model.static`). This module compares the tw
   height at every sample against the measured one (:class:`MeasuredFit`): rms and largest difference over the
   line and per span, and the droppers the data did not determine. The form goes through the samples as well
   as a taut wire can; a temperature change or wind then moves the static wire off them.
-- **wave speed**: ``sqrt(H / rho_A)`` of each wire at its static tension. The scenario's check of the
-  train speed against 70 % of the contact wire's wave speed uses the nominal tension; when a temperature
-  rise between fixed terminations lowers the tension enough to cross that line, :func:`warn_static_state`
-  issues the :class:`~catsim_core.scenario.SpeedWarning` with the static figure.
+- **wave speed**: ``sqrt(H / rho_A)`` of each wire at its static tension. The scenario's checks of the
+  train speed (refused at or above the contact wire's wave speed, warned above 70 % of it) use the nominal
+  tension; when a temperature rise between fixed terminations lowers the tension, :func:`warn_static_state`
+  issues the :class:`~catsim_core.scenario.SpeedWarning` with the static figure whenever that is above 70 %
+  and above the nominal one, and :meth:`StaticState.check_speed` refuses a speed at or above the static wave
+  speed, as the loader refuses one above the nominal (such a run came out with two thirds of it in contact
+  loss and 0.43 m of uplift).
 """
 
 from __future__ import annotations
@@ -53,7 +56,7 @@ from catsim_core.fem.model import DOF_PER_NODE, beam_axial_forces
 from catsim_core.model import Model
 from catsim_core.ocl.measured import per_span_errors
 from catsim_core.ocl.network import track_alignments
-from catsim_core.params import InputWarning
+from catsim_core.params import InputWarning, parameter_error
 from catsim_core.scenario import SPEED_RATIO_WARNING, Scenario, SpeedWarning
 
 __all__ = [
@@ -314,7 +317,11 @@ class StaticState:
                     f"; {more} more stretch{'es' if more > 1 else ''} outside" if more else "")))
         for w in self.wires:
             nominal, static = w.installation_wave_speed_km_h, w.wave_speed_km_h
-            if w.wire == "contact_wire" and self.speed_km_h / nominal <= SPEED_RATIO_WARNING < self.speed_km_h / static:
+            # above 70 %: the loader warned of the nominal ratio already, this one when the static ratio is a
+            # percentage point or more above it (a sag's few newtons less do not repeat the loader's warning)
+            ratio, before = self.speed_km_h / static, self.speed_km_h / nominal
+            if w.wire == "contact_wire" and SPEED_RATIO_WARNING < ratio < 1.0 \
+                    and (before <= SPEED_RATIO_WARNING or ratio >= before + 0.01):
                 out.append((SpeedWarning, (
                     f"operation.speed_km_h = {self.speed_km_h:g} km/h is {100 * self.speed_km_h / static:.0f} % of "
                     f"the wave speed of the contact wire of line {w.line!r} at its static tension "
@@ -322,6 +329,24 @@ class StaticState:
                     f"{static:.0f} km/h); contact quality degrades sharply above "
                     f"{100 * SPEED_RATIO_WARNING:.0f} %")))
         return out
+
+    def check_speed(self) -> None:
+        """Refuse a train at or above a contact wire's wave speed at its static tension (see module docstring).
+
+        Raises
+        ------
+        ParameterError
+            Naming ``operation.speed_km_h``, the static and installed tensions and the static wave speed.
+        """
+        for w in self.wires:
+            if w.wire == "contact_wire" and self.speed_km_h > 0.0 and self.speed_km_h >= w.wave_speed_km_h:
+                raise parameter_error(
+                    "operation.speed_km_h", self.speed_km_h, "km/h",
+                    f"below the wave speed of the contact wire of line {w.line!r} at its static tension, "
+                    f"{w.wave_speed_km_h:.0f} km/h ({w.tension_N.mean():.0f} N against "
+                    f"{w.installation_tension_N:.0f} N installed: a temperature rise between fixed terminations, "
+                    "environment.temperature_change_K, takes tension away); the line cannot carry a pantograph "
+                    "faster than its waves")
 
     def summary(self) -> dict[str, Any]:
         """The static state's figures; ``measured_fit`` is the first measured line's fit (the main line's, if

@@ -434,7 +434,9 @@ class CatenaryPantograph(CatsimSlave):
             scenario = load_scenario(path, values=scenario_values(chosen))
             model = build_model(scenario)
         messages = [str(w.message) for w in caught]
-        messages += [m for _category, m in evaluate_static_state(scenario, model).warnings() if m not in messages]
+        static = evaluate_static_state(scenario, model)
+        static.check_speed()  # a speed at or above the static wave speed: initialisation fails with the reason
+        messages += [m for _category, m in static.warnings() if m not in messages]
         for message in messages:
             self.log_warning(f"warning: {message}")
         why = self.layout.mismatch(Layout.of_model(scenario, model))

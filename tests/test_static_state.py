@@ -99,6 +99,29 @@ def test_a_trailing_pantograph_is_checked_over_its_own_run() -> None:
     assert lead.excursions == ()
 
 
+def test_a_train_at_or_above_the_static_wave_speed_is_refused_and_one_above_70_percent_after_the_loader_warns():
+    """60 K warmer between fixed ends: 6.8 kN left, a static wave speed of 255 km/h. At 300 km/h (118 %) the run
+    came out with 67 % contact loss after only a warning; it is refused like a speed above the nominal wave speed.
+    At 320 km/h and +40 K the loader warns of 73 % of the nominal wave speed, and the static 99 % was not warned
+    of at all (the static warning waited for a nominal ratio below 70 %); now it is."""
+    from catsim_core.params import ParameterError
+
+    hot = _state(overrides=["operation.end_m=380", "environment.temperature_change_K=60"])
+    c_km_h = 3.6 * np.sqrt(hot.wires[0].tension_N.mean() / 1.35)
+    assert 300 > c_km_h
+    with pytest.raises(ParameterError, match=rf"operation.speed_km_h = 300.0 km/h is not allowed: below the wave "
+                                             rf"speed of the contact wire of line .* at its static tension, "
+                                             rf"{c_km_h:.0f} km/h"):
+        hot.check_speed()
+    warm = _state(overrides=["operation.end_m=380", "operation.speed_km_h=320", "environment.temperature_change_K=40"])
+    warm.check_speed()
+    (speed,) = [m for c, m in warm.warnings() if c is SpeedWarning]
+    c_km_h = 3.6 * np.sqrt(warm.wires[0].tension_N.mean() / 1.35)
+    assert f"320 km/h is {100 * 320 / c_km_h:.0f} % of the wave speed" in speed and 0.7 * c_km_h < 320 < c_km_h
+    # the loader's 73 % alone, without a second line for the static tension a sag lowers by a few newtons
+    assert _state(overrides=["operation.end_m=380", "operation.speed_km_h=320"]).warnings() == []
+
+
 def test_at_the_crossing_the_nearest_wire_counts_and_the_side_wire_leaving_to_its_anchor_does_not_warn() -> None:
     """Koyama et al. (2021) crossing: the side wire runs out to its anchor 2.2 m right of the main track
     while the panhead takes the main wire; the nearest wire stays within the 0.55 m half width of the
