@@ -77,17 +77,18 @@ SPEED_RATIO_WARNING = 0.7
 
 
 class MeshWarning(InputWarning):
-    """The mesh's element-passing frequency lies inside the band the statistics evaluate."""
+    """The mesh and step resolve the passage poorly: the element-passing frequency lies inside the band the
+    statistics evaluate, or the pantograph runs past more than an element in one step."""
 
 
 class SpeedWarning(InputWarning):
     """The train speed is a large fraction of the contact wire's wave speed."""
 
 
-
 MIN_PASSAGE_STEPS = 15
 """Fewest steps of a passage: with its first sample, 16 samples, one more than the 15 by which the statistics'
 fourth-order zero-phase Butterworth filter pads the record (:func:`catsim_core.statistics.lowpass_zero_phase`)."""
+
 
 @dataclass(frozen=True, kw_only=True)
 class WireParams:
@@ -883,6 +884,16 @@ def load_scenario_table(table: Mapping[str, Any], source: Path, overrides: Seque
             f"frequency v / L = {v / length:.1f} Hz lies inside the statistics' 0-{cutoff:g} Hz band "
             f"(output.filter_cutoff_Hz), so the mesh's own excitation enters the filtered contact force; use "
             f"elements shorter than v / f_c = {v / cutoff:.2f} m (0.25 m is usual)",
+            MeshWarning,
+            stacklevel=2,
+        )
+    dt = scenario.solver.time_step_s
+    if v * dt > length:
+        warnings.warn(
+            f"solver.time_step_s = {dt:g} s at {scenario.operation.speed_km_h:g} km/h: the pantograph runs "
+            f"{v * dt:.3g} m a step, more than an element (solver.element_length_m = {length:g} m), so the contact "
+            f"passes nodes of the wire between two steps without meeting them; use a step of at most "
+            f"L / v = {length / v:.2g} s (1 ms is usual)",
             MeshWarning,
             stacklevel=2,
         )

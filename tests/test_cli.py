@@ -591,3 +591,19 @@ def test_memory_floor_is_the_bytes_of_a_step_over_the_measured_bandwidth() -> No
     assert fig["read_bandwidth_GB_s"] > 0.0
     assert fig["memory_floor_s_per_step"] == pytest.approx(
         fig["memory_floor_bytes_per_step"] / (1e9 * fig["read_bandwidth_GB_s"]), rel=1e-12)
+
+
+def test_a_step_that_runs_past_more_than_an_element_warns() -> None:
+    """solver.time_step_s = 0.01 s (its maximum) at 300 km/h: 0.833 m a step over 0.25 m elements, which ran
+    without a word (standard deviation 49.3 N against 38.4 N at 1 ms); at 3 ms, exactly one element a step,
+    no warning."""
+    import warnings
+
+    from catsim_core.scenario import MeshWarning, load_scenario
+
+    with pytest.warns(MeshWarning, match=r"solver.time_step_s = 0.01 s at 300 km/h: the pantograph runs 0.833 m a "
+                                         r"step, more than an element \(solver.element_length_m = 0.25 m\)"):
+        load_scenario(SCENARIO, overrides=["solver.time_step_s=0.01"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MeshWarning)
+        load_scenario(SCENARIO, overrides=["solver.time_step_s=0.003"])
