@@ -887,13 +887,16 @@ def load_scenario_table(table: Mapping[str, Any], source: Path, overrides: Seque
             MeshWarning,
             stacklevel=2,
         )
+    # a step over more than two elements passes nodes of the wire unseen: 0.01 s at 300 km/h over 0.25 m gave a
+    # standard deviation of 49.3 N against 38.4 N at 1 ms; the convergence table's 0.0625 m at 1 ms (1.3 elements
+    # a step) is within 1 % of 0.5 ms
     dt = scenario.solver.time_step_s
-    if v * dt > length:
+    if v * dt > 2.0 * length:
         warnings.warn(
             f"solver.time_step_s = {dt:g} s at {scenario.operation.speed_km_h:g} km/h: the pantograph runs "
-            f"{v * dt:.3g} m a step, more than an element (solver.element_length_m = {length:g} m), so the contact "
-            f"passes nodes of the wire between two steps without meeting them; use a step of at most "
-            f"L / v = {length / v:.2g} s (1 ms is usual)",
+            f"{v * dt:.3g} m a step, more than two elements (solver.element_length_m = {length:g} m), so the "
+            f"contact passes nodes of the wire between two steps without meeting them; use a step of at most "
+            f"2 L / v = {2 * length / v:.2g} s (1 ms is usual)",
             MeshWarning,
             stacklevel=2,
         )

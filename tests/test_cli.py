@@ -595,15 +595,15 @@ def test_memory_floor_is_the_bytes_of_a_step_over_the_measured_bandwidth() -> No
 
 def test_a_step_that_runs_past_more_than_an_element_warns() -> None:
     """solver.time_step_s = 0.01 s (its maximum) at 300 km/h: 0.833 m a step over 0.25 m elements, which ran
-    without a word (standard deviation 49.3 N against 38.4 N at 1 ms); at 3 ms, exactly one element a step,
-    no warning."""
+    without a word (standard deviation 49.3 N against 38.4 N at 1 ms); at 6 ms, exactly two elements a step, no
+    warning."""
     import warnings
 
     from catsim_core.scenario import MeshWarning, load_scenario
 
     with pytest.warns(MeshWarning, match=r"solver.time_step_s = 0.01 s at 300 km/h: the pantograph runs 0.833 m a "
-                                         r"step, more than an element \(solver.element_length_m = 0.25 m\)"):
+                                         r"step, more than two elements \(solver.element_length_m = 0.25 m\)"):
         load_scenario(SCENARIO, overrides=["solver.time_step_s=0.01"])
     with warnings.catch_warnings():
         warnings.simplefilter("error", MeshWarning)
-        load_scenario(SCENARIO, overrides=["solver.time_step_s=0.003"])
+        load_scenario(SCENARIO, overrides=["solver.time_step_s=0.006"])

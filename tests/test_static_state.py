@@ -113,13 +113,16 @@ def test_a_train_at_or_above_the_static_wave_speed_is_refused_and_one_above_70_p
                                              rf"speed of the contact wire of line .* at its static tension, "
                                              rf"{c_km_h:.0f} km/h"):
         hot.check_speed()
-    warm = _state(overrides=["operation.end_m=380", "operation.speed_km_h=320", "environment.temperature_change_K=40"])
+    with pytest.warns(SpeedWarning, match="is 73 % of the contact wire's wave speed"):  # the loader's, nominal
+        warm = _state(overrides=["operation.end_m=380", "operation.speed_km_h=320",
+                                 "environment.temperature_change_K=40"])
     warm.check_speed()
     (speed,) = [m for c, m in warm.warnings() if c is SpeedWarning]
     c_km_h = 3.6 * np.sqrt(warm.wires[0].tension_N.mean() / 1.35)
     assert f"320 km/h is {100 * 320 / c_km_h:.0f} % of the wave speed" in speed and 0.7 * c_km_h < 320 < c_km_h
     # the loader's 73 % alone, without a second line for the static tension a sag lowers by a few newtons
-    assert _state(overrides=["operation.end_m=380", "operation.speed_km_h=320"]).warnings() == []
+    with pytest.warns(SpeedWarning, match="is 73 % of the contact wire's wave speed"):
+        assert _state(overrides=["operation.end_m=380", "operation.speed_km_h=320"]).warnings() == []
 
 
 def test_at_the_crossing_the_nearest_wire_counts_and_the_side_wire_leaving_to_its_anchor_does_not_warn() -> None:
