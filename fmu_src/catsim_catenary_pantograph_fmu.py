@@ -335,6 +335,8 @@ class CatenaryPantograph(CatsimSlave):
         self._base_uplift_N: list[float] = []  # static uplift plus the scenario's lift law, per pantograph
         self._start_m: list[float] = []  # each pantograph's position at t0 (m)
         self._speed_m_s = math.nan
+        self._end_m = math.inf  # the scenario's operation.end_m: past it, one warning (_warn_past_the_end)
+        self._past_the_end = False
         getters = {}
         for i in range(len(self.layout.pantographs)):
             getters.update(self._output_getters(i))
@@ -362,6 +364,7 @@ class CatenaryPantograph(CatsimSlave):
         self._build()
         self._state = self._stepper.initial_state(self._inputs())
         self._outputs = None
+        self._past_the_end = False
         self.log_info(f"model built: {self._model.n} DOFs, internal step {self._model.dt} s, start "
                       f"{self.clock.start_s} s, {self._stepper.kernels.kind} kernels")
         return self._model.dt
@@ -383,6 +386,19 @@ class CatenaryPantograph(CatsimSlave):
             if backup is not None:
                 self._state = backup
             raise StepDiscarded(f"step to t = {failed_at:.6g} s discarded: {err}") from None
+        if not self._past_the_end:
+            self._warn_past_the_end(st.step)
+
+    def _warn_past_the_end(self, step: int) -> None:
+        """One warning when the leading pantograph has run past the scenario's ``operation.end_m``: the line's
+        last span and its termination follow, where the wire is anchored and the contact force (kilonewtons
+        before the pantograph leaves the line) is no passage's."""
+        x = max(self._start_m) + self._speed_m_s * step * self.clock.dt_s
+        if x > self._end_m:
+            self._past_the_end = True
+            self.log_warning(f"warning: the leading pantograph has run past the scenario's operation.end_m = "
+                             f"{self._end_m:g} m (at t = {self.clock.time_of(step):.6g} s): the line's last span "
+                             "and its termination follow, where the contact force is no longer a passage's")
 
     def _save(self) -> dict:
         st = None if self._state is None else self._state.copy()  # the stepper works on its arrays in place
@@ -465,6 +481,7 @@ class CatenaryPantograph(CatsimSlave):
         self._base_uplift_N = [p.lift_N for p in model.system.pantographs]
         self._start_m = [model.plan.pantograph_position_m(i, 0) for i in range(len(model.pantographs))]
         self._speed_m_s = model.speed_m_s
+        self._end_m = scenario.operation.end_m
 
     def _inputs(self) -> list:
         """Inputs of every pantograph, from the FMU inputs ``pan1.*``, ``pan2.*``, ... (after _build)."""

@@ -864,6 +864,9 @@ def test_discarded_step_leaves_the_outputs_of_the_last_successful_time(fmu, scen
     status, _t, before, after, msg = in_fresh_process(child_discard_keeps_last_outputs, fmu, scenario)
     assert status == 2
     assert after == before
+    # on the way, once: past operation.end_m (200 m) the line's last span and its fixed end follow, where the
+    # force rises to kilonewtons before the pantograph leaves the line
+    assert msg.count("the leading pantograph has run past the scenario's operation.end_m = 200 m") == 1, msg
     assert re.search(r"step to t = [\d.]+ s discarded: pantograph 1 at 2\d\d\.\d\d m, t = [\d.]+ s has no contact "
                      r"wire over its panhead: it has left the modelled lines", msg), msg
 
