@@ -168,10 +168,14 @@ def _check_json_target(path: str | None) -> None:
         raise ValueError(f"folder of the --json file does not exist: {target.parent}")
     if target.is_dir():
         raise ValueError(f"--json {path} is a folder: give a file name, e.g. {target / 'report.json'}")
-    probe = target.with_name(f".{target.name}.{os.getpid()}.probe")
     try:
-        probe.touch()
-        probe.unlink()
+        if target.exists():  # an existing file: opened to append, which changes nothing
+            with open(target, "a"):
+                pass
+        else:  # a new file: its folder must take one
+            probe = target.with_name(f".{target.name}.{os.getpid()}.probe")
+            probe.touch()
+            probe.unlink()
     except OSError as err:
         raise ValueError(f"--json {path} cannot be written: {err.strerror or err}") from None
 

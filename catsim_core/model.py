@@ -152,7 +152,8 @@ def _no_equilibrium_hint(scenario: Scenario) -> str:
     d_t = scenario.environment.temperature_change_K
     worst = (0.0, "", "")
     for k, ln in enumerate(scenario.ocls):
-        if d_t <= 0.0 or "fixed" not in (ln.termination_start, ln.termination_end):
+        # a balance weight at either end keeps the tension whatever the temperature
+        if d_t <= 0.0 or (ln.termination_start, ln.termination_end) != ("fixed", "fixed"):
             continue
         for name in ("contact_wire", "messenger"):
             wire = getattr(ln, name)

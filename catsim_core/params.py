@@ -547,9 +547,11 @@ def _check_step(node: Any, steps: list[str | int], n: int, done: str, bad: Calla
             raise bad(f"{done} is not a table")
         if n + 1 < len(steps) and isinstance(steps[n + 1], str):
             if n == 0 and step == "line" and "line" not in node and "lines" in node:
-                # a [line] made here would sit beside the scenario's [[lines]] and miss every required key
-                raise bad(f"this scenario has [[lines]], not [line]: give the OCL's index, "
-                          f"lines[0].{'.'.join(str(x) for x in steps[1:])}")
+                # a [line] made here would sit beside the scenario's [[lines]] and miss every required key; the
+                # override's form is right, so not bad()'s "expected KEY=VALUE"
+                rest = ".".join(str(x) for x in steps[1:])
+                raise ParameterError(f"override of line.{rest}: this scenario has [[lines]], not [line]: give the "
+                                     f"OCL's index, lines[0].{rest}", key=f"line.{rest}")
             node.setdefault(step, {})  # create missing tables, but never arrays
     elif not isinstance(node, list):
         raise bad(f"{done} is not an array")

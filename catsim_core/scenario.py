@@ -78,7 +78,7 @@ SPEED_RATIO_WARNING = 0.7
 
 class MeshWarning(InputWarning):
     """The mesh and step resolve the passage poorly: the element-passing frequency lies inside the band the
-    statistics evaluate, or the pantograph runs past more than an element in one step."""
+    statistics evaluate, or the pantograph runs past more than two elements in one step."""
 
 
 class SpeedWarning(InputWarning):
@@ -715,12 +715,15 @@ class Scenario:
         if self.solver.element_length_m > shortest / 4:
             raise parameter_error("solver.element_length_m", self.solver.element_length_m, "m",
                                   f"<= span_length_m / 4 = {shortest / 4} m")
-        c = self.wave_speed_m_s
         v = self.operation.speed_m_s
-        if v >= c:
-            raise parameter_error("operation.speed_km_h", self.operation.speed_km_h, "km/h",
-                                  f"below the contact wire's wave speed sqrt(T / rho_A) = {c * 3.6:.1f} km/h "
-                                  "(the line cannot carry a pantograph faster than its waves)")
+        for k, c in enumerate(self.wave_speeds_m_s):  # every OCL: the panhead runs under each of them
+            if v >= c:
+                which = ("the contact wire's wave speed sqrt(T / rho_A) = " if k == 0 else
+                         f"the wave speed sqrt(T / rho_A) of the contact wire of line {self.ocls[k].name!r} "
+                         f"(lines[{k}]), ")
+                raise parameter_error("operation.speed_km_h", self.operation.speed_km_h, "km/h",
+                                      f"below {which}{c * 3.6:.1f} km/h "
+                                      "(the line cannot carry a pantograph faster than its waves)")
 
     def _check_sampling(self) -> None:
         """The statistics' samples: the filter's cut-off below the Nyquist frequency of the step, a passage of at
@@ -813,6 +816,12 @@ class Scenario:
         return math.sqrt(cw.tension_N / cw.resolved().mass_per_length_kg_m)
 
     @property
+    def wave_speeds_m_s(self) -> tuple[float, ...]:
+        """:attr:`wave_speed_m_s` of every OCL's contact wire, the main line's first (m/s)."""
+        return tuple(math.sqrt(ln.contact_wire.tension_N / ln.contact_wire.resolved().mass_per_length_kg_m)
+                     for ln in self.ocls)
+
+    @property
     def speed_ratio(self) -> float:
         """Train speed over the contact wire's wave speed."""
         return self.operation.speed_m_s / self.wave_speed_m_s
@@ -865,15 +874,17 @@ def load_scenario_table(table: Mapping[str, Any], source: Path, overrides: Seque
     table = _with_files_read(table, source)  # a file an override names, relative to the scenario
     path = source
     scenario = load_dataclass(Scenario, table, source=str(path))
-    ratio = scenario.speed_ratio
-    if ratio > SPEED_RATIO_WARNING:
-        warnings.warn(
-            f"operation.speed_km_h = {scenario.operation.speed_km_h} km/h is {100 * ratio:.0f} % of the "
-            f"contact wire's wave speed ({scenario.wave_speed_m_s * 3.6:.0f} km/h); contact quality "
-            f"degrades sharply above {100 * SPEED_RATIO_WARNING:.0f} %",
-            SpeedWarning,
-            stacklevel=2,
-        )
+    for k, c in enumerate(scenario.wave_speeds_m_s):
+        ratio = scenario.operation.speed_m_s / c
+        if ratio > SPEED_RATIO_WARNING:
+            warnings.warn(
+                f"operation.speed_km_h = {scenario.operation.speed_km_h} km/h is {100 * ratio:.0f} % of the "
+                + (f"contact wire's wave speed ({c * 3.6:.0f} km/h)" if k == 0 else
+                   f"wave speed of the contact wire of line {scenario.ocls[k].name!r} ({c * 3.6:.0f} km/h)")
+                + f"; contact quality degrades sharply above {100 * SPEED_RATIO_WARNING:.0f} %",
+                SpeedWarning,
+                stacklevel=2,
+            )
     # The panhead meets every element boundary of the contact wire: that excitation, at v / L_e, is a mesh
     # artefact, harmless far above the filter band of the statistics but taken for dynamics inside it.
     v, length = scenario.operation.speed_m_s, scenario.solver.element_length_m

@@ -340,12 +340,15 @@ class StaticState:
         """
         for w in self.wires:
             if w.wire == "contact_wire" and self.speed_km_h > 0.0 and self.speed_km_h >= w.wave_speed_km_h:
+                # the loader refuses a speed above the nominal wave speed: here the static tension is lower
+                dropped = w.tension_N.mean() < 0.99 * w.installation_tension_N
+                why = (": a temperature rise between fixed terminations, environment.temperature_change_K, takes "
+                       "tension away" if dropped else "")
                 raise parameter_error(
                     "operation.speed_km_h", self.speed_km_h, "km/h",
                     f"below the wave speed of the contact wire of line {w.line!r} at its static tension, "
                     f"{w.wave_speed_km_h:.0f} km/h ({w.tension_N.mean():.0f} N against "
-                    f"{w.installation_tension_N:.0f} N installed: a temperature rise between fixed terminations, "
-                    "environment.temperature_change_K, takes tension away); the line cannot carry a pantograph "
+                    f"{w.installation_tension_N:.0f} N installed{why}); the line cannot carry a pantograph "
                     "faster than its waves")
 
     def summary(self) -> dict[str, Any]:

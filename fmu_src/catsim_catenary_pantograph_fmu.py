@@ -616,13 +616,16 @@ def _check_pair(key, value, system) -> None:
     in_contact, penetrating, force, gap, element, s, normal, local = value
     if not isinstance(in_contact, bool) or not isinstance(penetrating, bool):
         _refuse(f"saved pair {key!r}: its contact flags must be true or false")
-    _real(f"pair {key!r} force_N", force, 0.0)
+    # what reaches the kernels as an index is checked against the model, the numbers for being finite only: the
+    # solver leaves a pair out of contact with a force of a few 1e-14 N either side of zero (the crossing's
+    # side line, 42 of 7200 steps), a state the FMU must take back
+    _real(f"pair {key!r} force_N", force)
     _real(f"pair {key!r} gap_m", gap)
     _index(f"pair {key!r} element", element, len(line.wire_dofs))
     if int(line.wire_line[element]) != w:
         _refuse(f"saved pair {key!r}: element {element} is not on OCL {w}")
-    _real(f"pair {key!r} s", s, 0.0, 1.0)
-    _real(f"pair {key!r} local_m_N", local, 0.0)
+    _real(f"pair {key!r} s", s, -1e-9, 1.0 + 1e-9)
+    _real(f"pair {key!r} local_m_N", local)
     if not isinstance(normal, np.ndarray) or normal.shape != (3,) or normal.dtype != float \
             or not np.isfinite(normal).all():
         _refuse(f"saved pair {key!r}: its normal must be three finite numbers")

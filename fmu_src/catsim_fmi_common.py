@@ -109,6 +109,11 @@ class VarSpec:
     depends_on: tuple[str, ...] = ()
     relative: bool = False
 
+    def admits(self, value: float) -> bool:
+        """Whether a number is finite and inside the declared range (``min_exclusive`` honoured)."""
+        return math.isfinite(value) and (self.min is None or value >= self.min) \
+            and not (self.min_exclusive and value == self.min) and (self.max is None or value <= self.max)
+
     @property
     def attr(self) -> str:
         """Python attribute name holding the value."""
@@ -556,6 +561,10 @@ def _checked_value(spec: VarSpec, value):
     kinds = {"Real": (int, float), "Integer": (int,), "Boolean": (bool,), "String": (str,)}[spec.kind]
     if not isinstance(value, kinds) or (spec.kind in ("Real", "Integer") and isinstance(value, bool)):
         raise ValueError(f"saved {spec.name} = {value!r}: a {spec.kind} value is needed")
+    # a parameter passes the setter's range check on the way in; a state file must pass it too (a CarBody
+    # wavelength of 0 from a state would divide by zero at the next step)
+    if spec.causality == "parameter" and spec.kind in ("Real", "Integer") and not spec.admits(float(value)):
+        raise ValueError(f"saved {spec.name} = {value!r} {spec.unit} is outside its range {spec.range_text()}")
     return float(value) if spec.kind == "Real" else value
 
 
@@ -572,8 +581,7 @@ def _attr_setter(slave: CatsimSlave, spec: VarSpec):
             return
         if spec.causality == "parameter" and spec.kind in ("Real", "Integer"):
             value = float(value) if spec.kind == "Real" else int(value)
-            if not math.isfinite(value) or not (spec.min is None or value >= spec.min) \
-                    or (spec.min_exclusive and value == spec.min) or not (spec.max is None or value <= spec.max):
+            if not spec.admits(value):
                 slave.log_error(f"parameter {spec.name} = {value!r} {spec.unit} is outside its range "
                                 f"{spec.range_text()}; the value is ignored (it stays {getattr(slave, spec.attr)!r})")
                 return

@@ -593,7 +593,7 @@ def test_memory_floor_is_the_bytes_of_a_step_over_the_measured_bandwidth() -> No
         fig["memory_floor_bytes_per_step"] / (1e9 * fig["read_bandwidth_GB_s"]), rel=1e-12)
 
 
-def test_a_step_that_runs_past_more_than_an_element_warns() -> None:
+def test_a_step_that_runs_past_more_than_two_elements_warns() -> None:
     """solver.time_step_s = 0.01 s (its maximum) at 300 km/h: 0.833 m a step over 0.25 m elements, which ran
     without a word (standard deviation 49.3 N against 38.4 N at 1 ms); at 6 ms, exactly two elements a step, no
     warning."""
@@ -607,3 +607,23 @@ def test_a_step_that_runs_past_more_than_an_element_warns() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error", MeshWarning)
         load_scenario(SCENARIO, overrides=["solver.time_step_s=0.006"])
+
+
+def test_every_line_s_wave_speed_is_checked() -> None:
+    """The overlap's second line ('in') with 5000 N: its contact wire's wave speed is 219 km/h, below the 250 km/h
+    run. Before, the loader checked the main line alone and the run failed after the static solve, blaming a
+    temperature change of 0; with 7000 N (96 %) nothing warned."""
+    import warnings
+
+    from catsim_core.scenario import load_scenario
+
+    overlap = str(bundled_scenario("overlap_section"))
+    with pytest.raises(ParameterError, match=r"operation.speed_km_h = 250.0 km/h is not allowed: below the wave speed "
+                                             r"sqrt\(T / rho_A\) of the contact wire of line 'in' \(lines\[1\]\), "
+                                             r"219.1 km/h"):
+        load_scenario(overlap, overrides=["lines[1].contact_wire.tension_N=5000"])
+    with pytest.warns(SpeedWarning, match=r"is 96 % of the wave speed of the contact wire of line 'in' \(259 km/h\)"):
+        load_scenario(overlap, overrides=["lines[1].contact_wire.tension_N=7000"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SpeedWarning)
+        load_scenario(overlap)

@@ -380,16 +380,53 @@ def test_a_stop_time_that_is_no_positive_time_is_a_usage_error(value, capsys):
     assert f"argument --stop-time: {value!r}: a simulated time in s, finite and > 0" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("folder", ["jürgen", "pct%41"])
+@pytest.mark.parametrize("folder", ["jürgen", "pct%41", "a(b)"])
 def test_an_extraction_folder_pythonfmu_cannot_load_from_is_refused_before_instantiation(dist, tmp_path, folder):
-    """pythonfmu 0.7.0's native library does not decode a percent-encoded resource URI: from such a folder it
-    ends the host with a segmentation fault inside fmi2Instantiate (seen for a non-ASCII letter and a '%',
-    with this FMU and with a ten-line pythonfmu FMU). The examples' host refuses the folder first, by name."""
+    """pythonfmu 0.7.0's native library does not decode a percent-encoded resource URI (but a space's): from such
+    a folder it ends the host with a segmentation fault inside fmi2Instantiate (seen for a non-ASCII letter, '%',
+    '(', ')' and '+', with this FMU and with a ten-line pythonfmu FMU). The examples' host refuses the folder
+    first, by name; a space is let through."""
     from fmpy import extract
 
     from co_sim_examples.host.fmu import Slave
 
     unzip = tmp_path / folder / "cp"
     extract(str(dist / "TunnelAero.fmu"), str(unzip))
-    with pytest.raises(ValueError, match="needs percent-encoding .* extract it to a folder whose path is plain ASCII"):
+    with pytest.raises(ValueError, match="holds characters a file: URI must percent-encode .* extract it to a folder "
+                                         "whose path has only letters"):
         Slave(dist / "TunnelAero.fmu", "x", unzip_dir=str(unzip))
+
+
+def test_an_extraction_folder_with_a_space_is_let_through(dist, tmp_path):
+    """A space is the one escape pythonfmu decodes: such a folder loads (the examples' host does not refuse it)."""
+    from co_sim_examples.host.fmu import check_extraction_path
+
+    check_extraction_path(tmp_path / "with space" / "cp")
+
+
+def child_car_body_state_with_a_zero(fmu):
+    """A CarBody state whose vertical_wavelength (a parameter that divides) reads 0: set, then a step."""
+    sys.path.insert(0, str(ROOT))
+    from co_sim_examples.host.fmu import Slave
+
+    s = Slave(fmu, "zero")
+    s.initialize()
+    s.fmu.doStep(0.0, 1e-3)
+    import catsim_fmi_common as common  # the FMU's own module, on the path since its instantiation
+
+    st = common.state_from_bytes(s.fmu.serializeFMUstate(s.fmu.getFMUstate()))
+    st["values"]["vertical_wavelength"] = 0.0
+    s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(common.state_to_bytes(st)))
+    wavelength = s.fmu.getReal(s.refs(["vertical_wavelength"]))[0]
+    s.fmu.doStep(1e-3, 1e-3)
+    return wavelength, s.messages()
+
+
+def test_a_state_with_a_parameter_outside_its_range_is_refused(dist):
+    """The setter refuses a CarBody wavelength of 0 (it divides); a state file carried it past the setter, and
+    the next step failed with a ZeroDivisionError. Now the state is refused by the same range check, and the
+    instance steps on with the value it had."""
+    wavelength, log = in_fresh_process(child_car_body_state_with_a_zero, dist / "CarBody.fmu")
+    assert "fmi2SetFMUstate refused: ValueError: saved vertical_wavelength = 0.0 m is outside its range (0.0, inf] m" \
+        in log, log
+    assert wavelength == 40.0 and "ZeroDivisionError" not in log

@@ -785,8 +785,14 @@ def child_crafted_states(fmu, scenario):
     step = s.fmu.doStep(1e-3, 1e-3)  # still where it was: the next step continues from 1 ms
     after = s.fmu.getReal(refs)
     errors = [m for level, _c, m in s.logs if level == 3]
+    # a pair out of contact with a force of -2e-14 N is one the solver leaves (the crossing's side line): taken
+    st = common.state_from_bytes(good)
+    pair_field(2, -2.1e-14)(st)
+    pair_field(0, False)(st)
+    s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(common.state_to_bytes(st)))
+    taken = len([m for level, _c, m in s.logs if level == 3]) == len(errors)
     s.free()
-    return before, speed, results, step, after, expected_next, errors
+    return before, speed, results, step, after, expected_next, errors, taken
 
 
 def test_a_state_that_does_not_fit_the_model_is_refused_and_the_instance_left_as_it_was(fmu, scenario):
@@ -796,8 +802,9 @@ def test_a_state_that_does_not_fit_the_model_is_refused_and_the_instance_left_as
     scenario file gone since: each is refused with an fmi2Error line naming what does not fit, and the
     instance keeps its parameters (train_speed read 50 after the short array before), its model and its state:
     the next step gives the same numbers as from the good state."""
-    before, speed, results, step, after, expected_next, errors = in_fresh_process(child_crafted_states, fmu,
-                                                                                 scenario)
+    before, speed, results, step, after, expected_next, errors, taken = in_fresh_process(child_crafted_states,
+                                                                                        fmu, scenario)
+    assert taken  # the round-off force of a pair out of contact (-2e-14 N) is no reason to refuse a state
     assert results == dict.fromkeys(results, (before, speed))
     assert step is None  # fmpy returns None on fmi2OK
     assert after == expected_next
@@ -805,7 +812,7 @@ def test_a_state_that_does_not_fit_the_model_is_refused_and_the_instance_left_as
     assert len([m for m in errors if m.startswith("fmi2SetFMUstate refused")]) == 5, text
     assert errors[0].count("the instance is left as it was") == 1
     assert "element = 1000000000000: an integer from 0 to" in text
-    assert "s = 2.0: a finite number in [0.0, 1.0] is needed" in text
+    assert "s = 2.0: a finite number in [-1e-09, 1.000000001] is needed" in text
     assert "saved u is not finite" in text
     assert "saved v: ndarray of shape" in text
     assert "/no/such/scenario.toml" in text

@@ -30,25 +30,27 @@ __all__ = ["FMICallException", "PreparedCall", "Slave", "check_extraction_path"]
 
 
 def check_extraction_path(unzip_dir: str | Path) -> None:
-    """Refuse an extraction folder whose ``file:`` URI needs percent-encoding (a character outside ASCII, such
-    as the ``ü`` of a user folder, or a ``%``).
+    """Refuse an extraction folder whose resource URI needs percent-encoding other than a space's.
 
-    The resource location fmpy passes to ``fmi2Instantiate`` is that URI, and pythonfmu 0.7.0's native library
-    does not decode it: it finds no slave class under the encoded path and then calls a null pointer, ending the
-    host process with a segmentation fault before any of the FMU's Python runs (a ten-line pythonfmu FMU does
-    the same). A path with a space works.
+    fmpy passes ``Path(unzip_dir, "resources").as_uri()`` to ``fmi2Instantiate``, and pythonfmu 0.7.0's native
+    library does not decode its escapes but a space's: it finds no slave class under the encoded path and then
+    calls a null pointer, ending the host process with a segmentation fault before any of the FMU's Python runs
+    (a ten-line pythonfmu FMU does the same). Seen for a letter outside ASCII (``ü``), ``%``, ``(``, ``)`` and
+    ``+``; a space works.
 
     Raises
     ------
     ValueError
-        Naming the folder and what to do instead.
+        Naming the folder, the characters and what to do instead.
     """
-    uri = Path(unzip_dir).resolve().as_uri()
+    uri = Path(unzip_dir, "resources").as_uri()
     if "%" in uri.replace("%20", ""):
-        raise ValueError(f"the FMU would be extracted to {str(unzip_dir)!r}, whose URI {uri!r} needs "
-                         "percent-encoding (a character outside ASCII or a '%'): pythonfmu's native library "
-                         "cannot load an FMU from there and would end this process; extract it to a folder whose "
-                         "path is plain ASCII (set TMPDIR, or pass unzip_dir)")
+        path = str(Path(unzip_dir, "resources"))
+        odd = sorted({c for c in path if c != " " and Path("/" + c).as_uri() != "file:///" + c})
+        raise ValueError(f"the FMU would be extracted to {str(unzip_dir)!r}, whose path holds characters a file: "
+                         f"URI must percent-encode ({' '.join(odd)}): pythonfmu's native library cannot load an FMU "
+                         "from there and would end this process; extract it to a folder whose path has only "
+                         "letters A-Z and a-z, digits, spaces and - _ . / (set TMPDIR, or pass unzip_dir)")
 
 
 class Slave:
