@@ -215,10 +215,35 @@ def _quantile(kind: str, args: list[Any], x: float) -> Any:
 
 
 def case_id(scenario: str | Path, overrides: Sequence[str]) -> str:
-    """The hash naming a case's folder: its scenario file resolved (base merged in), its overrides applied."""
+    """The hash naming a case's folder: its scenario file resolved (base merged in), its overrides applied, and
+    the bytes of the data files it names by path (``[line.measured] file``): the table holds only their paths,
+    so a measurement file changed under the same name would otherwise find the old results cached."""
     table = apply_overrides(scenario_table(scenario), list(overrides))
+    files = _data_files(table, Path(scenario).parent)
+    if files:  # only then: a case without data files keeps the id it had
+        table["__data_files__"] = {str(p): _file_digest(p) for p in files}
     text = json.dumps(table, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+def _data_files(table: Mapping[str, Any], folder: Path) -> list[Path]:
+    """The measured-geometry files the lines of a resolved scenario table name (relative ones from ``folder``)."""
+    lines = [table.get("line")] + list(table.get("lines") or [])
+    out = []
+    for line in lines:
+        measured = line.get("measured") if isinstance(line, Mapping) else None
+        if isinstance(measured, Mapping) and isinstance(measured.get("file"), str):
+            path = Path(measured["file"])
+            out.append(path if path.is_absolute() else folder / path)
+    return out
+
+
+def _file_digest(path: Path) -> str:
+    """SHA-256 of a file's bytes ("missing" for none: the loader names that)."""
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return "missing"
 
 
 def bundled_study(name: str) -> Path:
@@ -420,7 +445,7 @@ def run_study(study: Study, out_dir: str | Path, *, workers: int | None = None, 
     out = Path(out_dir)
     (out / "cases").mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    records, todo = _known_cases(study, out)
+    records, todo = _known_cases(study, out, keep_timeseries)
     counts = {"done": 0, "failed": sum(r["status"] == "failed" for r in records.values()),
               "cached": sum(r["status"] == "cached" for r in records.values())}
 
@@ -448,13 +473,18 @@ def run_study(study: Study, out_dir: str | Path, *, workers: int | None = None, 
     return report
 
 
-def _known_cases(study: Study, out: Path) -> tuple[dict[str, dict[str, Any]], list[Case]]:
+def _known_cases(study: Study, out: Path, keep_timeseries: bool = False
+                 ) -> tuple[dict[str, dict[str, Any]], list[Case]]:
     """The records of the cases that need no run (their summary is in `out`: cached; the scenario refuses the
-    case: failed), by case id, and the cases to run."""
+    case: failed), by case id, and the cases to run. With ``keep_timeseries`` a case cached without its time
+    series is run again (before, a rerun with --keep-timeseries brought none)."""
     records: dict[str, dict[str, Any]] = {}
     todo = []
     for case in study.cases:
-        cached = _read_summary(out / "cases" / case.case_id / "summary.json")
+        folder = out / "cases" / case.case_id
+        cached = _read_summary(folder / "summary.json")
+        if cached is not None and keep_timeseries and not (folder / "timeseries.csv").exists():
+            cached = None
         if cached is not None:
             records[case.case_id] = _record(case, "cached", "", cached)
         elif case.invalid:

@@ -329,7 +329,7 @@ def _read_columns(path: Path, where: str) -> dict[str, list[float]]:
     from catsim_core.params import ParameterError
 
     try:
-        with path.open(newline="", encoding="utf-8") as stream:
+        with path.open(newline="", encoding="utf-8-sig") as stream:  # a byte order mark is no header
             rows = list(csv.reader(stream))
     except (OSError, UnicodeDecodeError) as err:
         raise ParameterError(f"{where}: cannot read the file ({err.__class__.__name__}: {err})") from None

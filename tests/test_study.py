@@ -272,3 +272,35 @@ def test_a_study_without_a_scenario_says_the_key_is_missing(tmp_path):
     study.write_text('[grid]\n"operation.speed_km_h" = [250.0]\n')
     with pytest.raises(ParameterError, match=r"missing required key scenario in the study file"):
         load_study(study)
+
+
+def test_a_changed_measurement_file_is_a_new_case(tmp_path):
+    """The case id hashed the resolved scenario table, which names a [line.measured] file by its path only: a
+    measurement edited under the same name found the old results cached (std 30.99 N reported for a file that
+    gives 35.01 N). Its bytes are hashed now; the same bytes give the same id."""
+    from catsim_core.study import case_id
+
+    (tmp_path / "m.csv").write_text("x_m,contact_wire_height_m\n0,5.3\n")
+    scenario = tmp_path / "s.toml"
+    scenario.write_text('base = "en50318_2002"\n[line.measured]\nfile = "m.csv"\n')
+    first = case_id(scenario, ["operation.speed_km_h=250"])
+    (tmp_path / "m.csv").write_text("x_m,contact_wire_height_m\n0,5.27\n")
+    second = case_id(scenario, ["operation.speed_km_h=250"])
+    assert second != first
+    (tmp_path / "m.csv").write_text("x_m,contact_wire_height_m\n0,5.3\n")
+    assert case_id(scenario, ["operation.speed_km_h=250"]) == first
+
+
+def test_a_rerun_with_keep_timeseries_runs_the_cases_cached_without_them(tmp_path):
+    """A study run without --keep-timeseries, then again with it: before, every case counted as cached and no
+    time series came; now the cases without one run again and bring it, and a third run finds them cached."""
+    _short(tmp_path, end_m=60.0)
+    text = (tmp_path / "short.toml").read_text()
+    (tmp_path / "short.toml").write_text(re.sub(r"(?m)^statistics_end_m\s*=.*$", "statistics_end_m = 55.0", text))
+    (tmp_path / "study.toml").write_text('scenario = "short.toml"\n[grid]\n"output.sample_every" = [1, 4]\n')
+    study = load_study(tmp_path / "study.toml")
+    first = run_study(study, tmp_path / "out", serial=True)
+    second = run_study(study, tmp_path / "out", keep_timeseries=True, serial=True)
+    third = run_study(study, tmp_path / "out", keep_timeseries=True, serial=True)
+    assert [(r["n_done"], r["n_cached"]) for r in (first, second, third)] == [(2, 0), (2, 0), (0, 2)]
+    assert all((tmp_path / "out" / "cases" / c.case_id / "timeseries.csv").is_file() for c in study.cases)

@@ -142,7 +142,7 @@ def _value(cells: list[str], column: tuple[int, float], name: str, where: str) -
 def _data_lines(path: Path) -> list[tuple[int, list[str]]]:
     """The non-blank, non-comment lines of the CSV file ``path`` with their line numbers, split into cells."""
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # -sig: a spreadsheet's byte order mark is no header
     except FileNotFoundError:
         raise ParameterError(f"measurement file not found: {path}") from None
     except (OSError, UnicodeDecodeError) as err:
