@@ -393,6 +393,9 @@ def _cmd_wear(args: argparse.Namespace) -> int:
             f"after {r['passages']} passages", window_m=tuple(r["evaluation_window_m"])))
     _print_wear(run.report)
     print(f"wrote {', '.join(p.name for p in written)} and cycles/ to {out}")
+    if run.report["stopped"]:  # the report of the passages run is written; the run did not do what was asked
+        _error(run.report["stopped"])
+        return 2
     return 0
 
 
@@ -402,7 +405,9 @@ def _print_wear(report: Mapping[str, Any]) -> None:
           f"{window[1]:g} m: largest wear {report['max_wear_mm']:.3f} mm "
           f"({100 * report['max_wear_mm'] / report['new_wire']['height_mm']:.2f} % of "
           f"{report['new_wire']['height_mm']:g} mm), stress at the tension up to "
-          f"{report['max_stress_at_tension_MPa']:.1f} MPa (new {report['new_wire']['stress_at_tension_MPa']:.1f} MPa)")
+          + ("no section left (worn through)" if report["max_stress_at_tension_MPa"] is None
+             else f"{report['max_stress_at_tension_MPa']:.1f} MPa")
+          + f" (new {report['new_wire']['stress_at_tension_MPa']:.1f} MPa)")
     if report["passages_to_limit"] is None:
         print(f"wear limit {report['limit_percent']:g} %: not reached, and no wear to extrapolate")
     else:

@@ -391,11 +391,25 @@ class LineParams:
         """A residual height no larger than the new wire's (its catalogue diameter, see catsim_core.wear)."""
         if ww is None:
             return
-        new_mm = 1e3 * self.contact_wire.resolved().diameter_m
+        kind = self.contact_wire.resolved()
+        new_mm = 1e3 * kind.diameter_m
         k = max(range(len(ww.residual_height_mm)), key=ww.residual_height_mm.__getitem__)
         if ww.residual_height_mm[k] > new_mm * (1 + 1e-9):
             raise parameter_error(f"worn_wire.residual_height_mm[{k}]", ww.residual_height_mm[k], "mm",
                                   f"<= the new wire's height, the diameter of {self.contact_wire.type} = {new_mm:g} mm")
+        # the flat's area may not reach the nominal section (the grooves make that less than the round disc's):
+        # beyond it the worn element would keep no mass and no EA, and the run failed with an unrelated message
+        import numpy as np  # here, not at the top: the loader's verdict on other input comes without numpy
+
+        from catsim_core.wear import segment_depth_m
+
+        lowest_mm = new_mm - 1e3 * float(segment_depth_m(np.array([kind.nominal_area_m2]), kind.diameter_m)[0])
+        k = min(range(len(ww.residual_height_mm)), key=ww.residual_height_mm.__getitem__)
+        if ww.residual_height_mm[k] <= lowest_mm:
+            raise parameter_error(f"worn_wire.residual_height_mm[{k}]", ww.residual_height_mm[k], "mm",
+                                  f"> {lowest_mm:.3f} mm, where the flat's area reaches the nominal section of "
+                                  f"{self.contact_wire.type} ({1e6 * kind.nominal_area_m2:g} mm^2): the wire is "
+                                  "worn through")
 
     def _check_anchoring(self) -> None:
         """A line compensated at both ends has a mid-point anchor, at an interior support."""

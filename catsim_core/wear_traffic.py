@@ -231,7 +231,7 @@ def run_wear(scenario_file: str | Path, passages: int, out_dir: str | Path, *, o
     volume = grid.volume_m3(wear_depth_m(scenario.main_line, grid.x_m))
     worn_at_start = scenario.main_line.worn_wire is not None
     limit = grid.volume_m3(np.full(len(grid.x_m), wear.limit_percent / 100.0 * grid.diameter_m))
-    done, reached = 0, None
+    done, reached, stopped = 0, None, None
     cycles: list[dict[str, Any]] = []
     rate = np.zeros(len(grid.x_m))
     while done < passages:
@@ -248,12 +248,24 @@ def run_wear(scenario_file: str | Path, passages: int, out_dir: str | Path, *, o
             p, k = _first_limit(limit - volume, rate, inside)
             reached = (done + math.ceil(p), k) if p <= n else None
         volume = volume + n * rate
+        # a flat that reaches the nominal section leaves the wire nothing to carry its tension (and the next
+        # cycle's model no mass and no EA there): the run stops with the cycles it has, and says where and when
+        through = np.flatnonzero(volume >= grid.section_area_m2 * grid.length_m)
+        if through.size:
+            volume = np.minimum(volume, grid.section_area_m2 * grid.length_m)
+            stopped = (f"the contact wire is worn through its nominal section ({1e6 * grid.section_area_m2:g} mm^2) "
+                       f"at {grid.x_m[through[0]]:.2f} m within passages {done + 1} to {done + n}: the run stops "
+                       f"after them (asked for {passages}); a shorter wear.update_every_passages finds the passage "
+                       "more closely")
         cycles.append({"first_passage": done + 1, "passages": n, "folder": f"cycles/{len(cycles):03d}",
                        "max_wear_mm": 1e3 * float(grid.depth_m(volume)[inside].max(initial=0.0))})
         done += n
         if progress is not None:
             progress(done, passages)
-    report = _report(scenario, wear, grid, volume, rate, passages, reached, inside, limit, cycles, window)
+        if through.size:
+            break
+    report = _report(scenario, wear, grid, volume, rate, done, reached, inside, limit, cycles, window)
+    report["stopped"] = stopped
     return WearRun(grid, volume, rate, report)
 
 
@@ -306,7 +318,10 @@ def _report(scenario: Scenario, wear: WearParams, grid: WearGrid, volume: np.nda
         "new_wire": {"type": scenario.main_line.contact_wire.type, "height_mm": 1e3 * grid.diameter_m,
                      "section_mm2": 1e6 * grid.section_area_m2,
                      "stress_at_tension_MPa": 1e-6 * grid.tension_N / grid.section_area_m2},
-        "max_stress_at_tension_MPa": 1e-6 * grid.tension_N / float(area_left[inside].min(initial=grid.section_area_m2)),
+        # None where the wire is worn through (no section left to carry the tension)
+        "max_stress_at_tension_MPa": (1e-6 * grid.tension_N / smallest
+                                      if (smallest := float(area_left[inside].min(initial=grid.section_area_m2))) > 0.0
+                                      else None),
         "coefficient_provenance": DEFAULT_COEFFICIENTS,
         "cycles": cycles,
     }

@@ -226,3 +226,37 @@ def test_catsim_wear_refuses_a_bad_key_in_one_line(tmp_path, capsys) -> None:
                  "--set", "wear.limit_percent=0"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and err[0].startswith("catsim: error: wear.limit_percent = 0")
+
+
+def test_a_wire_worn_through_its_section_stops_the_run_with_its_report(tmp_path, capsys) -> None:
+    """Ten million passages in two cycles of five: the first wears the 120 mm^2 wire's flat past its nominal
+    section. Before, the second cycle's model had no mass and no EA there and failed with 'matrix is not
+    positive definite', writing no report; now the run stops after the first cycle, writes its report and says
+    where and when (exit 2)."""
+    from catsim_core.cli import main
+
+    out = tmp_path / "out"
+    args = ["wear", str(EN50318), "--passages", "10000000", "--out", str(out), "--serial", "--no-plots",
+            "--set", "line.n_spans=3", "--set", "operation.end_m=150", "--set", "output.statistics_start_m=60",
+            "--set", "output.statistics_end_m=120", "--set", "wear.update_every_passages=5000000"]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("catsim: error: the contact wire is worn through its nominal section (120 mm^2) at ")
+    assert "within passages 1 to 5000000: the run stops after them (asked for 10000000)" in err[-1]
+    report = json.loads((out / "wear.json").read_text())
+    assert report["passages"] == 5000000 and len(report["cycles"]) == 1 and report["stopped"] == err[-1][15:]
+    assert report["max_stress_at_tension_MPa"] is None
+    assert (out / "wear.csv").is_file()
+
+
+def test_a_residual_height_whose_flat_reaches_the_section_is_refused() -> None:
+    """The EN 50318 contact wire (13.2 mm, 120 mm^2 nominal, 136.8 mm^2 as a full disc) worn to 2.2 mm kept a
+    negative section (the run failed with 'matrix is not positive definite'); the limit is the height where the
+    flat's area is 120 mm^2, ``H - h`` with ``segment_area_m2(h) = A_0``."""
+    h = float(segment_depth_m(np.array([120e-6]), 13.2e-3)[0])
+    lowest = 13.2 - 1e3 * h
+    assert segment_area_m2(np.array([h]), 13.2e-3)[0] == pytest.approx(120e-6, rel=1e-12)
+    with pytest.raises(ParameterError, match=rf"line.worn_wire.residual_height_mm\[0\] = 2.2 mm is not allowed: > "
+                                             rf"{lowest:.3f} mm, where the flat's area reaches the nominal section"):
+        _scenario("line.worn_wire.x_m=[100.0, 120.0]", "line.worn_wire.residual_height_mm=[2.2, 2.2]")
+    _scenario("line.worn_wire.x_m=[100.0, 120.0]", f"line.worn_wire.residual_height_mm=[{lowest + 0.01}, 5.0]")
