@@ -542,7 +542,13 @@ def _run_on_dask(todo: list[Case], finished, *, workers: int | None, scheduler: 
     # a task whose worker dies is rescheduled; after ``retries`` deaths it fails with KilledWorker
     with dask.config.set({"distributed.scheduler.allowed-failures": retries}), contextlib.ExitStack() as stack:
         if scheduler:
-            client = stack.enter_context(Client(scheduler, timeout="30s"))
+            try:
+                client = stack.enter_context(Client(scheduler, timeout="30s"))
+            except Exception as err:  # noqa: BLE001 - a port that is no dask scheduler fails in many ways
+                raise ValueError(f"--scheduler {scheduler}: no dask scheduler answers there "
+                                 f"({type(err).__name__}: {' '.join(str(err).split())[:200]}); give the address "
+                                 "a scheduler prints, tcp://HOST:PORT (8786 by default, not its dashboard's 8787)") \
+                    from None
         else:
             n = workers or os.cpu_count() or 1
             # ":0": the scheduler's web server on a free port. With None, distributed (2026.11) still serves
@@ -550,7 +556,7 @@ def _run_on_dask(todo: list[Case], finished, *, workers: int | None, scheduler: 
             cluster = stack.enter_context(LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                                        dashboard_address=":0"))
             client = stack.enter_context(Client(cluster))
-        futures = {client.submit(task, case, keep_timeseries, key=f"catsim-case-{case.case_id}",
+        futures = {client.submit(_attempt, task, case, keep_timeseries, key=f"catsim-case-{case.case_id}",
                                  retries=retries, pure=False): case for case in todo}
         for future in as_completed(futures):
             case = futures[future]
@@ -559,16 +565,38 @@ def _run_on_dask(todo: list[Case], finished, *, workers: int | None, scheduler: 
             except Exception as err:  # noqa: BLE001 - the case failed after its retries (or its worker died)
                 finished(case, None, _error_line(err))
             else:
-                finished(case, result, "")
+                if isinstance(result, CaseFailure):
+                    finished(case, None, result.error)
+                else:
+                    finished(case, result, "")
             future.release()
+
+
+@dataclass(frozen=True)
+class CaseFailure:
+    """What a worker returns for a case its inputs or its physics refuse (a bad value, a dewirement, a line
+    without equilibrium), instead of raising: dask would run it again ``retries`` times for the same answer and
+    log each traceback. Retries stay for what may pass another time (a worker that died, an unexpected error)."""
+
+    error: str
+
+
+def _attempt(task: CaseTask, case: Case, keep_timeseries: bool) -> dict[str, Any] | CaseFailure:
+    """``task(case, keep_timeseries)`` on a worker, a refused case as a :class:`CaseFailure`."""
+    from catsim_core.solver.errors import StaticConvergenceError, StepError
+
+    try:
+        return task(case, keep_timeseries)
+    except (ValueError, StepError, StaticConvergenceError) as err:
+        return CaseFailure(_error_line(err))
 
 
 def _error_line(err: BaseException) -> str:
     """One line for a failed case: the message of a user error or a failed step, else the type and message."""
-    from catsim_core.solver.errors import StepError
+    from catsim_core.solver.errors import StaticConvergenceError, StepError
 
     text = " ".join(str(err).split())
-    return text if isinstance(err, ValueError | StepError) else f"{type(err).__name__}: {text}"
+    return text if isinstance(err, ValueError | StepError | StaticConvergenceError) else f"{type(err).__name__}: {text}"
 
 
 def _record(case: Case, status: str, error: str, summary: Mapping[str, Any] | None) -> dict[str, Any]:

@@ -304,3 +304,66 @@ def test_a_rerun_with_keep_timeseries_runs_the_cases_cached_without_them(tmp_pat
     third = run_study(study, tmp_path / "out", keep_timeseries=True, serial=True)
     assert [(r["n_done"], r["n_cached"]) for r in (first, second, third)] == [(2, 0), (2, 0), (0, 2)]
     assert all((tmp_path / "out" / "cases" / c.case_id / "timeseries.csv").is_file() for c in study.cases)
+
+
+def _refusing_task(case, keep_timeseries):
+    """A case task for the test below: marks each attempt in the folder the case's values name, and refuses
+    the case whose uplift is 110 N as its inputs would (a ValueError)."""
+    from catsim_core.study import case_summary
+
+    uplift = case.values["pantographs[0].static_uplift_N"]
+    marks = Path(case.values["__marks__"]) if "__marks__" in case.values else None
+    if marks is not None:
+        with open(marks / f"{uplift:g}", "a") as f:
+            f.write("x")
+    if uplift == 110.0:
+        raise ValueError("pantographs[0].static_uplift_N = 110 N: refused for the test")
+    return case_summary(case, keep_timeseries)
+
+
+def test_a_case_its_inputs_refuse_is_not_retried_on_dask(tmp_path):
+    """Retries are for a worker that died or an error that may pass; a refused case gave the same error
+    retries + 1 times, each with a worker traceback in the terminal. It now runs once and is reported with its
+    message; the other case is done."""
+    import dataclasses
+
+    _short(tmp_path, end_m=60.0)
+    text = (tmp_path / "short.toml").read_text()
+    (tmp_path / "short.toml").write_text(re.sub(r"(?m)^statistics_end_m\s*=.*$", "statistics_end_m = 55.0", text))
+    (tmp_path / "study.toml").write_text('scenario = "short.toml"\n[grid]\n'
+                                         '"pantographs[0].static_uplift_N" = [100.0, 110.0]\n')
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    study = load_study(tmp_path / "study.toml")
+    study = dataclasses.replace(study, cases=tuple(dataclasses.replace(c, values={**c.values, "__marks__": str(marks)})
+                                                   for c in study.cases))
+    report = run_study(study, tmp_path / "out", workers=1, retries=2, task=_refusing_task)
+    status = {c["values"]["pantographs[0].static_uplift_N"]: (c["status"], c["error"]) for c in report["cases"]}
+    assert status == {100.0: ("done", ""), 110.0: ("failed", "pantographs[0].static_uplift_N = 110 N: refused for the test")}
+    assert (marks / "110").read_text() == "x"  # one attempt
+
+
+def test_a_scheduler_address_that_is_no_dask_scheduler_is_one_error_naming_the_option(tmp_path):
+    """A port that greets like an SSH daemon: distributed read its greeting as a frame header and failed with an
+    ArrayMemoryError of 2.82 EiB, a traceback. Now a ValueError naming --scheduler and the address."""
+    import socket
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+    port = server.getsockname()[1]
+
+    def greet() -> None:
+        with contextlib.suppress(OSError):
+            while True:
+                conn, _ = server.accept()
+                conn.sendall(b"SSH-2.0-OpenSSH_9.6p1 Ubuntu-3ubuntu13\r\n")
+
+    threading.Thread(target=greet, daemon=True).start()
+    _short(tmp_path)
+    (tmp_path / "study.toml").write_text('scenario = "short.toml"\n[grid]\n"pantographs[0].static_uplift_N" = [100.0]\n')
+    try:
+        with pytest.raises(ValueError, match=rf"--scheduler tcp://127.0.0.1:{port}: no dask scheduler answers there"):
+            run_study(load_study(tmp_path / "study.toml"), tmp_path / "out", scheduler=f"tcp://127.0.0.1:{port}")
+    finally:
+        server.close()
