@@ -66,13 +66,18 @@ class ParameterError(ValueError):
         The value given (None when the entry is missing).
     source : str or None
         The file the value came from, if known.
+    across : bool
+        A check across fields refused it (:func:`parameter_error`): the value may be fine with other values,
+        where a type or range error is wrong whatever the rest.
     """
 
-    def __init__(self, message: str, *, key: str = "", value: Any = None, source: str | None = None) -> None:
+    def __init__(self, message: str, *, key: str = "", value: Any = None, source: str | None = None,
+                 across: bool = False) -> None:
         super().__init__(message)
         self.key = key
         self.value = value
         self.source = source
+        self.across = across
 
 
 def param(default: Any = MISSING, *, unit: str = "", min: float | None = None, max: float | None = None,
@@ -157,7 +162,9 @@ def parameter_error(key: str, value: Any, unit: str, allowed: str, *, doc: str =
     ParameterError
         To be raised by the caller.
     """
-    return _message(key, value, unit, "is not allowed", allowed, doc, source)
+    err = _message(key, value, unit, "is not allowed", allowed, doc, source)
+    err.across = True
+    return err
 
 
 def _join(path: str, name: str) -> str:
@@ -360,7 +367,7 @@ def load_dataclass(cls: type[T], table: Mapping[str, Any], *, path: str = "", so
             text = str(err)
             text = key + text[len(err.key):] if err.key and text.startswith(err.key) else text
             text += f" [in {source}]" if source and not err.source else ""
-            raise ParameterError(text, key=key, value=err.value, source=err.source or source) from None
+            raise ParameterError(text, key=key, value=err.value, source=err.source or source, across=True) from None
     return obj
 
 

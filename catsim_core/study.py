@@ -21,9 +21,10 @@ A study file (TOML) names a scenario and what varies::
 The keys are the dotted scenario keys of ``catsim run --set``. The three parts combine: the cases of a
 study are every grid point with every sample and every explicit case (an absent part counts as one empty
 assignment), and a key may vary in one part only. Every key and value is checked as ``--set`` checks it
-(applied alone to the scenario) before any run starts, with the same one-line error; a combination that the
-scenario's own checks refuse as a whole (an evaluation window past the end of the run, say) becomes a
-failed case with its message, and the others run.
+(applied alone to the scenario: an unknown key, a wrong type, a value out of its range) before any run starts,
+with the same one-line error; what the scenario's checks across fields refuse is judged on each case's whole
+set of values, and a case they refuse (an evaluation window past the end of the run, say) becomes a failed
+case with its message, and the others run.
 
 Each case is one task on a dask.distributed cluster (a ``LocalCluster`` of worker processes with one thread
 each, or a running scheduler): it builds, runs and summarises its scenario and returns the summary (and,
@@ -139,12 +140,19 @@ def _override(key: str, value: Any) -> str:
 
 
 def _check_value(scenario: Path, key: str, value: Any, where: str, study_file: Path) -> None:
-    """``key = value`` applied alone to ``scenario``, as ``--set`` would be; its error names the study part."""
+    """``key = value`` applied alone to ``scenario``, as ``--set`` would be; its error names the study part.
+
+    Only what is wrong whatever the other values (an unknown key, a type, a range) stops the study here: a
+    check across fields (a window start beyond the base's end, say) may pass with the case's other values, so
+    each case's whole set is judged by :func:`_refusal` (before, a study could never move the evaluation
+    window below the base's start)."""
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             load_scenario(scenario, overrides=[_override(key, value)])
     except ParameterError as err:
+        if err.across:
+            return
         raise ParameterError(f"{where}: {key} = {toml_value(value)}: {err} [in {study_file}]", key=key,
                              value=value, source=str(study_file)) from None
 

@@ -367,3 +367,21 @@ def test_a_scheduler_address_that_is_no_dask_scheduler_is_one_error_naming_the_o
             run_study(load_study(tmp_path / "study.toml"), tmp_path / "out", scheduler=f"tcp://127.0.0.1:{port}")
     finally:
         server.close()
+
+
+def test_a_case_may_move_the_evaluation_window_with_the_run(tmp_path):
+    """Each value was checked applied alone to the base: a case's statistics window at 60..120 m was refused
+    against the base's 240 m start ('statistics_end_m > statistics_start_m = 240'), whatever its other values,
+    and the study stopped. Values are now checked alone for type and range only; the case's whole set passes
+    (and a set that fails as a whole is a failed case, the others running: the study file's promise)."""
+    (tmp_path / "study.toml").write_text(
+        'scenario = "en50318_2002"\n'
+        '[[cases]]\n"output.statistics_start_m" = 60.0\n"output.statistics_end_m" = 120.0\n"operation.end_m" = 150.0\n'
+        '"line.n_spans" = 3\n"solver.element_length_m" = 0.5\n"solver.time_step_s" = 0.002\n'
+        '[[cases]]\n"output.statistics_start_m" = 60.0\n"output.statistics_end_m" = 170.0\n"operation.end_m" = 150.0\n'
+        '"line.n_spans" = 3\n"solver.element_length_m" = 0.5\n"solver.time_step_s" = 0.002\n')
+    study = load_study(tmp_path / "study.toml")
+    assert study.cases[0].invalid == ""
+    assert "inside the run [30.0, 150.0] m" in study.cases[1].invalid
+    report = run_study(study, tmp_path / "out", serial=True)
+    assert [c["status"] for c in report["cases"]] == ["done", "failed"]
