@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import os
 import sys
 import time
@@ -24,7 +25,7 @@ from pathlib import Path
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from co_sim_examples.host.coupling import DIST, ROOT
+from co_sim_examples.host.coupling import COMPONENTS, DIST, ROOT
 
 
 def cosim_case(speed_km_h: float, fmu_dir: str, scenario: str | None, stop_time_s: float | None) -> dict:
@@ -97,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--speeds", default="200,250,300", help="comma-separated speeds in km/h")
     parser.add_argument("--scenario", help="scenario TOML (default: the FMU's bundled EN 50318 line)")
     parser.add_argument("--fmu-dir", default=str(DIST), help="folder with the three FMUs (default: dist/)")
-    parser.add_argument("--stop-time", type=float, help="simulated time per case (s); default: the whole passage")
+    parser.add_argument("--stop-time", type=_stop_time, help="simulated time per case (s); default: the whole passage")
     parser.add_argument("--workers", type=int, help="local worker processes (default: the machine's cores)")
     parser.add_argument("--scheduler", help="a running dask scheduler (tcp://HOST:PORT)")
     parser.add_argument("--out", default=str(ROOT / "results" / "cosim_sweep"), help="output folder")
@@ -105,7 +106,15 @@ def main(argv: list[str] | None = None) -> int:
     try:
         speeds = [float(v) for v in args.speeds.split(",") if v.strip()]
     except ValueError:
-        parser.error(f"--speeds {args.speeds!r}: comma-separated numbers in km/h, e.g. 200,250,300")
+        speeds = []
+    if not speeds or not all(math.isfinite(v) and v > 0.0 for v in speeds):
+        parser.error(f"--speeds {args.speeds!r}: comma-separated speeds above 0 km/h, e.g. 200,250,300")
+    # before the cluster starts: a missing FMU or scenario would fail every case on the workers
+    missing = [str(p) for p in (Path(args.fmu_dir) / c.fmu for c in COMPONENTS) if not p.is_file()]
+    if missing:
+        parser.error(f"not found: {', '.join(missing)} (build the FMUs with build_fmu.py, or give --fmu-dir)")
+    if args.scenario and not Path(args.scenario).is_file():
+        parser.error(f"--scenario {args.scenario}: no such file")
     t0 = time.perf_counter()
     results = sweep(speeds, fmu_dir=args.fmu_dir, scenario=args.scenario, stop_time_s=args.stop_time,
                     workers=args.workers, scheduler=args.scheduler)
@@ -117,7 +126,18 @@ def main(argv: list[str] | None = None) -> int:
     for path in write(results, Path(args.out)):
         print(f"wrote {path}")
     print(f"{len(results)} co-simulations in {time.perf_counter() - t0:.1f} s")
-    return 0
+    return 1 if all("error" in r for r in results) else 0
+
+
+def _stop_time(text: str) -> float:
+    """``--stop-time``: a finite, positive number of seconds."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value <= 0.0:
+        raise argparse.ArgumentTypeError(f"{text!r}: a simulated time in s, finite and > 0")
+    return value
 
 
 if __name__ == "__main__":

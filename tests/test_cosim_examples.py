@@ -430,3 +430,21 @@ def test_a_state_with_a_parameter_outside_its_range_is_refused(dist):
     assert "fmi2SetFMUstate refused: ValueError: saved vertical_wavelength = 0.0 m is outside its range (0.0, inf] m" \
         in log, log
     assert wavelength == 40.0 and "ZeroDivisionError" not in log
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--fmu-dir", "/nonexistent"], "not found: /nonexistent/CatenaryPantograph.fmu"),
+    (["--scenario", "/nonexistent.toml"], "--scenario /nonexistent.toml: no such file"),
+    (["--speeds=-5"], "--speeds '-5': comma-separated speeds above 0 km/h"),
+    (["--stop-time", "-1"], "argument --stop-time: '-1': a simulated time in s, finite and > 0"),
+])
+def test_the_sweep_example_refuses_bad_arguments_before_its_cluster_starts(dist, args, message, capsys):
+    """Before, a missing FMU folder or scenario, a negative speed or stop time started the cluster, printed the
+    workers' tracebacks and ended with exit 0 and a CSV of error rows."""
+    from co_sim_examples.run_cosim_sweep import main
+
+    fmu_dir = [] if "--fmu-dir" in args else ["--fmu-dir", str(dist)]
+    with pytest.raises(SystemExit) as exit_info:
+        main([*fmu_dir, *args])
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
