@@ -186,6 +186,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ssp", help="run this SSP archive instead of writing one")
     parser.add_argument("--stop-time", type=float, default=0.3, help="simulated time (s)")
     args = parser.parse_args(argv)
+    # before libcosim starts: it answers a missing archive or FMU with an assertion or a traceback
+    if not (args.stop_time > 0.0 and args.stop_time < float("inf")):
+        parser.error(f"--stop-time {args.stop_time!r}: a simulated time in s, finite and > 0")
+    if args.ssp is not None and not Path(args.ssp).is_file():
+        parser.error(f"--ssp {args.ssp}: no such file")
+    if args.scenario is not None and not Path(args.scenario).is_file():
+        parser.error(f"--scenario {args.scenario}: no such file")
+    missing = [str(DIST / name) for name in ("CatenaryPantograph.fmu", "CarBody.fmu", "TunnelAero.fmu")
+               if args.ssp is None and not (DIST / name).is_file()]
+    if missing:
+        parser.error(f"not found: {', '.join(missing)} (build the FMUs with build_fmu.py)")
     try:
         r = run(args.scenario, ssp=args.ssp, stop_time_s=args.stop_time)
     except RuntimeError as err:  # libcosim refused the run: one line, not a traceback

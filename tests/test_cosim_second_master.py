@@ -147,3 +147,20 @@ def test_run_libcosim_answers_a_failed_run_with_one_line(dist, tmp_path):
     code, err = in_fresh_process(child_libcosim_main, bad)
     assert code == 1
     assert err.count("\n") == 1 and err.startswith("run_libcosim: error: libcosim: simulation failed at t = 0 ns")
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--ssp", "/nonexistent.ssp"], "--ssp /nonexistent.ssp: no such file"),
+    (["--scenario", "/nonexistent.toml"], "--scenario /nonexistent.toml: no such file"),
+    (["--stop-time", "-1"], "--stop-time -1.0: a simulated time in s, finite and > 0"),
+])
+def test_run_libcosim_refuses_bad_arguments_before_libcosim_starts(args, message, capsys):
+    """Before, a missing archive was an AssertionError traceback from libcosimpy, missing FMUs a
+    FileNotFoundError traceback; now argparse's line, exit code 2, before anything is loaded."""
+    sys.path.insert(0, str(ROOT))
+    from co_sim_examples.run_libcosim import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(args)
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
