@@ -550,13 +550,7 @@ def _run_on_dask(todo: list[Case], finished, *, workers: int | None, scheduler: 
     # a task whose worker dies is rescheduled; after ``retries`` deaths it fails with KilledWorker
     with dask.config.set({"distributed.scheduler.allowed-failures": retries}), contextlib.ExitStack() as stack:
         if scheduler:
-            try:
-                client = stack.enter_context(Client(scheduler, timeout="30s"))
-            except Exception as err:  # noqa: BLE001 - a port that is no dask scheduler fails in many ways
-                raise ValueError(f"--scheduler {scheduler}: no dask scheduler answers there "
-                                 f"({type(err).__name__}: {' '.join(str(err).split())[:200]}); give the address "
-                                 "a scheduler prints, tcp://HOST:PORT (8786 by default, not its dashboard's 8787)") \
-                    from None
+            client = stack.enter_context(_connect(Client, scheduler))
         else:
             n = workers or os.cpu_count() or 1
             # ":0": the scheduler's web server on a free port. With None, distributed (2026.11) still serves
@@ -578,6 +572,39 @@ def _run_on_dask(todo: list[Case], finished, *, workers: int | None, scheduler: 
                 else:
                     finished(case, result, "")
             future.release()
+
+
+CONNECT_TIMEOUT_S = 45.0
+"""How long ``--scheduler`` may take to answer (s): distributed's own 30 s timeout covers the connection, not the
+handshake after it, which waits for ever on a port that accepts and never answers (an HTTP server, a
+scheduler's dashboard)."""
+
+
+def _connect(client_class: Any, scheduler: str) -> Any:
+    """A ``client_class`` (dask's Client) on ``scheduler``, made in a thread so that a port that never answers
+    is given up after :data:`CONNECT_TIMEOUT_S`; ValueError naming ``--scheduler`` for every way it fails."""
+    import threading
+
+    box: dict[str, Any] = {}
+
+    def attempt() -> None:
+        try:
+            box["client"] = client_class(scheduler, timeout="30s")
+        except BaseException as err:  # noqa: BLE001 - a port that is no dask scheduler fails in many ways
+            box["error"] = err
+
+    thread = threading.Thread(target=attempt, name="catsim-connect", daemon=True)
+    thread.start()
+    thread.join(CONNECT_TIMEOUT_S)
+    hint = "give the address a scheduler prints, tcp://HOST:PORT (8786 by default, not its dashboard's 8787)"
+    if thread.is_alive():
+        raise ValueError(f"--scheduler {scheduler}: nothing answered as a dask scheduler within "
+                         f"{CONNECT_TIMEOUT_S:g} s; {hint}")
+    if "error" in box:
+        err = box["error"]
+        raise ValueError(f"--scheduler {scheduler}: no dask scheduler answers there ({type(err).__name__}: "
+                         f"{' '.join(str(err).split())[:200]}); {hint}") from None
+    return box["client"]
 
 
 @dataclass(frozen=True)

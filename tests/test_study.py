@@ -385,3 +385,36 @@ def test_a_case_may_move_the_evaluation_window_with_the_run(tmp_path):
     assert "inside the run [30.0, 150.0] m" in study.cases[1].invalid
     report = run_study(study, tmp_path / "out", serial=True)
     assert [c["status"] for c in report["cases"]] == ["done", "failed"]
+
+
+def test_a_scheduler_address_that_never_answers_is_given_up(tmp_path, monkeypatch):
+    """A port that accepts and never answers (an HTTP server, a scheduler's dashboard) hung the study for ever:
+    distributed's handshake after the connection has no timeout. It is given up after CONNECT_TIMEOUT_S (made
+    short here) with a ValueError naming --scheduler."""
+    import socket
+
+    from catsim_core import study as study_module
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+    port = server.getsockname()[1]
+    held = []
+
+    def hold() -> None:
+        with contextlib.suppress(OSError):
+            while True:
+                held.append(server.accept()[0])  # accepted, never answered
+
+    threading.Thread(target=hold, daemon=True).start()
+    monkeypatch.setattr(study_module, "CONNECT_TIMEOUT_S", 2.0)
+    _short(tmp_path)
+    (tmp_path / "study.toml").write_text('scenario = "short.toml"\n[grid]\n"pantographs[0].static_uplift_N" = [100.0]\n')
+    t0 = time.monotonic()
+    try:
+        with pytest.raises(ValueError, match=rf"--scheduler tcp://127.0.0.1:{port}: nothing answered as a dask "
+                                             r"scheduler within 2 s"):
+            run_study(load_study(tmp_path / "study.toml"), tmp_path / "out", scheduler=f"tcp://127.0.0.1:{port}")
+    finally:
+        server.close()
+    assert time.monotonic() - t0 < 20
