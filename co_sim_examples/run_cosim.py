@@ -422,7 +422,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", help="scenario TOML (default: bundled EN 50318 line)")
     parser.add_argument("--fmu-dir", default=str(DIST), help="folder with the three FMUs (default: dist/)")
     parser.add_argument("--out", default=str(ROOT / "results" / "cosim"), help="output folder")
-    parser.add_argument("--stop-time", type=_stop_time, help="simulated time (s); default: the whole passage")
+    parser.add_argument("--stop-time", type=stop_time_argument, help="simulated time (s); default: the whole passage")
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument("--benchmark", action="store_true", help="time the co-simulation against the core")
     parser.add_argument("--repeat", type=int, default=1,
@@ -455,7 +455,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _stop_time(text: str) -> float:
+def stop_time_argument(text: str) -> float:
     """``--stop-time``: a finite, positive number of seconds (argparse turns the ValueError into a usage line)."""
     try:
         value = float(text)

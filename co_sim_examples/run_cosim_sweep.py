@@ -26,6 +26,7 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from co_sim_examples.host.coupling import COMPONENTS, DIST, ROOT
+from co_sim_examples.run_cosim import stop_time_argument
 
 
 def cosim_case(speed_km_h: float, fmu_dir: str, scenario: str | None, stop_time_s: float | None) -> dict:
@@ -98,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--speeds", default="200,250,300", help="comma-separated speeds in km/h")
     parser.add_argument("--scenario", help="scenario TOML (default: the FMU's bundled EN 50318 line)")
     parser.add_argument("--fmu-dir", default=str(DIST), help="folder with the three FMUs (default: dist/)")
-    parser.add_argument("--stop-time", type=_stop_time, help="simulated time per case (s); default: the whole passage")
+    parser.add_argument("--stop-time", type=stop_time_argument, help="simulated time per case (s); default: the whole passage")
     parser.add_argument("--workers", type=int, help="local worker processes (default: the machine's cores)")
     parser.add_argument("--scheduler", help="a running dask scheduler (tcp://HOST:PORT)")
     parser.add_argument("--out", default=str(ROOT / "results" / "cosim_sweep"), help="output folder")
@@ -127,17 +128,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wrote {path}")
     print(f"{len(results)} co-simulations in {time.perf_counter() - t0:.1f} s")
     return 1 if all("error" in r for r in results) else 0
-
-
-def _stop_time(text: str) -> float:
-    """``--stop-time``: a finite, positive number of seconds."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not math.isfinite(value) or value <= 0.0:
-        raise argparse.ArgumentTypeError(f"{text!r}: a simulated time in s, finite and > 0")
-    return value
 
 
 if __name__ == "__main__":
