@@ -42,7 +42,7 @@ from catsim_core.history import named_channels
 from catsim_core.params import InputWarning
 from catsim_core.results import ensure_output_dir, write_json, write_timeseries_csv
 from catsim_core.scenario import load_scenario
-from catsim_core.solver.errors import StaticConvergenceError, StepError
+from catsim_core.solver.errors import REFUSALS
 from catsim_core.solver.kernel_cache import use_user_cache
 
 if TYPE_CHECKING:
@@ -731,8 +731,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         except OSError as err:
             where = f": {err.filename}" if err.filename else ""
             _error(f"{err.strerror or err}{where}")
-        except (ValueError, StepError, StaticConvergenceError) as err:  # ParameterError is a ValueError;
-            _error(str(err))  # StepError: a step failed; StaticConvergenceError: the inputs have no static state
+        except REFUSALS as err:  # bad input, a failed step, no static state: each its own message
+            _error(str(err))
         except KeyboardInterrupt:
             print(f"\n{_PROG}: interrupted", file=sys.stderr)
             return 130

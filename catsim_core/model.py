@@ -150,7 +150,7 @@ def _no_equilibrium_hint(scenario: Scenario) -> str:
     """What most likely took the equilibrium away: a wire between fixed terminations that a temperature rise
     has left without most of its tension (its share ``EA alpha dT / T``); else where to look."""
     d_t = scenario.environment.temperature_change_K
-    worst = (0.0, "", "")
+    worst = (0.0, "")
     for k, ln in enumerate(scenario.ocls):
         # a balance weight at either end keeps the tension whatever the temperature
         if d_t <= 0.0 or (ln.termination_start, ln.termination_end) != ("fixed", "fixed"):
@@ -158,12 +158,11 @@ def _no_equilibrium_hint(scenario: Scenario) -> str:
         for name in ("contact_wire", "messenger"):
             wire = getattr(ln, name)
             kind = wire.resolved()
-            share = kind.ea_N * kind.thermal_expansion_1_K * d_t / wire.tension_N
-            where = f"lines[{k}].{name}" if len(scenario.ocls) > 1 else f"line.{name}"
-            if share > worst[0]:
-                loss = kind.ea_N * kind.thermal_expansion_1_K * d_t
-                worst = (share, where, f"{loss:.0f} N of {where}'s {wire.tension_N:.0f} N tension")
-    share, _where, text = worst
+            loss = kind.ea_N * kind.thermal_expansion_1_K * d_t
+            if loss / wire.tension_N > worst[0]:
+                where = f"lines[{k}].{name}" if len(scenario.ocls) > 1 else f"line.{name}"
+                worst = (loss / wire.tension_N, f"{loss:.0f} N of {where}'s {wire.tension_N:.0f} N tension")
+    share, text = worst
     if share > 0.5:
         return (f". environment.temperature_change_K = {d_t:g} K takes {text} between fixed terminations "
                 f"(EA alpha dT, {100 * share:.0f} %): the wire sags without end. Compensated terminations "

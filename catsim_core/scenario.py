@@ -748,7 +748,7 @@ class Scenario:
         if out.filter_cutoff_Hz >= 0.5 / dt:
             raise parameter_error("output.filter_cutoff_Hz", out.filter_cutoff_Hz, "Hz",
                                   f"< the Nyquist frequency of the step, 1 / (2 solver.time_step_s) = {0.5 / dt:g} Hz")
-        travel = op.speed_m_s * dt
+        travel = self.step_travel_m
         if travel <= 0.0:  # a standing train (the FMU): no passage, no statistics
             return
         if (op.end_m - op.start_m) / travel < MIN_PASSAGE_STEPS - 1e-9:
@@ -828,6 +828,11 @@ class Scenario:
         """Transverse wave speed of the contact wire, ``sqrt(T / rho_A)`` (m/s)."""
         cw = self.main_line.contact_wire
         return math.sqrt(cw.tension_N / cw.resolved().mass_per_length_kg_m)
+
+    @property
+    def step_travel_m(self) -> float:
+        """How far the pantographs run in one time step, ``V dt`` (m); 0 for a standing train."""
+        return self.operation.speed_m_s * self.solver.time_step_s
 
     @property
     def wave_speeds_m_s(self) -> tuple[float, ...]:
@@ -915,12 +920,12 @@ def load_scenario_table(table: Mapping[str, Any], source: Path, overrides: Seque
     # a step over more than two elements passes nodes of the wire unseen: 0.01 s at 300 km/h over 0.25 m gave a
     # standard deviation of 49.3 N against 38.4 N at 1 ms; the convergence table's 0.0625 m at 1 ms (1.3 elements
     # a step) is within 1 % of 0.5 ms
-    dt = scenario.solver.time_step_s
-    if v * dt > 2.0 * length:
+    if scenario.step_travel_m > 2.0 * length:
         warnings.warn(
-            f"solver.time_step_s = {dt:g} s at {scenario.operation.speed_km_h:g} km/h: the pantograph runs "
-            f"{v * dt:.3g} m a step, more than two elements (solver.element_length_m = {length:g} m), so the "
-            f"contact passes nodes of the wire between two steps without meeting them; use a step of at most "
+            f"solver.time_step_s = {scenario.solver.time_step_s:g} s at {scenario.operation.speed_km_h:g} km/h: the "
+            f"pantograph runs {scenario.step_travel_m:.3g} m a step, more than two elements (solver.element_length_m "
+            f"= {length:g} m), so the contact passes nodes of the wire between two steps without meeting them; use a "
+            f"step of at most "
             f"2 L / v = {2 * length / v:.2g} s (1 ms is usual)",
             MeshWarning,
             stacklevel=2,

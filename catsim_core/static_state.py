@@ -323,7 +323,7 @@ class StaticState:
             if w.wire == "contact_wire" and SPEED_RATIO_WARNING < ratio < 1.0 \
                     and (before <= SPEED_RATIO_WARNING or ratio >= before + 0.01):
                 out.append((SpeedWarning, (
-                    f"operation.speed_km_h = {self.speed_km_h:g} km/h is {100 * self.speed_km_h / static:.0f} % of "
+                    f"operation.speed_km_h = {self.speed_km_h:g} km/h is {100 * ratio:.0f} % of "
                     f"the wave speed of the contact wire of line {w.line!r} at its static tension "
                     f"({w.tension_N.mean():.0f} N against {w.installation_tension_N:.0f} N installed; "
                     f"{static:.0f} km/h); contact quality degrades sharply above "

@@ -397,8 +397,8 @@ def case_summary(case: Case, keep_timeseries: bool = False) -> dict[str, Any]:
     """Build, run and summarise one case (a dask task): ``{"case_id", "summary"[, "timeseries", "sample_every"]}``,
     the time series a :class:`~catsim_core.history.PassageHistory` and the case's ``output.sample_every``.
 
-    Runs in a worker process; raises what the run raises (a ParameterError, a StepError), for dask to retry
-    and report. Another task given to :func:`run_study` returns the same keys and may add ``"files"``, a
+    Runs in a worker process; raises what the run raises (a ParameterError, a StepError): :func:`_attempt`
+    returns a refused case as a :class:`CaseFailure`, and dask retries the rest. Another task given to :func:`run_study` returns the same keys and may add ``"files"``, a
     ``{name: text}`` of files to write into the case's folder.
     """
     from catsim_core.summary import run_summary
@@ -618,20 +618,20 @@ class CaseFailure:
 
 def _attempt(task: CaseTask, case: Case, keep_timeseries: bool) -> dict[str, Any] | CaseFailure:
     """``task(case, keep_timeseries)`` on a worker, a refused case as a :class:`CaseFailure`."""
-    from catsim_core.solver.errors import StaticConvergenceError, StepError
+    from catsim_core.solver.errors import REFUSALS
 
     try:
         return task(case, keep_timeseries)
-    except (ValueError, StepError, StaticConvergenceError) as err:
+    except REFUSALS as err:
         return CaseFailure(_error_line(err))
 
 
 def _error_line(err: BaseException) -> str:
     """One line for a failed case: the message of a user error or a failed step, else the type and message."""
-    from catsim_core.solver.errors import StaticConvergenceError, StepError
+    from catsim_core.solver.errors import REFUSALS
 
     text = " ".join(str(err).split())
-    return text if isinstance(err, ValueError | StepError | StaticConvergenceError) else f"{type(err).__name__}: {text}"
+    return text if isinstance(err, REFUSALS) else f"{type(err).__name__}: {text}"
 
 
 def _record(case: Case, status: str, error: str, summary: Mapping[str, Any] | None) -> dict[str, Any]:

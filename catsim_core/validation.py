@@ -278,7 +278,7 @@ def _section_window(scenario: Any, entry: Mapping[str, Any], k: int, source: Pat
         raise ParameterError(f"{where}: the window {a:g} .. {b:g} m must lie inside the run {op.start_m:g} .. "
                              f"{op.end_m:g} m [in {source}]", key="statistics_start_m", value=[a, b],
                              source=str(source))
-    travel = op.speed_m_s * scenario.solver.time_step_s
+    travel = scenario.step_travel_m
     if b - a < travel:
         raise ParameterError(f"{where}: the window {a:g} .. {b:g} m must be at least one step's travel long, "
                              f"{travel:.4g} m, so that it holds a sample [in {source}]", key="statistics_end_m",

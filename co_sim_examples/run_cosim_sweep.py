@@ -25,7 +25,7 @@ from pathlib import Path
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from co_sim_examples.host.coupling import COMPONENTS, DIST, ROOT
+from co_sim_examples.host.coupling import DIST, ROOT, missing_fmus
 from co_sim_examples.run_cosim import stop_time_argument
 
 
@@ -111,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     if not speeds or not all(math.isfinite(v) and v > 0.0 for v in speeds):
         parser.error(f"--speeds {args.speeds!r}: comma-separated speeds above 0 km/h, e.g. 200,250,300")
     # before the cluster starts: a missing FMU or scenario would fail every case on the workers
-    missing = [str(p) for p in (Path(args.fmu_dir) / c.fmu for c in COMPONENTS) if not p.is_file()]
+    missing = missing_fmus(args.fmu_dir)
     if missing:
         parser.error(f"not found: {', '.join(missing)} (build the FMUs with build_fmu.py, or give --fmu-dir)")
     if args.scenario and not Path(args.scenario).is_file():

@@ -43,8 +43,9 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from co_sim_examples.host.coupling import DIST, real_channels
+from co_sim_examples.host.coupling import DIST, missing_fmus, real_channels
 from co_sim_examples.host.ssp import write_ssp
+from co_sim_examples.run_cosim import stop_time_argument
 
 STEP_NS = 1_000_000
 # executions kept to the end of the process (see ``release`` of :func:`run`)
@@ -184,17 +185,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="catsim co-simulation with a car body and a tunnel (libcosim)")
     parser.add_argument("--scenario", help="scenario TOML (default: bundled EN 50318 line)")
     parser.add_argument("--ssp", help="run this SSP archive instead of writing one")
-    parser.add_argument("--stop-time", type=float, default=0.3, help="simulated time (s)")
+    parser.add_argument("--stop-time", type=stop_time_argument, default=0.3, help="simulated time (s)")
     args = parser.parse_args(argv)
     # before libcosim starts: it answers a missing archive or FMU with an assertion or a traceback
-    if not (args.stop_time > 0.0 and args.stop_time < float("inf")):
-        parser.error(f"--stop-time {args.stop_time!r}: a simulated time in s, finite and > 0")
     if args.ssp is not None and not Path(args.ssp).is_file():
         parser.error(f"--ssp {args.ssp}: no such file")
     if args.scenario is not None and not Path(args.scenario).is_file():
         parser.error(f"--scenario {args.scenario}: no such file")
-    missing = [str(DIST / name) for name in ("CatenaryPantograph.fmu", "CarBody.fmu", "TunnelAero.fmu")
-               if args.ssp is None and not (DIST / name).is_file()]
+    missing = missing_fmus(DIST) if args.ssp is None else []
     if missing:
         parser.error(f"not found: {', '.join(missing)} (build the FMUs with build_fmu.py)")
     try:

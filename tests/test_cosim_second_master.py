@@ -152,7 +152,7 @@ def test_run_libcosim_answers_a_failed_run_with_one_line(dist, tmp_path):
 @pytest.mark.parametrize(("args", "message"), [
     (["--ssp", "/nonexistent.ssp"], "--ssp /nonexistent.ssp: no such file"),
     (["--scenario", "/nonexistent.toml"], "--scenario /nonexistent.toml: no such file"),
-    (["--stop-time", "-1"], "--stop-time -1.0: a simulated time in s, finite and > 0"),
+    (["--stop-time", "-1"], "argument --stop-time: '-1': a simulated time in s, finite and > 0"),
 ])
 def test_run_libcosim_refuses_bad_arguments_before_libcosim_starts(args, message, capsys):
     """Before, a missing archive was an AssertionError traceback from libcosimpy, missing FMUs a

@@ -7,7 +7,7 @@ solver (which pulls in scipy and the model).
 
 from __future__ import annotations
 
-__all__ = ["ContactSearchError", "DewirementError", "StaticConvergenceError", "StepError"]
+__all__ = ["REFUSALS", "ContactSearchError", "DewirementError", "StaticConvergenceError", "StepError"]
 
 
 class StepError(RuntimeError):
@@ -28,3 +28,9 @@ class DewirementError(ContactSearchError):
 
 class StaticConvergenceError(RuntimeError):
     """Newton-Raphson did not reach the static equilibrium (the inputs may have none: a wire without tension)."""
+
+
+REFUSALS = (ValueError, StepError, StaticConvergenceError)
+"""What a run answers with a message of its own rather than a traceback: bad input (a ValueError, the loader's
+ParameterError among them), a step that cannot be solved, a line without static equilibrium. The command line
+prints them as one line; a study records them as a failed case, not retried."""

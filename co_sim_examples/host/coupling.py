@@ -90,6 +90,11 @@ CONNECTIONS: tuple[Connection, ...] = (
 """Every transfer of a communication step; an input without a connection keeps its start value."""
 
 
+def missing_fmus(fmu_dir: str | Path, components: Iterable[Component] = COMPONENTS) -> list[str]:
+    """The components' FMU files that are not in ``fmu_dir`` (paths), for a master to refuse before it starts."""
+    return [str(Path(fmu_dir) / c.fmu) for c in components if not (Path(fmu_dir) / c.fmu).is_file()]
+
+
 def component(name: str, components: Iterable[Component] = COMPONENTS) -> Component:
     """The component called ``name``.
 
