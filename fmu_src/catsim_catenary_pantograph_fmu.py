@@ -393,12 +393,16 @@ class CatenaryPantograph(CatsimSlave):
         """One warning when the leading pantograph has run past the scenario's ``operation.end_m``: the line's
         last span and its termination follow, where the wire is anchored and the contact force (kilonewtons
         before the pantograph leaves the line) is no passage's."""
-        x = max(self._start_m) + self._speed_m_s * step * self.clock.dt_s
+        x = self._leading_position_m(step)
         if x > self._end_m:
             self._past_the_end = True
             self.log_warning(f"warning: the leading pantograph has run past the scenario's operation.end_m = "
                              f"{self._end_m:g} m (at t = {self.clock.time_of(step):.6g} s): the line's last span "
                              "and its termination follow, where the contact force is no longer a passage's")
+
+    def _leading_position_m(self, step: int) -> float:
+        """The leading pantograph's position after ``step`` internal steps (m)."""
+        return max(self._start_m) + self._speed_m_s * step * self.clock.dt_s
 
     def _save(self) -> dict:
         st = None if self._state is None else self._state.copy()  # the stepper works on its arrays in place
@@ -413,6 +417,8 @@ class CatenaryPantograph(CatsimSlave):
         reference = self._state if self._state is not None else self._stepper.initial_state(self._inputs())
         self._state = _checked_state(type(reference), saved, reference, self._model.system)
         self._outputs = None
+        # the warning's flag follows the state: a state from before operation.end_m warns again when run past it
+        self._past_the_end = self._leading_position_m(self._state.step) > self._end_m
 
     # ---------------------------------------------------------------------------------------------- model
     def _parameter_values(self) -> dict[str, float]:

@@ -878,6 +878,36 @@ def test_discarded_step_leaves_the_outputs_of_the_last_successful_time(fmu, scen
                      r"wire over its panhead: it has left the modelled lines", msg), msg
 
 
+def child_past_the_end_after_rollback(fmu, scenario):
+    """Run to 1.6 s (190 m), save the state, run past 200 m, roll back, run past again."""
+    s = _slave(fmu, "rollback_end")
+    s.initialize(parameters={"scenario": str(scenario), "train_speed": 100.0})
+    t, h = 0.0, 5e-3
+    for _ in range(320):
+        s.fmu.doStep(t, h)
+        t += h
+    saved, t_saved = s.fmu.getFMUstate(), t
+    for _ in range(30):  # to 1.75 s: 205 m
+        s.fmu.doStep(t, h)
+        t += h
+    before = s.messages().count("has run past")
+    s.fmu.setFMUstate(saved)
+    t = t_saved
+    for _ in range(30):
+        s.fmu.doStep(t, h)
+        t += h
+    after = s.messages().count("has run past")
+    s.free()
+    return before, after
+
+
+def test_a_rollback_before_the_end_warns_again_past_it(fmu, scenario):
+    """The past-the-end warning's flag follows the state: rolled back to before operation.end_m (200 m, start
+    30 m at 100 m/s: 1.7 s), a master hears it again when the run passes it a second time."""
+    before, after = in_fresh_process(child_past_the_end_after_rollback, fmu, scenario)
+    assert (before, after) == (1, 2)
+
+
 def child_standing_train(fmu, scenario):
     s = _slave(fmu, "standing")
     s.initialize(parameters={"scenario": str(scenario), "train_speed": 0.0})
