@@ -30,7 +30,8 @@ Each case is one task on a dask.distributed cluster (a ``LocalCluster`` of worke
 each, or a running scheduler): it builds, runs and summarises its scenario and returns the summary (and,
 if asked, the time series). The client writes ``DIR/cases/<case_id>/summary.json`` as each case ends.
 ``case_id`` is a hash of the case's resolved scenario (the scenario file with its base merged in and the
-case's values applied), so the same case always gets the same folder: a study run again skips the cases
+case's values applied, with catsim's version and a digest of its code), so the same case of the same code
+always gets the same folder: a study run again skips the cases
 whose summary is there (``cached``), so a killed study resumes where it stopped. A case that fails (its
 exception, or its worker dying) is retried by dask ``retries`` times and then recorded as failed with its
 error line; it never stops the others. At the end ``DIR/sweep.json``, ``DIR/results.csv`` (one row per
@@ -43,6 +44,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import functools
 import hashlib
 import itertools
 import json
@@ -225,13 +227,36 @@ def _quantile(kind: str, args: list[Any], x: float) -> Any:
 def case_id(scenario: str | Path, overrides: Sequence[str]) -> str:
     """The hash naming a case's folder: its scenario file resolved (base merged in), its overrides applied, and
     the bytes of the data files it names by path (``[line.measured] file``): the table holds only their paths,
-    so a measurement file changed under the same name would otherwise find the old results cached."""
+    so a measurement file changed under the same name would otherwise find the old results cached; and the
+    version and code of the catsim that runs it (:func:`source_digest`)."""
     table = apply_overrides(scenario_table(scenario), list(overrides))
     files = _data_files(table, Path(scenario).parent)
-    if files:  # only then: a case without data files keeps the id it had
+    if files:
         table["__data_files__"] = {str(p): _file_digest(p) for p in files}
+    # and the code that runs it: results cached by another catsim (an upgrade, an edited checkout) are run again
+    table["__catsim__"] = _installed_code_digest()
     text = json.dumps(table, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+def source_digest(root: Path) -> str:
+    """SHA-256 of the code and data a run reads from the package folder ``root``: every ``.py``, ``.toml``,
+    ``.csv`` and ``.json`` file under it (compiled caches left out), with its path relative to ``root``."""
+    h = hashlib.sha256()
+    for path in sorted(p for p in root.rglob("*") if p.suffix in (".py", ".toml", ".csv", ".json")
+                       and "__pycache__" not in p.parts and p.is_file()):
+        h.update(path.relative_to(root).as_posix().encode("utf-8") + b"\0")
+        h.update(hashlib.sha256(path.read_bytes()).digest())
+    return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def _installed_code_digest() -> str:
+    """catsim's version and :func:`source_digest` of the catsim_core this process imported (read once: a study
+    names many cases)."""
+    import catsim_core
+
+    return f"{catsim_core.__version__}:{source_digest(Path(catsim_core.__file__).parent)}"
 
 
 def _data_files(table: Mapping[str, Any], folder: Path) -> list[Path]:

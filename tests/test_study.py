@@ -291,6 +291,32 @@ def test_a_changed_measurement_file_is_a_new_case(tmp_path):
     assert case_id(scenario, ["operation.speed_km_h=250"]) == first
 
 
+def test_the_case_id_changes_with_the_code_that_runs_it(tmp_path, monkeypatch):
+    """Results cached by another catsim are not taken for this one's: the id holds the version and a digest of
+    the package's code and data files (a change of one byte in one file changes it; compiled caches do not)."""
+    import shutil
+
+    import catsim_core
+    from catsim_core import study
+
+    root = tmp_path / "pkg"
+    shutil.copytree(Path(catsim_core.__file__).parent, root, ignore=shutil.ignore_patterns("__pycache__"))
+    first = study.source_digest(root)
+    (root / "__pycache__").mkdir(exist_ok=True)
+    (root / "__pycache__" / "x.cpython-311.pyc").write_bytes(b"\0")
+    assert study.source_digest(root) == first
+    params = root / "params.py"
+    params.write_bytes(params.read_bytes() + b"\n")
+    assert study.source_digest(root) != first
+
+    from catsim_core.scenario import bundled_scenario
+
+    scenario = bundled_scenario("en50318_2002")
+    here = study.case_id(scenario, ["operation.speed_km_h=250"])
+    monkeypatch.setattr(study, "_installed_code_digest", lambda: "0.1.0:another")
+    assert study.case_id(scenario, ["operation.speed_km_h=250"]) != here
+
+
 def test_a_rerun_with_keep_timeseries_runs_the_cases_cached_without_them(tmp_path):
     """A study run without --keep-timeseries, then again with it: before, every case counted as cached and no
     time series came; now the cases without one run again and bring it, and a third run finds them cached."""
