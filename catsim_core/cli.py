@@ -391,8 +391,10 @@ def _cmd_wear(args: argparse.Namespace) -> int:
             out / "wear.png", table["x_m"], table["residual_height_mm"], 1e3 * g.diameter_m,
             1e3 * g.diameter_m * (1 - r["limit_percent"] / 100), title=f"{Path(args.scenario).name}: contact wire "
             f"after {r['passages']} passages", window_m=tuple(r["evaluation_window_m"])))
+    stale = wear_traffic.remove_stale_cycles(out, len(run.report["cycles"]))
     _print_wear(run.report)
-    print(f"wrote {', '.join(p.name for p in written)} and cycles/ to {out}")
+    print(f"wrote {', '.join(p.name for p in written)} and cycles/ to {out}"
+          + (f" (removed {stale} cycle folder(s) of an earlier run beyond this run's)" if stale else ""))
     if run.report["stopped"]:  # the report of the passages run is written; the run did not do what was asked
         _error(run.report["stopped"])
         return 2

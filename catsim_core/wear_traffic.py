@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import io
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -267,6 +268,20 @@ def run_wear(scenario_file: str | Path, passages: int, out_dir: str | Path, *, o
     report = _report(scenario, wear, grid, volume, rate, done, reached, inside, limit, cycles, window)
     report["stopped"] = stopped
     return WearRun(grid, volume, rate, report)
+
+
+def remove_stale_cycles(out_dir: str | Path, n_cycles: int) -> int:
+    """Remove ``out_dir/cycles/<k>`` for ``k >= n_cycles``: an earlier run into the folder with more update
+    cycles left them, and beside this run's ``wear.json`` they would read as its own. Called once this run's
+    results are written, so a failed run leaves the earlier one whole. Returns how many were removed."""
+    import shutil
+
+    folder = Path(out_dir) / "cycles"
+    stale = [p for p in folder.iterdir() if p.is_dir() and re.fullmatch(r"\d{3,}", p.name)
+             and int(p.name) >= n_cycles] if folder.is_dir() else []
+    for p in stale:
+        shutil.rmtree(p)
+    return len(stale)
 
 
 def _cycle_rate(file: Path, overrides: list[str], scenario: Scenario, grid: WearGrid, depth_m: np.ndarray | None,

@@ -217,6 +217,14 @@ def test_catsim_wear_writes_the_wear_files(tmp_path, capsys) -> None:
     summary = json.loads((worn_case / "summary.json").read_text())
     assert "worn_wire" in summary["inputs"]["line"]
     assert set(report) >= {"passages", "law", "limit_percent", "max_wear_mm", "first_limit_x_m", "passages_to_limit"}
+    # again with one cycle into the same folder: the second cycle's folder of the first run would read as this
+    # run's; it goes once the new results are written (the first cycle's cases are found cached)
+    capsys.readouterr()
+    args[args.index("--passages") + 1] = "1"
+    assert main(args) == 0
+    assert sorted(p.name for p in (out / "cycles").iterdir()) == ["000"]
+    assert "removed 1 cycle folder(s) of an earlier run" in capsys.readouterr().out
+    assert len(json.loads((out / "wear.json").read_text())["cycles"]) == 1
 
 
 def test_catsim_wear_refuses_a_bad_key_in_one_line(tmp_path, capsys) -> None:
