@@ -497,6 +497,48 @@ def pantograph_rhs(loads, load_scale, mass, c_ptr, c_idx, c_val, q, qd, qdd, cm,
         out[k] = f + mass[i] * (cm[0] * q[i] + cm[1] * qd[i] + cm[2] * qdd[i]) + acc
 
 
+@nb.njit(cache=True, nogil=True)
+def dense_pantograph_predictor(loads, load_scale, mass, damping, s_inv, q, qd, qdd, cm, cd):  # pragma: no cover
+    """``PantographOperators.predictors`` of a small dense pantograph (the lumped models): ``S_p^-1 r`` with
+    ``r = loads @ load_scale + M (cm . (q, q', q'')) + C (cd . (q, q', q''))``, (n,)."""
+    n = q.shape[0]
+    mq = np.empty(n)
+    dq = np.empty(n)
+    for j in range(n):
+        mq[j] = cm[0] * q[j] + cm[1] * qd[j] + cm[2] * qdd[j]
+        dq[j] = cd[0] * q[j] + cd[1] * qd[j] + cd[2] * qdd[j]
+    r = np.empty(n)
+    for i in range(n):
+        acc = loads[i, 0] * load_scale[0] + loads[i, 1] * load_scale[1] + loads[i, 2] * load_scale[2] \
+            + loads[i, 3] * load_scale[3]
+        for j in range(n):
+            acc += mass[i, j] * mq[j] + damping[i, j] * dq[j]
+        r[i] = acc
+    out = np.empty(n)
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += s_inv[i, j] * r[j]
+        out[i] = acc
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def pantograph_newmark(q_star, response, q, qd, qdd, c):  # pragma: no cover - compiled
+    """``PantographOperators.update`` of one pantograph: ``q_{n+1} = q_star - response`` and the Newmark
+    velocity and acceleration from it (``c``: c0 .. c5), as new arrays ``(q, q', q'')``."""
+    n = q.shape[0]
+    q_new = np.empty(n)
+    qd_new = np.empty(n)
+    qdd_new = np.empty(n)
+    for i in range(n):
+        q_new[i] = q_star[i] - response[i]
+        du = q_new[i] - q[i]
+        qdd_new[i] = c[0] * du - c[2] * qd[i] - c[3] * qdd[i]
+        qd_new[i] = c[1] * du - c[4] * qd[i] - c[5] * qdd[i]
+    return q_new, qd_new, qdd_new
+
+
 # The predictor and the update are elementwise (nothing to vectorise by reassociation) and written without
 # fastmath: the update forms the next step's predictor with the predictor's own expression, and without
 # contraction into fused multiply-adds both give the same bits, so a run restored from a saved state (which

@@ -363,7 +363,8 @@ class LineCondensation:
         zc = np.zeros((n_c, self.capacity))
         zc_start = np.empty(n_c, np.int64)
         zc_len = np.empty(n_c, np.int64)
-        c_dofs = np.full((n_c, width), -1, np.int64)
+        c_dofs = np.empty((n_c, width), np.int64)
+        c_dofs.fill(-1)  # np.full, without its Python layer
         c_w = np.zeros((n_c, width))
         for k, c in enumerate(contacts):
             zc[k, :len(c.z)] = c.z

@@ -76,14 +76,14 @@ def outputs(system: System, state: State) -> Outputs:
     line = system.line
     n_p, n_l = len(system.pantographs), len(line.line_names)
     force = np.zeros(n_p)
-    gap_m = np.full(n_p, np.nan)
-    point_m = np.full((n_p, 3), np.nan)
+    gap_m = _nan(n_p)
+    point_m = _nan((n_p, 3))
     in_contact = np.zeros(n_p, bool)
     penetrating = np.zeros(n_p, bool)
     line_force = np.zeros((n_p, n_l))
     part_force = np.zeros((n_p, n_l, 2))
-    line_height = np.full((n_p, n_l), np.nan)
-    line_gap = np.full((n_p, n_l), np.nan)
+    line_height = _nan((n_p, n_l))
+    line_gap = _nan((n_p, n_l))
     best = [-math.inf] * n_p
     u = state.u
     for (i, w, part), p in state.pairs.items():
@@ -115,3 +115,11 @@ def outputs(system: System, state: State) -> Outputs:
         dropper_force_N=dropper_force,
         n_slack=int(np.count_nonzero(state.slack)),
     )
+
+
+def _nan(shape: int | tuple[int, ...]) -> np.ndarray:
+    """``np.full(shape, np.nan)``, a few times faster on the small arrays of every step (numpy's ``full`` is
+    Python)."""
+    out = np.empty(shape)
+    out.fill(np.nan)
+    return out

@@ -113,13 +113,18 @@ class PantographOperators:
     def __init__(self, system: System, kernels: LineKernels):
         nm = system.plan.newmark
         self.system = system
-        self._rhs_kernel = None
+        self._rhs_kernel = self._dense_kernels = None
         if kernels.kind == "compiled":
             from catsim_core.solver import _compiled
 
             self._rhs_kernel = _compiled.pantograph_rhs
+            self._dense_kernels = (_compiled.dense_pantograph_predictor, _compiled.pantograph_newmark)
         self._cm = np.array([nm.c0, nm.c2, nm.c3])
         self._cd = np.array([nm.c1, nm.c4, nm.c5])
+        self._c = np.array([nm.c0, nm.c1, nm.c2, nm.c3, nm.c4, nm.c5])
+        # per pantograph, what the compiled kernels of a small dense one take: loads side by side as a frame's,
+        # the dense mass and damping (None for a frame)
+        self._dense: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = []
         self._frames: list[_BandedFrame | None] = []
         self.s_inv: list[np.ndarray] = []
         self.s_inv_t: list[np.ndarray] = []
@@ -139,6 +144,9 @@ class PantographOperators:
             # with a factor, the responses' rows come from it too: the same operator as the predictor's
             self.s_inv.append(np.linalg.inv(sp_) if frame is None else frame.solve(np.eye(p.n_dof)))
             self.s_inv_t.append(np.ascontiguousarray(self.s_inv[-1].T))
+            self._dense.append(None if frame is not None else (
+                np.stack([p.uplift_load, p.head_load, p.base_z_load, p.base_vz_load], axis=1),
+                np.ascontiguousarray(p.mass_kg, float), np.ascontiguousarray(p.damping, float)))
         pans = [ps.model for ps in system.pantographs]
         self.stop_pan = np.concatenate([np.full(p.n_stoppers, i, int) for i, p in enumerate(pans)]).astype(int)
         self.stop_w = [p.stopper_w[j] for p in pans for j in range(p.n_stoppers)]
@@ -158,6 +166,13 @@ class PantographOperators:
                                   inp.base_vz_m_s])
                 rhs = self._frame_rhs(frame, scale, state.q[i], state.qd[i], state.qdd[i])
                 q_star.append(frame.solve_ordered(rhs))
+                continue
+            dense = self._dense[i]
+            if self._dense_kernels is not None and dense is not None:
+                scale = np.array([ps.lift_N + inp.lift_N - pan.static_uplift_N, pan.static_uplift_N, inp.base_dz_m,
+                                  inp.base_vz_m_s])
+                q_star.append(self._dense_kernels[0](dense[0], scale, dense[1], dense[2], self.s_inv[i], state.q[i],
+                                                     state.qd[i], state.qdd[i], self._cm, self._cd))
                 continue
             f = pan.force(ps.lift_N + inp.lift_N, inp.base_dz_m, inp.base_vz_m_s)
             mq = nm.c0 * state.q[i] + nm.c2 * state.qd[i] + nm.c3 * state.qdd[i]
@@ -203,6 +218,10 @@ class PantographOperators:
         """Newmark update of every pantograph in ``state``: ``q_{n+1} = q_star - response``."""
         nm = self.system.plan.newmark
         for i in range(len(self.system.pantographs)):
+            if self._dense_kernels is not None:
+                state.q[i], state.qd[i], state.qdd[i] = self._dense_kernels[1](
+                    q_star[i], response[i], state.q[i], state.qd[i], state.qdd[i], self._c)
+                continue
             q_new = q_star[i] - response[i]
             dq = q_new - state.q[i]
             qdd_new = nm.acceleration(dq, state.qd[i], state.qdd[i])
