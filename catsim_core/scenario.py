@@ -340,9 +340,11 @@ class LineParams:
 
     @property
     def key(self) -> str:
-        """The name as used in result and variable names: runs of other characters than letters, digits,
-        '_' and '-' become '_'."""
-        return re.sub(r"[^A-Za-z0-9_-]+", "_", self.name).strip("_") or "line"
+        """The name as used in result and variable names: runs of other characters than letters, digits and
+        '_' become '_', and a name starting with a digit gets ``ocl_`` before it (as the FMU's variable names),
+        so that every key makes a channel name (``results._NAME_PATTERN``)."""
+        key = re.sub(r"[^A-Za-z0-9_]+", "_", self.name).strip("_") or "line"
+        return "ocl_" + key if key[0].isdigit() else key
 
     def check(self) -> None:
         self._check_per_support()
@@ -770,7 +772,7 @@ class Scenario:
         names = [ln.name for ln in self.ocls]
         if len({ln.key for ln in self.ocls}) != len(names):
             raise parameter_error("lines[].name", names, "", "distinct names (also after replacing characters "
-                                  "other than letters, digits, '_' and '-' by '_')")
+                                  "other than letters, digits and '_' by '_')")
         track_names = [t.name for t in self.tracks]
         if len(set(track_names)) != len(track_names):
             raise parameter_error("tracks[].name", track_names, "", "distinct names")

@@ -172,6 +172,20 @@ def test_several_ocls_have_their_profiles_and_elasticity_written(tmp_path: Path)
     assert [ln["name"] for ln in lines] == ["out", "in"] and [ln["line_index"] for ln in lines] == [0, 1]
 
 
+def test_line_names_the_loader_takes_make_channel_names(tmp_path: Path) -> None:
+    """A '-' in an OCL's name, or a digit first, is a name the loader takes: its results' columns get the key
+    (``in_2``, ``ocl_2nd``), the channel rule's letters, digits, '_' and '.', not a refusal after the run."""
+    overlap = str(bundled_scenario("overlap_section"))
+    code, _, stderr = _main(["run", overlap, "--out", str(tmp_path), "--no-plots", "--set", "operation.end_m=80",
+                             "--set", "output.statistics_start_m=65", "--set", "output.statistics_end_m=75",
+                             "--set", "lines[0].name=2nd", "--set", "lines[1].name=in-2"])
+    assert code == 0, stderr
+    header = (tmp_path / "timeseries.csv").read_text(encoding="utf-8-sig").splitlines()[0].split(",")
+    assert "pan1.in_2.contact_force_N" in header and "pan1.ocl_2nd.contact_force_N" in header
+    lines = json.loads((tmp_path / "summary.json").read_text())["static"]["lines"]
+    assert [ln["name"] for ln in lines] == ["2nd", "in-2"]
+
+
 def test_run_leaves_other_files_alone(short_run: dict[str, Any]) -> None:
     assert (short_run["out"] / "notes.txt").read_text() == "mine\n"
 
