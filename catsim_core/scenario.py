@@ -726,6 +726,17 @@ class Scenario:
             raise parameter_error("output.statistics_start_m/statistics_end_m",
                                   [self.output.statistics_start_m, self.output.statistics_end_m], "m",
                                   f"inside the run [{self.operation.start_m}, {self.operation.end_m}] m")
+        last = max(offsets)
+        if last > 0.0 and self.output.statistics_end_m > self.operation.end_m - last:
+            # each pantograph's statistics are over the window along its own position: the last one runs to
+            # end_m - offset, and a window beyond it would give it statistics over part of the window, or none
+            k = offsets.index(last)
+            raise parameter_error(
+                "output.statistics_end_m", self.output.statistics_end_m, "m",
+                f"<= operation.end_m - the last pantograph's offset = {self.operation.end_m - last:g} m (pantograph "
+                f"{k + 1}, pantographs[{k}].offset_m = {last:g} m, runs {self.operation.start_m - last:g} .. "
+                f"{self.operation.end_m - last:g} m), so that every pantograph crosses the whole window; or "
+                f"operation.end_m >= {self.output.statistics_end_m + last:g} m")
         self._check_sampling()
         shortest = min(ln.span_length_m for ln in self.ocls)
         if self.solver.element_length_m > shortest / 4:

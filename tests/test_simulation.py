@@ -232,3 +232,19 @@ def test_a_dewirement_names_the_collector_reach_on_the_wire_s_side() -> None:
                       r"width (\d\.\d{3}) m on that side\)", str(caught.value))
     assert found, str(caught.value)
     assert abs(float(found[1])) > float(found[2])
+
+
+def test_a_trailing_pantograph_that_would_not_cross_the_whole_window_is_refused(tmp_path) -> None:
+    """Statistics are over the window along each pantograph's own position: 100 m behind, a run to 420 m takes
+    the second pantograph to 320 m only, and its statistics would cover 80 of the window's 120 m."""
+    from catsim_core.params import ParameterError
+
+    path = tmp_path / "two.toml"
+    path.write_text(_with_trailing(100.0))
+    with pytest.raises(ParameterError) as err:
+        load_scenario(path, ["operation.start_m=130", "operation.end_m=420"])
+    assert str(err.value).startswith("output.statistics_end_m = 360.0 m is not allowed: <= operation.end_m - the last "
+                                     "pantograph's offset = 320 m (pantograph 2, pantographs[1].offset_m = 100 m, "
+                                     "runs 30 .. 320 m)"), str(err.value)
+    assert "operation.end_m >= 460 m" in str(err.value)
+    assert load_scenario(path, ["operation.start_m=130", "operation.end_m=460"]).operation.end_m == 460.0
