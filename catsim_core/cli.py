@@ -229,16 +229,17 @@ def _write_run(out: Path, scenario_file: Path, overrides: list[str], scenario: S
             written += _write_plots(out, scenario, result)
     finally:
         # an earlier run's plots would sit beside this run's data as if they showed it, also when drawing failed
-        for name in PLOT_FILES:
-            if out / name not in written:
+        for path in [out / name for name in PLOT_FILES] + sorted(out.glob("contact_force_pan*.png")):
+            if path not in written:
                 with contextlib.suppress(FileNotFoundError):
-                    (out / name).unlink()
+                    path.unlink()
     return written
 
 
 PLOT_FILES = ("contact_force.png", "heights.png", "static_profile.png", "elasticity.png", "wire_histories.png",
               "geometry.png", "measured_fit.png")
-"""Every plot ``catsim run`` may write (the ones a run does not write are removed from its folder)."""
+"""Every plot ``catsim run`` may write, with ``contact_force_pan<k>.png`` of each trailing pantograph (the ones a
+run does not write are removed from its folder)."""
 
 
 def _write_profiles(out: Path, scenario: Scenario, result: SimulationResult) -> list[Path]:
@@ -279,7 +280,10 @@ def _write_plots(out: Path, scenario: Scenario, result: SimulationResult) -> lis
     window = scenario.output
     x = history.position_m[:, 0]
     name = scenario.pantographs[0].name
-    title = f"{scenario.main_line.name}: {name}, {scenario.operation.speed_km_h:g} km/h"
+    n_pan = len(scenario.pantographs)
+    # the figures but the contact force are the leading pantograph's; each trailing one has a force plot of its own
+    of = f" (pantograph 1 of {n_pan})" if n_pan > 1 else ""
+    title = f"{scenario.main_line.name}: {name}{of}, {scenario.operation.speed_km_h:g} km/h"
     force = history.contact_force_N[:, 0]
     filtered = lowpass_zero_phase(force, scenario.solver.time_step_s, window.filter_cutoff_Hz)
     mask = (x >= window.statistics_start_m) & (x <= window.statistics_end_m)
@@ -318,6 +322,15 @@ def _write_plots(out: Path, scenario: Scenario, result: SimulationResult) -> lis
             out / "measured_fit.png", fit.x_m, fit.measured_height_m, fit.static_height_m, support_x_m=fit.support_x_m,
             title=f"line {fit.line!r}: measured contact wire ({Path(fit.file).name}) and the static wire form-found "
                   f"to it (rms {1e3 * np.sqrt(np.mean((fit.static_height_m - fit.measured_height_m) ** 2)):.1f} mm)"))
+    for k in range(1, n_pan):
+        x_k, force_k = history.position_m[:, k], history.contact_force_N[:, k]
+        extra.append(plotting.plot_contact_force(
+            out / f"contact_force_pan{k + 1}.png", history.t_s, force_k,
+            lowpass_zero_phase(force_k, scenario.solver.time_step_s, window.filter_cutoff_Hz),
+            stats=result.statistics[k].contact_force if k < len(result.statistics) else None,
+            window_mask=(x_k >= window.statistics_start_m) & (x_k <= window.statistics_end_m),
+            title=f"{scenario.main_line.name}: {scenario.pantographs[k].name} (pantograph {k + 1} of {n_pan}, "
+                  f"{scenario.pantographs[k].offset_m:g} m behind), {scenario.operation.speed_km_h:g} km/h"))
     return extra + [
         plotting.plot_contact_force(out / "contact_force.png", history.t_s, force, filtered,
                                     stats=result.statistics[0].contact_force, window_mask=mask, title=title),

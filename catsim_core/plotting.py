@@ -46,6 +46,12 @@ def plots_available() -> bool:
         return False
 
 
+def _plain(text: str) -> str:
+    """User text (a title, a line's name) as matplotlib shows it literally: a ``$`` would start math markup,
+    and an unpaired one fails the drawing after the run's data are written."""
+    return text.replace("$", r"\$")
+
+
 def _new_canvas(figsize_in: tuple[float, float] = _FIGSIZE_IN) -> Any:
     """Return an empty figure on an Agg canvas; ImportError with an install hint without matplotlib."""
     try:
@@ -160,7 +166,7 @@ def plot_contact_force(
         axes.axhline(stats.stat_min_N, color="tab:red", linestyle=":", linewidth=1.0)
     axes.set_xlabel("time (s)")
     axes.set_ylabel("contact force (N)")
-    axes.set_title(title)
+    axes.set_title(_plain(title))
     axes.grid(True, linewidth=0.3)
     axes.legend(loc="upper right", fontsize="small")
     return _save(figure, path)
@@ -177,10 +183,10 @@ def _plot_lines(
     traces = {label: _as_1d(f"trace {label!r}", values, xs[label].size) for label, values in series.items()}
     figure, axes = _new_figure()
     for label, values in traces.items():
-        axes.plot(xs[label], values, linewidth=1.0, label=label)
+        axes.plot(xs[label], values, linewidth=1.0, label=_plain(label))
     axes.set_xlabel("position along line (m)")
     axes.set_ylabel(ylabel)
-    axes.set_title(title)
+    axes.set_title(_plain(title))
     axes.grid(True, linewidth=0.3)
     axes.legend(loc="best", fontsize="small")
     return _save(figure, path)
@@ -296,7 +302,7 @@ def plot_wear(path: str | os.PathLike[str], x_m: ArrayLike, residual_height_mm: 
     ax.set_ylim(low - 0.1 * (new_height_mm - low) - 0.05, new_height_mm + 0.1 * (new_height_mm - low) + 0.05)
     ax.set_xlabel("position along the line (m)")
     ax.set_ylabel("contact wire residual height (mm)")
-    ax.set_title(title)
+    ax.set_title(_plain(title))
     ax.grid(True, alpha=0.3)
     ax.legend(loc="lower right")
     return _save(figure, path)
@@ -353,7 +359,7 @@ def plot_measured_fit(
     bottom.set_ylabel("measured - static (mm)")
     bottom.set_xlabel("position along the track (m)")
     top.legend(loc="best")
-    top.set_title(title)
+    top.set_title(_plain(title))
     for ax in (top, bottom):
         ax.grid(True, alpha=0.3)
     return _save(figure, path)
@@ -468,7 +474,7 @@ def plot_geometry(
     )
     _finish_views(views, everything)
     if title:
-        figure.suptitle(title)
+        figure.suptitle(_plain(title))
     figure.legend(*views.top.get_legend_handles_labels(), loc="outside right upper", fontsize="small")
     return _save(figure, path)
 
@@ -533,7 +539,7 @@ def _draw_wires(views: _Views, lines: Sequence[tuple[str, NDArray[np.float64]]])
         styles_used[ocl] = styles_used.get(ocl, 0) + 1
         style = {"color": colour, "linestyle": linestyle, "linewidth": 1.0}
         views.bird.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2] * _MM_PER_M, **style)
-        views.top.plot(xyz[:, 0], xyz[:, 1], label=label, **style)
+        views.top.plot(xyz[:, 0], xyz[:, 1], label=_plain(label), **style)
         views.side.plot(xyz[:, 0], xyz[:, 2] * _MM_PER_M, **style)
     return len(colours)
 
@@ -555,7 +561,7 @@ def _draw_contact_points(views: _Views, point_sets: Sequence[tuple[str, NDArray[
             "edgecolors": "k", "linewidths": 0.4, "s": 22, "zorder": 3,
         }
         views.bird.scatter(xyz[:, 0], xyz[:, 1], xyz[:, 2] * _MM_PER_M, depthshade=False, **style)
-        views.top.scatter(xyz[:, 0], xyz[:, 1], label=label, **style)
+        views.top.scatter(xyz[:, 0], xyz[:, 1], label=_plain(label), **style)
         views.side.scatter(xyz[:, 0], xyz[:, 2] * _MM_PER_M, **style)
 
 
@@ -655,7 +661,7 @@ def plot_wire_histories(
         If ``wires`` is empty or an array does not have the shape (n, n_w).
     """
     time = _as_1d("t_s", t_s)
-    labels = [str(label) for label in wires]
+    labels = [_plain(str(label)) for label in wires]
     if not labels:
         raise ValueError("nothing to plot: wires is empty")
     shape = (time.size, len(labels))
@@ -689,7 +695,7 @@ def plot_wire_histories(
     if force.get_legend_handles_labels()[0]:
         force.legend(loc="best", fontsize="small")
     if title:
-        figure.suptitle(title)
+        figure.suptitle(_plain(title))
     return _save(figure, path)
 
 
@@ -767,7 +773,7 @@ def _plot_sweep(path: Path, study: Any, recs: Sequence[Mapping[str, Any]], key: 
         ax.set_xlabel(key)
     if len(groups) > 1 or bands:
         axes[0].legend(fontsize="x-small", loc="best")
-    figure.suptitle(f"{study.source.name}: leading pantograph, {len(recs)} cases")
+    figure.suptitle(_plain(f"{study.source.name}: leading pantograph, {len(recs)} cases"))
     return _save(figure, path)
 
 
@@ -790,6 +796,6 @@ def _plot_tornado(path: Path, study: Any, report: Mapping[str, Any]) -> Path:
         ax.grid(True, axis="x", linewidth=0.3)
     for ax in axes[4:]:
         ax.set_xlabel("Spearman rank correlation")
-    figure.suptitle(f"{study.source.name}: which input drives which quantity (leading pantograph, "
-                    f"{report['n_done'] + report['n_cached']} samples)")
+    figure.suptitle(_plain(f"{study.source.name}: which input drives which quantity (leading pantograph, "
+                    f"{report['n_done'] + report['n_cached']} samples)"))
     return _save(figure, path)

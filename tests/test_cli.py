@@ -186,6 +186,24 @@ def test_line_names_the_loader_takes_make_channel_names(tmp_path: Path) -> None:
     assert [ln["name"] for ln in lines] == ["2nd", "in-2"]
 
 
+def test_each_trailing_pantograph_gets_a_contact_force_plot_and_a_rerun_removes_it(tmp_path: Path) -> None:
+    """Two pantographs 100 m apart: contact_force_pan2.png beside the leading one's plots; a rerun with one
+    pantograph into the folder removes it, since it would read as that run's."""
+    pytest.importorskip("matplotlib")
+    two_mass = "masses_kg = [7.2, 15.0], stiffnesses_N_m = [4200.0, 50.0], dampings_Ns_m = [10.0, 90.0], " \
+               "static_uplift_N = 120.0"
+    pans = f'[{{name = "lead", {two_mass}}}, {{name = "trail", offset_m = 100.0, {two_mass}}}]'
+    short = ["--set", "operation.start_m=130", "--set", "operation.end_m=300", "--set", "output.statistics_start_m=150",
+             "--set", "output.statistics_end_m=200"]
+    code, stdout, stderr = _main(["run", SCENARIO, "--out", str(tmp_path), "--set", f"pantographs={pans}", *short])
+    assert code == 0, stderr
+    assert (tmp_path / "contact_force_pan2.png").stat().st_size > 0 and (tmp_path / "contact_force.png").exists()
+    assert "contact_force_pan2.png" in stdout
+    code, _, stderr = _main(["run", SCENARIO, "--out", str(tmp_path), *short])
+    assert code == 0, stderr
+    assert not (tmp_path / "contact_force_pan2.png").exists() and (tmp_path / "contact_force.png").exists()
+
+
 def test_run_leaves_other_files_alone(short_run: dict[str, Any]) -> None:
     assert (short_run["out"] / "notes.txt").read_text() == "mine\n"
 

@@ -91,6 +91,17 @@ def test_plot_heights(tmp_path: Path) -> None:
     _assert_png(plotting.plot_heights(tmp_path / "heights.png", x, series, title="passage"))
 
 
+def test_a_dollar_in_a_name_or_title_is_drawn_as_it_is(tmp_path: Path) -> None:
+    """A line named 'Line $a^$ test' (mathtext would parse '$a^$' and fail) in a title and a legend label."""
+    x = np.linspace(0.0, 120.0, 50)
+    name = "Line $a^$ test"
+    _assert_png(plotting.plot_heights(tmp_path / "h.png", x, {name: 5.3 + 0.0 * x}, title=f"{name}: passage"))
+    t = np.arange(3000) * 1e-3
+    _assert_png(plotting.plot_wire_histories(tmp_path / "w.png", t, [name, "side $"], **_wire_histories(t),
+                                             title=name), (1200, 960))
+    _assert_png(plotting.plot_contact_force(tmp_path / "f.png", t, 100 + t, 100 + t, title=f"$ {name}"))
+
+
 def test_plot_profile(tmp_path: Path) -> None:
     x = np.linspace(0.0, 60.0, 121)
     profiles = {"elasticity": 0.4 + 0.2 * np.sin(np.pi * x / 60) ** 2}
