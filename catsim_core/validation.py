@@ -141,7 +141,7 @@ def validate_en50318(
                                      key="speed_km_h", value=speed, source=str(source))
             speeds[speed] = {q: _bounds(entry[q], f"[[ranges]] {k + 1}: {q}", source)
                              for q in entry if q != "speed_km_h"}
-    provenance = input_provenance(table, source)
+    provenance = input_provenance(table, source, reference=reference is not None)
     # every case's scenario first: a bad speed in the last case is refused before the first case runs
     scenarios = {v: load_scenario_table(table, source, [f"operation.speed_km_h={v!r}", f"solver.mode={mode}"])
                  for v in speeds}
@@ -186,7 +186,7 @@ def validate_measured(reference: str | Path, mode: Literal["linearized", "nonlin
 
     source = Path(reference)
     ref = _load_reference(reference, "sections")
-    provenance = input_provenance(ref["scenario"], source)
+    provenance = input_provenance(ref["scenario"], source, reference=True)
     by_speed: dict[float, list[tuple[int, Mapping[str, Any]]]] = {}
     for k, entry in enumerate(ref["entries"]):
         by_speed.setdefault(_number(entry, "speed_km_h", f"[[sections]] {k + 1}", source), []).append((k, entry))
@@ -328,12 +328,14 @@ _HEADER = re.compile(r"^\s*\[\[?\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
 _VALUE = re.compile(r"^\s*([A-Za-z0-9_.\"-]+)\s*=")
 
 
-def input_provenance(table: Mapping[str, Any], source: Path) -> dict[str, int]:
+def input_provenance(table: Mapping[str, Any], source: Path, reference: bool = False) -> dict[str, int]:
     """How many of a scenario's values carry each provenance tag (``[C]``, ``[S]``, ``[U]``, ``[D]``).
 
     Counts the value lines of the scenario's files (``source`` and the ``base`` chain its ``table`` names),
     each key once, the file that sets it last winning; a value without a tag in its comment counts as
-    ``untagged``. Values set in a reference file's own ``[scenario]`` table count from that file.
+    ``untagged``. With ``reference``, ``source`` is a reference file: only the values of its ``scenario``
+    table count from it, however the TOML writes them (``[scenario]``, ``[scenario.line]``,
+    ``scenario.line.presag_m = ...``).
     """
     files: list[Path] = []
     here, current = source, dict(table)
@@ -348,7 +350,7 @@ def input_provenance(table: Mapping[str, Any], source: Path) -> dict[str, int]:
     for path in reversed(files):
         tags.update(_tags_of(path.read_text(encoding="utf-8"), ""))
     own = source.read_text(encoding="utf-8")
-    tags.update(_tags_of(own, "scenario" if source.suffix and "[scenario]" in own else ""))
+    tags.update(_tags_of(own, "scenario" if reference else ""))
     counts = {"C": 0, "S": 0, "U": 0, "D": 0, "untagged": 0}
     for tag in tags.values():
         counts[tag] += 1
@@ -365,13 +367,18 @@ def _tags_of(text: str, inside: str) -> dict[str, str]:
             table = header.group(1).strip()
             continue
         value = _VALUE.match(line)
-        if not value or (inside and not (table == inside or table.startswith(inside + "."))):
+        if not value:
             continue
-        key = value.group(1).strip('"')
-        if key in ("base", "description", "name", "provenance"):  # labels, not inputs
+        # the full dotted key, whether the table header or the key itself carries the path
+        key = ".".join(part.strip('"') for part in value.group(1).split("."))
+        full = f"{table}.{key}" if table else key
+        if inside:
+            if not full.startswith(inside + "."):
+                continue
+            full = full[len(inside) + 1:]
+        if full.rsplit(".", 1)[-1] in ("base", "description", "name", "provenance"):  # labels, not inputs
             continue
         comment = line.split("#", 1)[1] if "#" in line else ""
         tag = _TAG.search(comment)
-        local = table[len(inside) + 1:] if inside and table.startswith(inside + ".") else ("" if inside else table)
-        out[f"{local}.{key}" if local else key] = tag.group(1) if tag else "untagged"
+        out[full] = tag.group(1) if tag else "untagged"
     return out

@@ -138,3 +138,26 @@ def test_a_reference_that_would_check_less_than_it_says_is_refused(tmp_path, mon
                                              r"step's travel long, 0.1389 m"):
         validate_measured(sections)
     assert ran == []
+
+
+def test_the_inputs_provenance_is_the_same_however_the_scenario_table_is_written(tmp_path):
+    """A reference's [scenario] as one table, as [scenario.line] tables, or as dotted keys at the top: the same
+    count, its own presag value counted from it (untagged here) and none of the [[ranges]] or labels."""
+    from catsim_core.scenario import bundled_scenario
+    from catsim_core.validation import input_provenance
+
+    shipped = input_provenance({}, bundled_scenario("en50318_2002"))
+    forms = {
+        "table": '[scenario]\nbase = "en50318_2002"\nline.presag_m = 0.05\n',
+        "subtable": 'standard = "x"\nscenario.base = "en50318_2002"\n[scenario.line]\npresag_m = 0.05\n',
+        "dotted": 'scenario.base = "en50318_2002"\nscenario.line.presag_m = 0.05\n',
+    }
+    counts = {}
+    for name, text in forms.items():
+        path = tmp_path / f"{name}.toml"
+        path.write_text(text + '\n[[ranges]]\nspeed_km_h = 250.0\nmean_N = [0.0, 1000.0]  # [S] a range\n')
+        counts[name] = input_provenance({"base": "en50318_2002"}, path, reference=True)
+    assert counts["table"] == counts["subtable"] == counts["dotted"]
+    # the shipped presag_m is tagged: the reference's untagged value replaces it
+    assert counts["table"]["untagged"] == shipped["untagged"] + 1
+    assert sum(counts["table"].values()) == sum(shipped.values())
