@@ -438,6 +438,9 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
     use_user_cache()
     _check_json_target(args.json)
+    if args.json is not None and args.reference is not None and Path(args.json).resolve() == Path(args.reference).resolve():
+        raise ValueError(f"--json {args.json} is the reference file {args.reference}: the report would replace it; "
+                         "give another file")
     if args.standard == "measured" and args.reference is None:
         raise ValueError("catsim validate measured needs --reference FILE.toml (the measured statistics per section)")
     with _ProgressBar("") as bar:
@@ -471,8 +474,10 @@ def _print_validation(report: Mapping[str, Any], shipped: str) -> None:
         rows = [("quantity", "value", "range", "unit", "result")]
         for key, q in case["quantities"].items():
             label, unit = _QUANTITIES.get(key, (key, ""))
-            rows.append((label, _format_value(q["value"], unit), f"{q['min']:g} .. {q['max']:g}", unit,
-                         "pass" if q["pass"] else "FAIL"))
+            if q["pass"]:
+                rows.append((label, _format_value(q["value"], unit), f"{q['min']:g} .. {q['max']:g}", unit, "pass"))
+            else:  # digits enough to show where it falls outside (38.3 against 38.3021 .. 38.3021 would not)
+                rows.append((label, f"{q['value']:.10g}", f"{q['min']:.10g} .. {q['max']:.10g}", unit, "FAIL"))
             n_total += 1
             n_failed += not q["pass"]
         print(_table(rows, right=(False, True, True, False, False)))
@@ -625,7 +630,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="reference file: [scenario] (a base plus values) and [[ranges]] per speed (en50318) "
                           "or [[sections]] of measured statistics (measured); see catsim_core/validation.py")
     val.add_argument("--json", metavar="FILE", help="also write the report as JSON")
-    val.add_argument("--mode", choices=_MODES, default="linearized", help="solver mode (default: %(default)s)")
+    val.add_argument("--mode", choices=_MODES, default=None,
+                     help="solver mode (default: the scenario's solver.mode; linearized for the shipped case)")
     val.set_defaults(func=_cmd_validate)
 
     ben = commands.add_parser("bench", help="time a passage on one thread",

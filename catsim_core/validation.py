@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Literal
@@ -92,7 +92,7 @@ def _in_range(value: float, low: float, high: float) -> bool:
 
 
 def validate_en50318(
-    mode: Literal["linearized", "nonlinear"] = "linearized",
+    mode: Literal["linearized", "nonlinear"] | None = None,
     progress: ValidationProgress | None = None,
     reference: str | Path | None = None,
 ) -> dict[str, Any]:
@@ -100,8 +100,8 @@ def validate_en50318(
 
     Parameters
     ----------
-    mode : {"linearized", "nonlinear"}
-        ``solver.mode`` of the runs.
+    mode : {"linearized", "nonlinear"}, optional
+        ``solver.mode`` of the runs; default: the scenario's own (the shipped case's is linearized).
     progress : callable(case_label, step, n_steps), optional
         Called during each run (about 200 times per case).
     reference : path, optional
@@ -131,7 +131,7 @@ def validate_en50318(
         speeds = {float(v): dict(r) for v, r in EN50318_2002_RANGES.items()}
     else:
         ref = _load_reference(reference, "ranges")
-        standard, label, table, source = ref["standard"], str(Path(reference)), ref["scenario"], Path(reference)
+        standard, label, table, source = ref["standard"], str(Path(reference).resolve()), ref["scenario"], Path(reference)
         speeds = {}
         for k, entry in enumerate(ref["entries"]):
             speed = _number(entry, "speed_km_h", f"[[ranges]] {k + 1}", source)
@@ -143,8 +143,7 @@ def validate_en50318(
                              for q in entry if q != "speed_km_h"}
     provenance = input_provenance(table, source, reference=reference is not None)
     # every case's scenario first: a bad speed in the last case is refused before the first case runs
-    scenarios = {v: load_scenario_table(table, source, [f"operation.speed_km_h={v!r}", f"solver.mode={mode}"])
-                 for v in speeds}
+    scenarios = {v: _case_scenario(table, source, v, mode, "ranges", k) for k, v in enumerate(speeds)}
     cases = []
     for speed_km_h, ranges in speeds.items():
         scenario = scenarios[speed_km_h]
@@ -166,7 +165,11 @@ def validate_en50318(
     return {"standard": standard, "reference": label, "pass": all(c["pass"] for c in cases), "cases": cases}
 
 
-def validate_measured(reference: str | Path, mode: Literal["linearized", "nonlinear"] = "linearized",
+_SECTION_KEYS = ("name", "speed_km_h", "statistics_start_m", "statistics_end_m")
+"""The keys of a ``[[sections]]`` entry that are not measured quantities."""
+
+
+def validate_measured(reference: str | Path, mode: Literal["linearized", "nonlinear"] | None = None,
                       progress: ValidationProgress | None = None) -> dict[str, Any]:
     """Compare a run of the reference file's scenario with the measured statistics of each of its sections.
 
@@ -191,11 +194,10 @@ def validate_measured(reference: str | Path, mode: Literal["linearized", "nonlin
     for k, entry in enumerate(ref["entries"]):
         by_speed.setdefault(_number(entry, "speed_km_h", f"[[sections]] {k + 1}", source), []).append((k, entry))
     # every case's scenario and windows first: a bad entry is refused before the first case runs
-    planned = {}
-    for speed_km_h, entries in by_speed.items():
-        scenario = load_scenario_table(ref["scenario"], source,
-                                       [f"operation.speed_km_h={speed_km_h!r}", f"solver.mode={mode}"])
-        planned[speed_km_h] = (scenario, [_section_window(scenario, entry, k, source) for k, entry in entries])
+    planned = {v: _measured_case(ref["scenario"], source, v, mode, entries) for v, entries in by_speed.items()}
+    for entries in by_speed.values():  # and every measured figure, before the first run
+        for k, entry in entries:
+            _section_figures(entry, k, source)
     cases: list[dict[str, Any]] = []
     for speed_km_h, entries in by_speed.items():
         scenario, windows = planned[speed_km_h]
@@ -204,11 +206,7 @@ def validate_measured(reference: str | Path, mode: Literal["linearized", "nonlin
         for (k, entry), window in zip(entries, windows):
             stats = passage_statistics(model, result.history, scenario.output, window=window)[0]
             values = {**stats.contact_force.as_dict(), "max_uplift_at_support_mm": stats.max_uplift_at_support_mm}
-            measured, ranges = {}, {}
-            for q in entry:
-                if q in ("name", "speed_km_h", "statistics_start_m", "statistics_end_m"):
-                    continue
-                measured[q], ranges[q] = _measured(entry[q], f"[[sections]] {k + 1}: {q}", source)
+            measured, ranges = _section_figures(entry, k, source)
             quantities = _check(values, ranges)
             for q in quantities:
                 quantities[q]["measured"] = measured[q]
@@ -219,8 +217,63 @@ def validate_measured(reference: str | Path, mode: Literal["linearized", "nonlin
                           "dt_s": scenario.solver.time_step_s,
                           "pass": all(q["pass"] for q in quantities.values()),
                           "inputs_provenance": provenance, "quantities": quantities})
-    return {"standard": ref["standard"], "reference": str(source), "pass": all(c["pass"] for c in cases),
+    return {"standard": ref["standard"], "reference": str(source.resolve()), "pass": all(c["pass"] for c in cases),
             "cases": cases}
+
+
+def _section_figures(entry: Mapping[str, Any], k: int, source: Path
+                     ) -> tuple[dict[str, float | None], dict[str, tuple[float, float]]]:
+    """A ``[[sections]]`` entry's measured value (or None for a range) and acceptance range per quantity."""
+    measured, ranges = {}, {}
+    for q in entry:
+        if q not in _SECTION_KEYS:
+            measured[q], ranges[q] = _measured(entry[q], f"[[sections]] {k + 1}: {q}", source)
+    return measured, ranges
+
+
+def _measured_case(table: Mapping[str, Any], source: Path, speed_km_h: float, mode: str | None,
+                   entries: list[tuple[int, Mapping[str, Any]]]) -> tuple[Any, list[tuple[float, float]]]:
+    """The scenario of the ``[[sections]]`` ``entries`` (index, entry) at one speed, and their windows.
+
+    The run's evaluation window is the sections' (the base scenario's own is not used, so it is not asked to
+    lie inside the run); a section outside the run is named by :func:`_section_window`."""
+    where = f"[[sections]] {entries[0][0] + 1}"
+    ends = [(_number(e, "statistics_start_m", f"[[sections]] {k + 1}", source),
+             _number(e, "statistics_end_m", f"[[sections]] {k + 1}", source)) for k, e in entries]
+    window = [f"output.statistics_start_m={min(a for a, _ in ends)!r}",
+              f"output.statistics_end_m={max(b for _, b in ends)!r}"]
+    try:
+        scenario = _case_scenario(table, source, speed_km_h, mode, "sections", entries[0][0], window)
+    except ParameterError as err:
+        if not err.key.startswith("output.statistics"):
+            raise
+        scenario = _case_scenario(table, source, speed_km_h, mode, "sections", entries[0][0])
+        for k, entry in entries:
+            _section_window(scenario, entry, k, source)
+        raise ParameterError(f"{where}: {err}", key=err.key, value=err.value, source=str(source)) from None
+    return scenario, [_section_window(scenario, entry, k, source) for k, entry in entries]
+
+
+def _case_scenario(table: Mapping[str, Any], source: Path, speed_km_h: float, mode: str | None, entries: str,
+                   k: int, extra: Sequence[str] = ()) -> Any:
+    """The scenario of entry ``k`` of ``[[entries]]`` at ``speed_km_h`` (and ``mode`` unless None); a value the
+    loader refuses is named with its entry, and a scenario table without ``base`` is told it may need one."""
+    if not speed_km_h > 0.0:  # a standing train has no passage to compare
+        raise ParameterError(f"[[{entries}]] {k + 1}: speed_km_h = {speed_km_h!r} is not allowed: > 0 km/h (a "
+                             f"passage) [in {source}]", key="speed_km_h", value=speed_km_h, source=str(source))
+    overrides = [f"operation.speed_km_h={speed_km_h!r}", *([f"solver.mode={mode}"] if mode else []), *extra]
+    try:
+        return load_scenario_table(table, source, overrides)
+    except ParameterError as err:
+        if err.key == "operation.speed_km_h":
+            text = re.sub(r" \[in [^\]]*\]$", "", str(err))
+            raise ParameterError(f"[[{entries}]] {k + 1}: speed_km_h = {speed_km_h!r} gives {text} [in {source}]",
+                                 key="speed_km_h", value=speed_km_h, source=str(source)) from None
+        if "base" not in table and not err.key.startswith("output.statistics"):
+            raise ParameterError(f"{err} (the reference's [scenario] has no base: it is then a whole scenario; "
+                                 f"base = \"en50318_2002\" or a scenario file takes the rest from it)",
+                                 key=err.key, value=err.value, source=err.source) from None
+        raise
 
 
 def _reporter(progress: ValidationProgress | None, label: str) -> Callable[[int, int], None]:
@@ -251,12 +304,16 @@ def _load_reference(path: str | Path, entries: str) -> dict[str, Any]:
     if not isinstance(scenario, Mapping) or not scenario:
         raise ParameterError(f"the reference file needs a [scenario] table (base = \"en50318_2002\" or a file, "
                              f"plus values) [in {source}]", key="scenario", source=str(source))
+    operation = scenario.get("operation")
+    if isinstance(operation, Mapping) and "speed_km_h" in operation:  # each case runs at its entry's speed
+        raise ParameterError(f"scenario.operation.speed_km_h = {operation['speed_km_h']!r} is not allowed in a "
+                             f"reference file: each [[{entries}]] entry gives its speed_km_h [in {source}]",
+                             key="scenario.operation.speed_km_h", value=operation["speed_km_h"], source=str(source))
     rows = table.get(entries)
     if not isinstance(rows, list) or not rows or not all(isinstance(r, Mapping) for r in rows):
         raise ParameterError(f"the reference file needs one or more [[{entries}]] tables [in {source}]",
                              key=entries, source=str(source))
-    keys = {"ranges": ("speed_km_h",), "sections": ("name", "speed_km_h", "statistics_start_m",
-                                                   "statistics_end_m")}[entries]
+    keys = {"ranges": ("speed_km_h",), "sections": _SECTION_KEYS}[entries]
     for k, row in enumerate(rows):
         for q in row:
             if q not in keys and q not in QUANTITIES:
@@ -310,13 +367,12 @@ def _measured(value: Any, where: str, source: Path) -> tuple[float | None, tuple
     if isinstance(value, Mapping) and "value" in value and len(value) == 2 and \
             ("tolerance" in value or "tolerance_percent" in value):
         v = _number(value, "value", where, source)
-        if "tolerance" in value:
-            tol = _number(value, "tolerance", where, source)
-        else:
-            tol = abs(v) * _number(value, "tolerance_percent", where, source) / 100.0
-        if tol < 0:
-            raise ParameterError(f"{where}: the tolerance must be >= 0 [in {source}]", value=value,
-                                 source=str(source))
+        key = "tolerance" if "tolerance" in value else "tolerance_percent"
+        given = _number(value, key, where, source)
+        if given < 0:  # checked as given: a percentage of a value of 0 would hide its sign
+            raise ParameterError(f"{where}: {key} = {value[key]!r} is not allowed: >= 0 [in {source}]", key=key,
+                                 value=value[key], source=str(source))
+        tol = given if key == "tolerance" else abs(v) * given / 100.0
         return v, (v - tol, v + tol)
     raise ParameterError(f"{where} = {value!r} must be {{value = x, tolerance = t}}, {{value = x, "
                          f"tolerance_percent = p}} or a range [min, max] [in {source}]", value=value,

@@ -659,3 +659,26 @@ def test_every_line_s_wave_speed_is_checked() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error", SpeedWarning)
         load_scenario(overlap)
+
+
+def test_validate_refuses_a_json_report_over_its_reference_file(tmp_path: Path) -> None:
+    """--json at the reference file itself would replace the TOML with the report (the next run then fails on
+    it): refused before anything runs, the file left as it was."""
+    ref = tmp_path / "ref.toml"
+    ref.write_text('[scenario]\nbase = "en50318_2002"\n\n[[ranges]]\nspeed_km_h = 250.0\nmean_N = [0.0, 1.0]\n')
+    before = ref.read_bytes()
+    code, _, stderr = _main(["validate", "en50318", "--reference", str(ref), "--json", str(tmp_path / "." / "ref.toml")])
+    assert code == 2 and "is the reference file" in stderr and stderr.count("\n") == 1, stderr
+    assert ref.read_bytes() == before
+
+
+def test_a_failing_quantity_prints_the_digits_that_put_it_outside(monkeypatch: pytest.MonkeyPatch) -> None:
+    """38.3 against 38.3021 .. 38.3021 looked like a pass: a failing row prints value and range to 10 digits."""
+    report = _fake_report()
+    q = report["cases"][1]["quantities"]["std_N"]
+    q["value"], q["pass"] = q["max"] + 2e-4, False
+    report["pass"] = report["cases"][1]["pass"] = False
+    monkeypatch.setattr("catsim_core.validation.validate_en50318", lambda mode=None, progress=None, reference=None: report)
+    code, stdout, _ = _main(["validate", "en50318"])
+    row = next(line for line in stdout.splitlines() if line.endswith("FAIL"))
+    assert code == 1 and f"{q['value']:.10g}" in row and f"{q['min']:.10g} .. {q['max']:.10g}" in row, row

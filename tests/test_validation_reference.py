@@ -161,3 +161,69 @@ def test_the_inputs_provenance_is_the_same_however_the_scenario_table_is_written
     # the shipped presag_m is tagged: the reference's untagged value replaces it
     assert counts["table"]["untagged"] == shipped["untagged"] + 1
     assert sum(counts["table"].values()) == sum(shipped.values())
+
+
+class _Ran(Exception):
+    """Raised by a stand-in for simulate: the scenario a case would have run."""
+
+
+def test_a_references_own_scenario_values_are_taken_or_refused_by_name(tmp_path, monkeypatch):
+    """The reference's own solver.mode is taken when --mode is not given (it was replaced by linearized); its
+    own operation.speed_km_h is refused (each entry gives the speed); a refused entry speed is named with its
+    entry and file; a [scenario] without base is told so; a negative tolerance is refused whatever the value."""
+    from catsim_core import validation
+
+    def caught(scenario, **_):
+        raise _Ran(scenario)
+
+    monkeypatch.setattr(validation, "simulate", caught)
+    ranges = "\n[[ranges]]\nspeed_km_h = 250.0\nmean_N = [0.0, 1000.0]\n"
+    ref = tmp_path / "ref.toml"
+    ref.write_text(SCENARIO + 'solver.mode = "nonlinear"\n' + ranges)
+    with pytest.raises(_Ran) as ran:
+        validate_en50318(reference=ref)
+    assert ran.value.args[0].solver.mode == "nonlinear"
+    with pytest.raises(_Ran) as ran:
+        validate_en50318(reference=ref, mode="linearized")
+    assert ran.value.args[0].solver.mode == "linearized"
+    ref.write_text(SCENARIO + "operation.speed_km_h = 280.0\n" + ranges)
+    with pytest.raises(ParameterError, match=r"scenario.operation.speed_km_h = 280.0 is not allowed in a reference "
+                                             r"file: each \[\[ranges\]\] entry gives its speed_km_h"):
+        validate_en50318(reference=ref)
+    ref.write_text(SCENARIO + ranges.replace("250.0", "0.0"))
+    with pytest.raises(ParameterError, match=r"\[\[ranges\]\] 1: speed_km_h = 0.0 is not allowed: > 0 km/h"):
+        validate_en50318(reference=ref)
+    ref.write_text(SCENARIO + ranges.replace("250.0", "500.0"))
+    with pytest.raises(ParameterError) as err:
+        validate_en50318(reference=ref)
+    assert str(err.value).startswith("[[ranges]] 1: speed_km_h = 500.0 gives operation.speed_km_h = 500.0 km/h is "
+                                     "not allowed")
+    assert str(err.value).endswith(f"[in {ref}]") and str(err.value).count("[in ") == 1
+    ref.write_text("[scenario]\nline.n_spans = 3\n" + ranges)
+    with pytest.raises(ParameterError, match=r"the reference's \[scenario\] has no base"):
+        validate_en50318(reference=ref)
+    sections = _sections(tmp_path / "sections.toml", [(60.0, 90.0, {"mean_N": "{value = 0.0, tolerance_percent = -5.0}"})])
+    with pytest.raises(ParameterError, match=r"\[\[sections\]\] 1: mean_N: tolerance_percent = -5.0 is not allowed: "
+                                             r">= 0"):
+        validate_measured(sections)
+
+
+def test_measured_sections_need_no_window_of_the_base_scenario(tmp_path, monkeypatch):
+    """The base scenario's own evaluation window (240 .. 360 m) lies beyond this reference's run (30 .. 120 m):
+    a measured validation, which uses the sections' windows only, runs with them."""
+    from catsim_core import validation
+
+    def caught(scenario, **_):
+        raise _Ran(scenario)
+
+    monkeypatch.setattr(validation, "simulate", caught)
+    path = _sections(tmp_path / "s.toml", [(60.0, 90.0, {"mean_N": "[0.0, 1000.0]"}), (50.0, 70.0, {"std_N": "[0.0, 99.0]"})])
+    path.write_text("\n".join(ln for ln in path.read_text().splitlines() if not ln.startswith("output.")) + "\n")
+    with pytest.raises(_Ran) as ran:
+        validate_measured(path)
+    out = ran.value.args[0].output
+    assert (out.statistics_start_m, out.statistics_end_m) == (50.0, 90.0)
+    bad = _sections(tmp_path / "b.toml", [(60.0, 90.0, {"mean_N": "[0.0, 1000.0]"}), (100.0, 130.0, {})])
+    with pytest.raises(ParameterError, match=r"\[\[sections\]\] 2: the window 100 .. 130 m must lie inside the run "
+                                             r"30 .. 120 m"):
+        validate_measured(bad)
