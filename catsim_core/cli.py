@@ -4,7 +4,8 @@ Usage::
 
     catsim run SCENARIO.toml --out DIR [--set dotted.key=value ...] [--no-plots]
     catsim wear SCENARIO.toml --passages N --out DIR [--set ...] [--workers N | --serial] [--no-plots]
-    catsim validate en50318 [--json FILE] [--mode linearized|nonlinear]
+    catsim validate en50318|measured [--reference FILE.toml] [--json FILE] [--mode linearized|nonlinear]
+    catsim sweep SWEEP.toml --out DIR [--workers N] [--scheduler ADDRESS] [--serial] [--no-plots]
     catsim bench [--json FILE] [--mode linearized|nonlinear] [--scenario FILE] [--repeat N] [--threads N]
     catsim --version
 
