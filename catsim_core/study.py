@@ -711,10 +711,15 @@ def result_rows(study: Study, report: Mapping[str, Any]) -> tuple[list[str], lis
     for rec in report["cases"]:
         for s in rec["statistics"]:
             stat_keys += [k for k in s if k != "pantograph" and k not in stat_keys]
-    columns = ["case_id", "status", *study.keys, "pantograph", *stat_keys, "error"]
+    # where cases name scenarios of their own, which one each row ran (its file name; sweep.json has the path)
+    several = len({rec["scenario"] for rec in report["cases"]}) > 1
+    columns = ["case_id", "status", *(["scenario"] if several else []), *study.keys, "pantograph", *stat_keys,
+               "error"]
     rows = []
     for rec in report["cases"]:
         values = {k: _cell(rec["values"].get(k, "")) for k in study.keys}
+        if several:
+            values = {"scenario": Path(rec["scenario"]).name, **values}
         for s in rec["statistics"] or [{}]:
             rows.append({"case_id": rec["case_id"], "status": rec["status"], **values,
                          "pantograph": s.get("pantograph", ""), **{k: s.get(k, "") for k in stat_keys},

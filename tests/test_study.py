@@ -23,7 +23,7 @@ from cli_support import run_cli as _main
 from fmu_support import short_scenario_text
 
 from catsim_core.params import ParameterError
-from catsim_core.study import load_study, run_study
+from catsim_core.study import bundled_study, load_study, run_study
 
 pytest.importorskip("dask.distributed")
 
@@ -91,6 +91,21 @@ def test_results_table_has_a_row_per_case_and_pantograph(grid_study):
     assert "mean_N" in header and "contact_loss_percent" in header
     assert len(lines) == 1 + 4
     assert (grid_study["folder"] / "out" / "sweep.png").is_file()
+
+
+def test_results_table_names_the_scenario_where_cases_have_their_own():
+    """Cases naming scenarios of their own (the speed sweep's EN 50318 and Table 1 rows at the same speeds):
+    results.csv tells them apart by a scenario column; with one scenario it has none (as before)."""
+    from catsim_core.study import result_rows
+
+    study = load_study(bundled_study("speed_sweep"))
+    cases = [{"case_id": c.case_id, "status": "done", "values": c.values, "scenario": c.scenario, "error": "",
+              "statistics": [{"pantograph": "p", "mean_N": 1.0}]} for c in study.cases]
+    columns, rows = result_rows(study, {"cases": cases})
+    assert columns[:3] == ["case_id", "status", "scenario"]
+    assert {r["scenario"] for r in rows} == {"en50318_2002.toml", "koyama2021_table1.toml"}
+    one = [dict(c, scenario=cases[0]["scenario"]) for c in cases]
+    assert "scenario" not in result_rows(study, {"cases": one})[0]
 
 
 def test_case_id_is_the_same_for_the_same_case(grid_study):
