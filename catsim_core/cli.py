@@ -28,6 +28,7 @@ import argparse
 import contextlib
 import math
 import os
+import re
 import sys
 import time
 import uuid
@@ -230,7 +231,8 @@ def _write_run(out: Path, scenario_file: Path, overrides: list[str], scenario: S
             written += _write_plots(out, scenario, result)
     finally:
         # an earlier run's plots would sit beside this run's data as if they showed it, also when drawing failed
-        for path in [out / name for name in PLOT_FILES] + sorted(out.glob("contact_force_pan*.png")):
+        trailing = [p for p in out.glob("contact_force_pan*.png") if re.fullmatch(r"contact_force_pan\d+\.png", p.name)]
+        for path in [out / name for name in PLOT_FILES] + sorted(trailing):
             if path not in written:
                 with contextlib.suppress(FileNotFoundError):
                     path.unlink()
@@ -328,7 +330,7 @@ def _write_plots(out: Path, scenario: Scenario, result: SimulationResult) -> lis
         extra.append(plotting.plot_contact_force(
             out / f"contact_force_pan{k + 1}.png", history.t_s, force_k,
             lowpass_zero_phase(force_k, scenario.solver.time_step_s, window.filter_cutoff_Hz),
-            stats=result.statistics[k].contact_force if k < len(result.statistics) else None,
+            stats=result.statistics[k].contact_force,
             window_mask=(x_k >= window.statistics_start_m) & (x_k <= window.statistics_end_m),
             title=f"{scenario.main_line.name}: {scenario.pantographs[k].name} (pantograph {k + 1} of {n_pan}, "
                   f"{scenario.pantographs[k].offset_m:g} m behind), {scenario.operation.speed_km_h:g} km/h"))

@@ -760,7 +760,7 @@ def _plot_sweep(path: Path, study: Any, recs: Sequence[Mapping[str, Any]], key: 
             members = sorted(members, key=lambda r: r["values"][key])
             x = [r["values"][key] for r in members]
             y = [statistic(r, q) for r in members]
-            ax.plot(x, y, marker="o", markersize=3, linewidth=1.0, label=name if len(groups) > 1 else None)
+            ax.plot(x, y, marker="o", markersize=3, linewidth=1.0, label=_plain(str(name)) if len(groups) > 1 else None)
         if bands:
             for speed, ranges in EN50318_2002_RANGES.items():
                 if q in ranges:

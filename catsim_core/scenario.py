@@ -342,7 +342,8 @@ class LineParams:
     def key(self) -> str:
         """The name as used in result and variable names: runs of other characters than letters, digits and
         '_' become '_', and a name starting with a digit gets ``ocl_`` before it (as the FMU's variable names),
-        so that every key makes a channel name (``results._NAME_PATTERN``)."""
+        so that every key makes a channel name (``results._NAME_PATTERN``). The FMU's variable names use the same
+        rule (``fmu_src/catsim_catenary_pantograph_fmu.line_identifier``)."""
         key = re.sub(r"[^A-Za-z0-9_]+", "_", self.name).strip("_") or "line"
         return "ocl_" + key if key[0].isdigit() else key
 
@@ -781,9 +782,13 @@ class Scenario:
             raise parameter_error("line/lines", "both" if self.line is not None else "neither", "",
                                   "either one [line] table or one or more [[lines]] tables")
         names = [ln.name for ln in self.ocls]
-        if len({ln.key for ln in self.ocls}) != len(names):
-            raise parameter_error("lines[].name", names, "", "distinct names (also after replacing characters "
-                                  "other than letters, digits and '_' by '_')")
+        keys = [ln.key for ln in self.ocls]
+        if len(set(keys)) != len(names):
+            a, b = next((i, j) for j in range(len(keys)) for i in range(j) if keys[i] == keys[j])
+            raise parameter_error("lines[].name", names, "",
+                                  f"distinct names, also as result names (lines[{a}] {names[a]!r} and lines[{b}] "
+                                  f"{names[b]!r} both give {keys[a]!r}: runs of characters other than letters, "
+                                  "digits and '_' become '_', and a name starting with a digit gets 'ocl_' before it)")
         track_names = [t.name for t in self.tracks]
         if len(set(track_names)) != len(track_names):
             raise parameter_error("tracks[].name", track_names, "", "distinct names")
@@ -944,6 +949,13 @@ def load_scenario_table(table: Mapping[str, Any], source: Path, overrides: Seque
             stacklevel=2,
         )
     return scenario
+
+
+def resolved_table(table: Mapping[str, Any], source: Path) -> dict[str, Any]:
+    """``table`` (read from ``source``) with its ``base`` chain merged in, unchecked: what
+    :func:`load_scenario_table` checks, for a caller that needs a value before the checks (which may refuse a
+    value the caller replaces)."""
+    return _with_base(dict(table), source, ())
 
 
 def scenario_table(path: str | Path) -> dict[str, Any]:

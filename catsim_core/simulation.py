@@ -236,9 +236,10 @@ def passage_statistics(model: Model, history: PassageHistory, output: OutputPara
     """EN 50317 statistics of each pantograph over ``output.statistics_start_m .. statistics_end_m``.
 
     The window is the stretch of line each pantograph travels over; the uplift is the largest over the
-    supports inside the window while the pantograph is inside it. A trailing pantograph that does not reach
-    the window during the run gets no statistics (it is left out of the tuple). ``window`` = (start, end) in
-    m replaces the scenario's (a measured section of a line test, say).
+    supports inside the window while the pantograph is inside it. ``window`` = (start, end) in m replaces the
+    scenario's (a measured section of a line test, say). The loader makes every pantograph cross the
+    scenario's own window; a trailing pantograph that does not reach a given ``window`` during the run gets no
+    statistics (it is left out of the tuple).
     """
     out = output
     start, end = (out.statistics_start_m, out.statistics_end_m) if window is None else window

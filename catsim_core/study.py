@@ -53,7 +53,7 @@ import os
 import time
 import uuid
 import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -252,11 +252,20 @@ def source_digest(root: Path) -> str:
 
 @functools.lru_cache(maxsize=1)
 def _installed_code_digest() -> str:
-    """catsim's version and :func:`source_digest` of the catsim_core this process imported (read once: a study
-    names many cases)."""
+    """catsim's version, :func:`source_digest` of the catsim_core this process imported and the versions of
+    the libraries whose arithmetic a run's figures depend on (read once: a study names many cases)."""
+    from importlib import metadata
+
     import catsim_core
 
-    return f"{catsim_core.__version__}:{source_digest(Path(catsim_core.__file__).parent)}"
+    def version(name: str) -> str:
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:
+            return "absent"
+
+    libraries = ",".join(f"{n}={version(n)}" for n in ("numpy", "scipy", "numba"))
+    return f"{catsim_core.__version__}:{source_digest(Path(catsim_core.__file__).parent)}:{libraries}"
 
 
 def _data_files(table: Mapping[str, Any], folder: Path) -> list[Path]:
@@ -580,8 +589,9 @@ def _run_on_dask(todo: list[Case], finished, *, workers: int | None, scheduler: 
             n = workers or os.cpu_count() or 1
             # ":0": the scheduler's web server on a free port. With None, distributed (2026.11) still serves
             # it on its default :8787 and warns "Port 8787 is already in use" when another cluster holds it
-            cluster = stack.enter_context(LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                                       dashboard_address=":0"))
+            with _interrupts_ignored():  # by the processes the cluster starts (see there)
+                cluster = stack.enter_context(LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                                           dashboard_address=":0"))
             client = stack.enter_context(Client(cluster))
         futures = {client.submit(_attempt, task, case, keep_timeseries, key=f"catsim-case-{case.case_id}",
                                  retries=retries, pure=False): case for case in todo}
@@ -597,6 +607,27 @@ def _run_on_dask(todo: list[Case], finished, *, workers: int | None, scheduler: 
                 else:
                     finished(case, result, "")
             future.release()
+
+
+@contextlib.contextmanager
+def _interrupts_ignored() -> Iterator[None]:
+    """SIGINT ignored while a LocalCluster starts its processes, which keep that disposition.
+
+    A terminal's Ctrl-C goes to the whole process group: the nannies and workers then stopped on their own,
+    each with its warnings or tracebacks, while the client closed the cluster anyway. Ignoring it there leaves
+    the interrupt to the client alone ("catsim: interrupted"). Only the main thread may change a handler;
+    elsewhere nothing changes."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 CONNECT_TIMEOUT_S = 45.0

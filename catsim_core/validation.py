@@ -41,7 +41,7 @@ from types import MappingProxyType
 from typing import Any, Literal
 
 from catsim_core.params import ParameterError, load_toml
-from catsim_core.scenario import bundled_scenario, load_scenario_table, scenario_path
+from catsim_core.scenario import bundled_scenario, load_scenario_table, resolved_table, scenario_path
 from catsim_core.simulation import passage_statistics, simulate
 
 __all__ = ["EN50318_2002_RANGES", "QUANTITIES", "SHIPPED_REFERENCE", "STANDARD", "ValidationProgress",
@@ -143,7 +143,8 @@ def validate_en50318(
                              for q in entry if q != "speed_km_h"}
     provenance = input_provenance(table, source, reference=reference is not None)
     # every case's scenario first: a bad speed in the last case is refused before the first case runs
-    scenarios = {v: _case_scenario(table, source, v, mode, "ranges", k) for k, v in enumerate(speeds)}
+    scenarios = {v: _case_scenario(table, source, v, mode, "ranges", k, reference=reference is not None)
+                 for k, v in enumerate(speeds)}
     cases = []
     for speed_km_h, ranges in speeds.items():
         scenario = scenarios[speed_km_h]
@@ -236,28 +237,35 @@ def _measured_case(table: Mapping[str, Any], source: Path, speed_km_h: float, mo
     """The scenario of the ``[[sections]]`` ``entries`` (index, entry) at one speed, and their windows.
 
     The run's evaluation window is the sections' (the base scenario's own is not used, so it is not asked to
-    lie inside the run); a section outside the run is named by :func:`_section_window`."""
-    where = f"[[sections]] {entries[0][0] + 1}"
+    lie inside the run): each section is checked against the run first, by name."""
     ends = [(_number(e, "statistics_start_m", f"[[sections]] {k + 1}", source),
              _number(e, "statistics_end_m", f"[[sections]] {k + 1}", source)) for k, e in entries]
+    op = resolved_table(table, source).get("operation")
+    start, end = (op.get("start_m"), op.get("end_m")) if isinstance(op, Mapping) else (None, None)
+    if all(isinstance(v, int | float) and not isinstance(v, bool) for v in (start, end)):
+        for (k, _), (a, b) in zip(entries, ends):  # the loader checks the run's own values after this
+            if not start <= a < b <= end:
+                raise ParameterError(f"[[sections]] {k + 1}: the window {a:g} .. {b:g} m must lie inside the run "
+                                     f"{start:g} .. {end:g} m [in {source}]", key="statistics_start_m",
+                                     value=[a, b], source=str(source))
     window = [f"output.statistics_start_m={min(a for a, _ in ends)!r}",
               f"output.statistics_end_m={max(b for _, b in ends)!r}"]
     try:
-        scenario = _case_scenario(table, source, speed_km_h, mode, "sections", entries[0][0], window)
+        scenario = _case_scenario(table, source, speed_km_h, mode, "sections", entries[0][0], window, reference=True)
     except ParameterError as err:
         if not err.key.startswith("output.statistics"):
             raise
-        scenario = _case_scenario(table, source, speed_km_h, mode, "sections", entries[0][0])
-        for k, entry in entries:
-            _section_window(scenario, entry, k, source)
-        raise ParameterError(f"{where}: {err}", key=err.key, value=err.value, source=str(source)) from None
+        names = ", ".join(str(k + 1) for k, _ in entries)
+        raise ParameterError(f"[[sections]] {names} at {speed_km_h:g} km/h, their windows {window[0].split('=')[1]} "
+                             f".. {window[1].split('=')[1]} m together: {err}", key="statistics_start_m",
+                             value=err.value, source=str(source)) from None
     return scenario, [_section_window(scenario, entry, k, source) for k, entry in entries]
 
 
 def _case_scenario(table: Mapping[str, Any], source: Path, speed_km_h: float, mode: str | None, entries: str,
-                   k: int, extra: Sequence[str] = ()) -> Any:
-    """The scenario of entry ``k`` of ``[[entries]]`` at ``speed_km_h`` (and ``mode`` unless None); a value the
-    loader refuses is named with its entry, and a scenario table without ``base`` is told it may need one."""
+                   k: int, extra: Sequence[str] = (), *, reference: bool) -> Any:
+    """The scenario of entry ``k`` of ``[[entries]]`` at ``speed_km_h`` (and ``mode`` unless None); a refused
+    speed is named with its entry, and a reference's scenario table without ``base`` is told it may need one."""
     if not speed_km_h > 0.0:  # a standing train has no passage to compare
         raise ParameterError(f"[[{entries}]] {k + 1}: speed_km_h = {speed_km_h!r} is not allowed: > 0 km/h (a "
                              f"passage) [in {source}]", key="speed_km_h", value=speed_km_h, source=str(source))
@@ -269,7 +277,7 @@ def _case_scenario(table: Mapping[str, Any], source: Path, speed_km_h: float, mo
             text = re.sub(r" \[in [^\]]*\]$", "", str(err))
             raise ParameterError(f"[[{entries}]] {k + 1}: speed_km_h = {speed_km_h!r} gives {text} [in {source}]",
                                  key="speed_km_h", value=speed_km_h, source=str(source)) from None
-        if "base" not in table and not err.key.startswith("output.statistics"):
+        if reference and "base" not in table and not err.key.startswith("output.statistics"):
             raise ParameterError(f"{err} (the reference's [scenario] has no base: it is then a whole scenario; "
                                  f"base = \"en50318_2002\" or a scenario file takes the rest from it)",
                                  key=err.key, value=err.value, source=err.source) from None

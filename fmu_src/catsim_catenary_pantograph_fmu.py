@@ -61,9 +61,13 @@ LIFT_LIMIT_N = 1000.0
 def line_identifier(name: str) -> str:
     """The FMI name part standing for the OCL ``name``: runs of other characters than letters, digits and
     ``_`` become one ``_`` (``"EN 50318:2002 reference catenary"`` -> ``EN_50318_2002_reference_catenary``),
-    so the structured name needs no quotes."""
-    ident = re.sub(r"[^A-Za-z0-9_]+", "_", name).strip("_")
-    return ident if ident and not ident[0].isdigit() else "ocl_" + ident
+    so the structured name needs no quotes; ``line`` for a name of none of them, ``ocl_`` before a digit.
+
+    The rule of ``catsim_core.scenario.LineParams.key`` (the core's result names), written out here because
+    this module imports catsim_core only once it knows which copy (``import_core_from``);
+    ``tests/test_fmu_catenary.py`` checks that the two agree."""
+    ident = re.sub(r"[^A-Za-z0-9_]+", "_", name).strip("_") or "line"
+    return "ocl_" + ident if ident[0].isdigit() else ident
 
 
 @dataclass(frozen=True)
@@ -417,8 +421,10 @@ class CatenaryPantograph(CatsimSlave):
         reference = self._state if self._state is not None else self._stepper.initial_state(self._inputs())
         self._state = _checked_state(type(reference), saved, reference, self._model.system)
         self._outputs = None
-        # the warning's flag follows the state: a state from before operation.end_m warns again when run past it
-        self._past_the_end = self._leading_position_m(self._state.step) > self._end_m
+        # a state from before operation.end_m warns again when run past it; one past it keeps the flag as it was
+        # (a fresh instance given such a state warns at its next step)
+        if self._leading_position_m(self._state.step) <= self._end_m:
+            self._past_the_end = False
 
     # ---------------------------------------------------------------------------------------------- model
     def _parameter_values(self) -> dict[str, float]:

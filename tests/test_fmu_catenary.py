@@ -897,15 +897,25 @@ def child_past_the_end_after_rollback(fmu, scenario):
         s.fmu.doStep(t, h)
         t += h
     after = s.messages().count("has run past")
+    # a fresh instance given a state already past the end warns at its next step, once
+    data = s.fmu.serializeFMUstate(s.fmu.getFMUstate())
+    fresh = _slave(fmu, "fresh_past_end")
+    fresh.initialize(parameters={"scenario": str(scenario), "train_speed": 100.0})
+    fresh.fmu.setFMUstate(fresh.fmu.deSerializeFMUstate(data))
+    for _ in range(2):
+        fresh.fmu.doStep(t, h)
+        t += h
+    fresh_count = fresh.messages().count("has run past")
     s.free()
-    return before, after
+    fresh.free()
+    return before, after, fresh_count
 
 
 def test_a_rollback_before_the_end_warns_again_past_it(fmu, scenario):
     """The past-the-end warning's flag follows the state: rolled back to before operation.end_m (200 m, start
-    30 m at 100 m/s: 1.7 s), a master hears it again when the run passes it a second time."""
-    before, after = in_fresh_process(child_past_the_end_after_rollback, fmu, scenario)
-    assert (before, after) == (1, 2)
+    30 m at 100 m/s: 1.7 s), a master hears it again when the run passes it a second time; an instance that
+    never warned, given a state past it, warns at its next step."""
+    assert in_fresh_process(child_past_the_end_after_rollback, fmu, scenario) == (1, 2, 1)
 
 
 def child_standing_train(fmu, scenario):
@@ -998,3 +1008,25 @@ def test_build_reports_scenario_warnings_as_one_line_each(tmp_path):
     lines = run.stderr.strip().splitlines()
     assert lines and all(line.startswith("build_fmu: warning: ") for line in lines), run.stderr
     assert any("wave speed" in line for line in lines)
+
+
+NAMES = ["EN 50318:2002 reference catenary", "in-2", "2nd", "::", "_a_", "ü line", "x.y"]
+
+
+def child_line_identifiers(root):
+    sys.path.insert(0, str(Path(root) / "fmu_src"))
+    import catsim_catenary_pantograph_fmu as fmu_module
+
+    return [fmu_module.line_identifier(n) for n in NAMES]
+
+
+def test_the_fmus_line_names_follow_the_cores_result_names():
+    """The FMU writes the core's rule out (it imports catsim_core late): the same identifier for every name."""
+    from catsim_core.scenario import load_scenario_table
+
+    keys = []
+    for name in NAMES:
+        scenario = load_scenario_table({"base": "en50318_2002", "line": {"name": name}}, ROOT / "catsim_core" / "x.toml")
+        keys.append(scenario.main_line.key)
+    assert in_fresh_process(child_line_identifiers, str(ROOT)) == keys == [
+        "EN_50318_2002_reference_catenary", "in_2", "ocl_2nd", "line", "a", "line", "x_y"]

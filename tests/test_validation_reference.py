@@ -224,6 +224,16 @@ def test_measured_sections_need_no_window_of_the_base_scenario(tmp_path, monkeyp
     out = ran.value.args[0].output
     assert (out.statistics_start_m, out.statistics_end_m) == (50.0, 90.0)
     bad = _sections(tmp_path / "b.toml", [(60.0, 90.0, {"mean_N": "[0.0, 1000.0]"}), (100.0, 130.0, {})])
-    with pytest.raises(ParameterError, match=r"\[\[sections\]\] 2: the window 100 .. 130 m must lie inside the run "
-                                             r"30 .. 120 m"):
-        validate_measured(bad)
+    for with_window in (True, False):  # the section is named whether or not the base's window fits the run
+        if not with_window:
+            bad.write_text("\n".join(ln for ln in bad.read_text().splitlines() if not ln.startswith("output.")))
+        with pytest.raises(ParameterError, match=r"\[\[sections\]\] 2: the window 100 .. 130 m must lie inside the "
+                                                 r"run 30 .. 120 m"):
+            validate_measured(bad)
+
+
+def test_the_shipped_case_is_not_told_it_lacks_a_base():
+    """The hint about a missing base is for a reference's [scenario]; the shipped case's own file has none."""
+    with pytest.raises(ParameterError) as err:
+        validate_en50318(mode="bogus")
+    assert "solver.mode" in str(err.value) and "no base" not in str(err.value)

@@ -412,6 +412,9 @@ def _warm_up(compiled, two_sided: bool) -> None:
     compiled.pantograph_rhs(np.zeros((2, 4)), np.zeros(4), z, np.zeros(3, np.int32), np.zeros(0, np.int32), z[:0], z, z,
                             z, np.zeros(3), np.zeros(3), np.arange(2, dtype=np.int64), np.zeros(2))
     compiled.newmark_update_predict(z, z, z, 0.0, 1.0, *(np.zeros(2) for _ in range(5)), *(0.0,) * 10, np.zeros(2))
+    m2 = np.eye(2)
+    compiled.dense_pantograph_predictor(np.zeros((2, 4)), np.zeros(4), m2, m2, m2, z, z, z, np.zeros(3), np.zeros(3))
+    compiled.pantograph_newmark(z, z, z, z, z, np.zeros(6))
     i1, f1, b1 = np.zeros(1, np.int64), np.ones(1), np.zeros(1, bool)
     fac = (rows, np.ones(2), rows, np.ones(2), np.zeros(3), np.zeros(3), np.zeros(2))
     rhs = np.zeros(2)
