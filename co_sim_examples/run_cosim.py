@@ -29,6 +29,7 @@ import argparse
 import csv
 import math
 import sys
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -38,7 +39,14 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from co_sim_examples.host.coupling import BUNDLED, DIST, ROOT, ScenarioFacts, component_parameters, scenario_facts
+from co_sim_examples.host.coupling import (
+    DIST,
+    ROOT,
+    ScenarioFacts,
+    component_parameters,
+    master_scenario,
+    scenario_facts,
+)
 from co_sim_examples.host.master import CoSimulationError, cosimulate
 
 if TYPE_CHECKING:  # catsim_core is imported only after the FMUs are loaded (they bring their own copy)
@@ -115,7 +123,11 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed
     34.6343 N, actual maximum 228.173 N and minimum 61.2888 N, and no contact loss, from 1440 samples
     (``python co_sim_examples/run_cosim.py``, measured).
     """
-    facts = scenario_facts(scenario)
+    facts = scenario_facts(scenario, fmu_dir)
+    if facts.pantographs > 1:  # the coupling table has one car body and one tunnel lift, on pan1
+        warnings.warn(f"the scenario has {facts.pantographs} pantographs: this master couples the car body's base "
+                      "motion and the tunnel's lift to pan1 only (the others run with their base at rest and no "
+                      "aerodynamic lift) and records pan1's outputs and statistics", stacklevel=2)
     speed = facts.speed_m_s if speed_m_s is None else float(speed_m_s)
     t0 = 0.0
     stop = facts.passage_time_s(speed) if stop_time_s is None else stop_time_s
@@ -243,7 +255,8 @@ def benchmark(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST,
                     cosim.append(tuple(timing))
                 else:
                     # the same scenario: the car body's base motion and the tunnel's lift as the core's inputs
-                    direct.append(pool.submit(_direct_wall_time, scenario, stop_time_s, inputs or None).result())
+                    direct.append(pool.submit(_direct_wall_time, scenario, stop_time_s, inputs or None,
+                                              fmu_dir).result())
     out: dict[str, Any] = {"steps": cosim[0][2], "direct_steps": direct[0][2], "catenary_only": catenary_only}
     for kind, k in (("wall", 0), ("cpu", 1)):
         co, di = min(r[k] for r in cosim), min(r[k] for r in direct)
@@ -298,7 +311,7 @@ def _overhead_in_turns(scenario, fmu_dir, steps: int, rounds: int) -> dict[str, 
     from co_sim_examples.host.coupling import COMPONENTS, CONNECTIONS
     from co_sim_examples.host.fmu import Slave
 
-    facts = scenario_facts(scenario)
+    facts = scenario_facts(scenario, fmu_dir)
     catenary = next(c for c in COMPONENTS if c.name == "catenary")
     inputs = [c.end_connector for c in CONNECTIONS if c.end_element == "catenary"]
     slave = Slave(Path(fmu_dir) / catenary.fmu, "catenary")
@@ -322,7 +335,8 @@ def _overhead_in_turns(scenario, fmu_dir, steps: int, rounds: int) -> dict[str, 
         from catsim_core.solver.state import PantographInputs
         from catsim_core.solver.stepping import advance, make_stepper
 
-        model = build_model(load_scenario(Path(scenario) if scenario else BUNDLED))
+        with master_scenario(scenario, fmu_dir) as path:
+            model = build_model(load_scenario(path))
         if rounds * steps > model.n_steps():
             raise ValueError(f"rounds * steps = {rounds * steps} steps is more than the passage's {model.n_steps()}")
         system = model.system
@@ -396,22 +410,30 @@ def replay_inputs(channels: dict[str, np.ndarray]):
     return inputs
 
 
-def _direct_wall_time(scenario, stop_time_s, channels=None) -> tuple[float, float, int]:
+def _direct_wall_time(scenario, stop_time_s, channels=None, fmu_dir=None) -> tuple[float, float, int]:
     from catsim_core.scenario import load_scenario
     from catsim_core.simulation import simulate
     from catsim_core.solver.kernel_cache import use_user_cache
 
     use_user_cache()  # as the FMU does: the kernels of the per-user cache, not numba's default one
 
-    path = Path(scenario) if scenario else BUNDLED
-    overrides = []
-    if stop_time_s is not None:
-        op = load_scenario(path).operation
-        end = op.start_m + stop_time_s * op.speed_m_s + 1e-6
-        overrides += [f"operation.end_m={end}", f"output.statistics_start_m={op.start_m}",
-                      f"output.statistics_end_m={end}"]
-    direct = simulate(load_scenario(path, overrides=overrides),
-                      inputs=None if channels is None else replay_inputs(channels))
+    with master_scenario(scenario, fmu_dir) as path:
+        overrides = []
+        if stop_time_s is not None:
+            sc = load_scenario(path)
+            op = sc.operation
+            end = op.start_m + stop_time_s * op.speed_m_s + 1e-6
+            # a window every pantograph crosses (the loader asks for one): from the start to where the last
+            # one ends
+            last = max(p.offset_m for p in sc.pantographs)
+            if end - last <= op.start_m:
+                raise ValueError(f"--stop-time {stop_time_s:g} s: the run would end before the last pantograph "
+                                 f"({last:g} m behind the first) reaches the start of the first, {op.start_m:g} m; "
+                                 f"give more than {last / op.speed_m_s:.3g} s")
+            overrides += [f"operation.end_m={end}", f"output.statistics_start_m={op.start_m}",
+                          f"output.statistics_end_m={end - last}"]
+        scenario_run = load_scenario(path, overrides=overrides)
+    direct = simulate(scenario_run, inputs=None if channels is None else replay_inputs(channels))
     return direct.wall_time_s, direct.cpu_time_s, direct.steps
 
 
@@ -433,6 +455,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="with --benchmark: the FMU alone against the core in one process, in rounds taking turns")
     args = parser.parse_args(argv)
     _check_benchmark_options(parser, args)
+    with warnings.catch_warnings():  # a warning as one line of this script's, not Python's file:line form
+        warnings.showwarning = lambda message, *_a, **_k: print(f"run_cosim: warning: {message}", file=sys.stderr)
+        return _main(args)
+
+
+def _main(args: argparse.Namespace) -> int:
     try:
         if args.in_turns:
             _print_in_turns(overhead_in_turns(args.scenario, fmu_dir=args.fmu_dir))
@@ -446,6 +474,9 @@ def main(argv: list[str] | None = None) -> int:
     except CoSimulationError as err:  # an FMU refused a step: its reason, not a traceback
         print(f"run_cosim: error: {err}", file=sys.stderr)
         return 1
+    except ValueError as err:  # a scenario or option the loader or a check refuses (ParameterError is one)
+        print(f"run_cosim: error: {err}", file=sys.stderr)
+        return 2
     print(f"{len(r.time_s) - 1} steps of {r.step_s} s in {r.wall_time_s:.1f} s (set-up {r.setup_time_s:.1f} s)")
     if r.statistics is not None:
         for key, value in r.statistics.as_dict().items():

@@ -107,6 +107,21 @@ def test_scenario_facts_are_read_by_the_loader_and_a_bad_file_gives_its_message(
         coupling.scenario_facts(bad)
 
 
+def test_a_master_given_no_scenario_reads_the_one_the_catenary_fmu_was_built_from(tmp_path):
+    """Without --scenario the masters read the FMU's build scenario (the one it runs with scenario = ""): before,
+    they read the EN 50318 line while an FMU built from another ran its own (start 100 m at 250 km/h here); with
+    no FMU in the folder, the EN 50318 line."""
+    from fmu_support import build_fmus
+
+    scenario = tmp_path / "mine.toml"
+    scenario.write_text('base = "en50318_2002"\noperation.start_m = 100.0\noperation.speed_km_h = 250.0\n')
+    dist = build_fmus(tmp_path / "dist", only="catenary", scenario=scenario)
+    facts = coupling.scenario_facts(None, dist)
+    assert (facts.start_m, facts.speed_m_s) == (100.0, pytest.approx(250.0 / 3.6))
+    assert coupling.scenario_facts(None, tmp_path).start_m == 30.0  # no FMU there: the bundled line
+    assert coupling.scenario_facts(scenario, None).start_m == 100.0
+
+
 # ------------------------------------------------------------------------------------------------ master schedule
 def test_schedule_of_the_three_fmus_is_nine_calls_a_step():
     """The catenary has feedthrough (pan1.position = path + base dx): its inputs are set before its outputs

@@ -14,10 +14,13 @@ here.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import subprocess
 import sys
-from collections.abc import Iterable, Mapping
+import tempfile
+import zipfile
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,7 +28,11 @@ ROOT = Path(__file__).resolve().parents[2]
 DIST = ROOT / "dist"
 """Where ``python build_fmu.py`` writes the FMUs."""
 BUNDLED = ROOT / "catsim_core" / "scenarios" / "en50318_2002.toml"
-"""The scenario CatenaryPantograph.fmu uses when its ``scenario`` parameter is empty."""
+"""The scenario of ``python build_fmu.py`` without ``--scenario``: a default build uses it when its ``scenario``
+parameter is empty (a build from another scenario packs that one, :func:`master_scenario`)."""
+
+PACKED_SCENARIO = "resources/catsim_default_scenario.toml"
+"""Where CatenaryPantograph.fmu keeps its build scenario (the one it runs with ``scenario`` empty)."""
 
 BASE = ("dx", "dy", "dz", "vz", "roll", "pitch", "yaw")
 """The base-motion channels the car body hands to the catenary (``pan_base.<b>`` -> ``pan1.base.<b>``)."""
@@ -166,7 +173,33 @@ print(json.dumps({"speed_m_s": op.speed_m_s, "start_m": op.start_m, "end_m": op.
 """
 
 
-def scenario_facts(scenario: str | Path | None = None) -> ScenarioFacts:
+@contextlib.contextmanager
+def master_scenario(scenario: str | Path | None, fmu_dir: str | Path | None) -> Iterator[Path]:
+    """The scenario file a master reads its facts from: ``scenario`` if given; else the one the catenary FMU in
+    ``fmu_dir`` was built from and runs with its ``scenario`` parameter empty (copied out of the archive into a
+    temporary folder while the block runs); else :data:`BUNDLED`.
+
+    Without this, a master given no scenario read the EN 50318 line while an FMU built from another scenario
+    ran its own: the run, the window and the speed of one line against the other."""
+    if scenario:
+        yield Path(scenario)
+        return
+    fmu = Path(fmu_dir) / "CatenaryPantograph.fmu" if fmu_dir is not None else None
+    if fmu is None or not fmu.is_file():
+        yield BUNDLED
+        return
+    with zipfile.ZipFile(fmu) as archive, tempfile.TemporaryDirectory(prefix="catsim_master_") as tmp:
+        try:
+            data = archive.read(PACKED_SCENARIO)
+        except KeyError:
+            raise ValueError(f"{fmu} has no {PACKED_SCENARIO}: it is no CatenaryPantograph FMU of this catsim "
+                             "(python build_fmu.py builds one)") from None
+        path = Path(tmp) / Path(PACKED_SCENARIO).name
+        path.write_bytes(data)
+        yield path
+
+
+def scenario_facts(scenario: str | Path | None = None, fmu_dir: str | Path | None = None) -> ScenarioFacts:
     """Speed, run, evaluation window and step of a scenario, read by catsim_core's loader.
 
     The loader runs in a separate interpreter: the master's own process must not import catsim_core before
@@ -177,16 +210,18 @@ def scenario_facts(scenario: str | Path | None = None) -> ScenarioFacts:
     Parameters
     ----------
     scenario : path, optional
-        Scenario TOML; default: :data:`BUNDLED`.
+        Scenario TOML; default: the build scenario of the catenary FMU in ``fmu_dir``, else :data:`BUNDLED`
+        (:func:`master_scenario`).
+    fmu_dir : path, optional
 
     Raises
     ------
     ValueError
         The loader's message for a file it refuses.
     """
-    path = Path(scenario) if scenario else BUNDLED
-    run = subprocess.run([sys.executable, "-c", _FACTS_CODE, str(path)], capture_output=True, text=True,
-                         check=False)
+    with master_scenario(scenario, fmu_dir) as path:
+        run = subprocess.run([sys.executable, "-c", _FACTS_CODE, str(path)], capture_output=True, text=True,
+                             check=False)
     if run.returncode != 0:
         lines = [ln for ln in run.stderr.strip().splitlines() if ln.strip()]
         raise ValueError(lines[-1] if lines else f"cannot read scenario {path}")

@@ -234,7 +234,7 @@ def write_ssp(dest: str | Path, fmu_dir: str | Path = DIST, scenario: str | Path
         ``dest``.
     """
     fmu_dir, dest = Path(fmu_dir), Path(dest)
-    facts = scenario_facts(scenario)
+    facts = scenario_facts(scenario, fmu_dir)
     speed = facts.speed_m_s if speed_m_s is None else float(speed_m_s)
     if stop_time_s is None:
         stop_time_s = facts.passage_time_s(speed)
