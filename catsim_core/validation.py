@@ -241,8 +241,10 @@ def _measured_case(table: Mapping[str, Any], source: Path, speed_km_h: float, mo
     ends = [(_number(e, "statistics_start_m", f"[[sections]] {k + 1}", source),
              _number(e, "statistics_end_m", f"[[sections]] {k + 1}", source)) for k, e in entries]
     op = resolved_table(table, source).get("operation")
-    start, end = (op.get("start_m"), op.get("end_m")) if isinstance(op, Mapping) else (None, None)
-    if all(isinstance(v, int | float) and not isinstance(v, bool) for v in (start, end)):
+    run = [v for v in ((op.get("start_m"), op.get("end_m")) if isinstance(op, Mapping) else ())
+           if isinstance(v, int | float) and not isinstance(v, bool)]
+    if len(run) == 2:
+        start, end = float(run[0]), float(run[1])
         for (k, _), (a, b) in zip(entries, ends):  # the loader checks the run's own values after this
             if not start <= a < b <= end:
                 raise ParameterError(f"[[sections]] {k + 1}: the window {a:g} .. {b:g} m must lie inside the run "
