@@ -528,9 +528,14 @@ class PantographParams:
 
     def check(self) -> None:
         if self.model == "frame3d":
+            bundled = sorted(p.stem for p in (Path(__file__).parent / "pantograph" / "data").glob("*.toml"))
+            allowed = (f"a bundled 3D pantograph name ({', '.join(bundled)}) or an existing TOML file (a relative "
+                       "path from the working folder), for model = 'frame3d'")
             if not self.frame3d:
-                raise parameter_error("frame3d", "", "", "a bundled 3D pantograph name (single_arm_conventional, "
-                                      "shinkansen) or a TOML file, for model = 'frame3d'")
+                raise parameter_error("frame3d", "", "", allowed)
+            # checked here, with its key: the model reads the file only when it is built, after the loader
+            if (not Path(self.frame3d).is_file()) if self.frame3d.endswith(".toml") else self.frame3d not in bundled:
+                raise parameter_error("frame3d", self.frame3d, "", allowed)
             if self.masses_kg:
                 raise parameter_error("masses_kg", list(self.masses_kg), "kg", "empty for model = 'frame3d' (the "
                                       "3D pantograph has its own masses)")
@@ -665,7 +670,8 @@ class SolverParams:
 
 @dataclass(frozen=True, kw_only=True)
 class OutputParams:
-    statistics_start_m: float = param(unit="m", min=0.0, doc="start of the evaluation window (leading pantograph position)")
+    statistics_start_m: float = param(unit="m", min=0.0,
+                                      doc="start of the evaluation window (each pantograph's own position)")
     statistics_end_m: float = param(unit="m", min=0.0, doc="end of the evaluation window")
     filter_cutoff_Hz: float = param(20.0, unit="Hz", min=1.0, max=200.0, doc="zero-phase low-pass cut-off")
     sample_every: int = param(1, unit="steps", min=1, max=1000,
@@ -807,6 +813,10 @@ class Scenario:
         """At least one pantograph, the first leading (offset 0), offsets increasing; returns the offsets (m)."""
         if len(self.pantographs) == 0:
             raise parameter_error("pantographs", [], "", "at least one [[pantographs]] table")
+        names = [p.name for p in self.pantographs]
+        if len(set(names)) != len(names):  # results, contact intervals and a traffic's pantograph go by name
+            twice = next(n for n in names if names.count(n) > 1)
+            raise parameter_error("pantographs[].name", names, "", f"distinct names ({twice!r} is given twice)")
         if self.pantographs[0].offset_m != 0.0:
             raise parameter_error("pantographs[0].offset_m", self.pantographs[0].offset_m, "m",
                                   "0 (the first pantograph leads)")
@@ -823,9 +833,11 @@ class Scenario:
         # incoming line ends beyond the main one)
         extent = max(ln.start_m + ln.length_m for ln in self.ocls)
         length = extent if track is None else track.length_m
-        if self.operation.start_m - last_offset_m < 0.0:
+        first = min(ln.start_m for ln in self.ocls)
+        if self.operation.start_m - last_offset_m < first:
             raise parameter_error("operation.start_m", self.operation.start_m, "m",
-                                  f">= the last pantograph's offset {last_offset_m} m (every pantograph on the line)")
+                                  f">= where the first OCL starts, {first:g} m, plus the last pantograph's offset "
+                                  f"{last_offset_m:g} m = {first + last_offset_m:g} m (every pantograph on the line)")
         if self.operation.end_m > length:
             if track is not None:
                 allowed = f"<= the length of track {track.name!r}, {length:g} m"

@@ -353,7 +353,7 @@ def support_zone_statistics(force_N: ArrayLike, position_m: ArrayLike, support_x
     Returns
     -------
     SupportZoneStatistics or None
-        None when no window sample lies before a support or none inside the spans.
+        None when fewer than two window samples lie before a support or inside the spans.
     """
     if not before_m > 0.0:
         raise ValueError(f"before_m must be > 0 m, got {before_m!r}")
@@ -368,7 +368,7 @@ def support_zone_statistics(force_N: ArrayLike, position_m: ArrayLike, support_x
     ahead = sup[None, :] - x[:, None]  # distance to each support ahead (> 0) or behind (< 0)
     before = mask & np.any((ahead > 0.0) & (ahead <= before_m), axis=1)
     inside = mask & (np.min(np.abs(ahead), axis=1) > before_m)
-    if not before.any() or not inside.any():
+    if np.count_nonzero(before) < 2 or np.count_nonzero(inside) < 2:  # a spread needs two samples
         return None
     zone = raw[before]
     return SupportZoneStatistics(

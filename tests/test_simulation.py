@@ -248,3 +248,28 @@ def test_a_trailing_pantograph_that_would_not_cross_the_whole_window_is_refused(
                                      "runs 30 .. 320 m)"), str(err.value)
     assert "operation.end_m >= 460 m" in str(err.value)
     assert load_scenario(path, ["operation.start_m=130", "operation.end_m=460"]).operation.end_m == 460.0
+
+
+def test_pantograph_names_frame_files_and_the_first_lines_start_are_checked_at_load(tmp_path) -> None:
+    """Found by running several pantographs: two of one name (results, contact intervals and a traffic's
+    pantograph go by name) were taken; a missing 3D pantograph file was found when the model was built, naming
+    no key; a trailing pantograph before where the line starts stopped the run at t = 0."""
+    from catsim_core.params import ParameterError
+
+    path = tmp_path / "two.toml"
+    path.write_text(_with_trailing(100.0).replace('name = "trailing"', 'name = "EN 50318 two-mass"'))
+    with pytest.raises(ParameterError, match=r"pantographs\[\]\.name = .* is not allowed: distinct names \('EN 50318 "
+                                             r"two-mass' is given twice\)"):
+        load_scenario(path, ["operation.start_m=130", "operation.end_m=470"])
+    with pytest.raises(ParameterError, match=r'pantographs\[0\]\.frame3d = "/nowhere/p\.toml" is not allowed: a bundled '
+                                             r"3D pantograph name \(shinkansen, single_arm_conventional\) or an "
+                                             r"existing TOML file"):
+        load_scenario(EN, ["pantographs[0].model=frame3d", "pantographs[0].masses_kg=[]",
+                           "pantographs[0].frame3d=/nowhere/p.toml"])
+    with pytest.raises(ParameterError, match=r'pantographs\[0\]\.frame3d = "shinkansenn" is not allowed'):
+        load_scenario(EN, ["pantographs[0].model=frame3d", "pantographs[0].masses_kg=[]",
+                           "pantographs[0].frame3d=shinkansenn"])
+    path.write_text(_with_trailing(100.0))
+    with pytest.raises(ParameterError, match=r"operation.start_m = 130.0 m is not allowed: >= where the first OCL starts, "
+                                             r"50 m, plus the last pantograph's offset 100 m = 150 m"):
+        load_scenario(path, ["line.start_m=50", "operation.start_m=130", "operation.end_m=470"])

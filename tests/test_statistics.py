@@ -236,3 +236,6 @@ def test_support_zone_statistics_of_a_ripple_before_each_support() -> None:
     assert later.contact_loss_percent == 0.0
     assert later.raw_std_N == pytest.approx(amp / math.sqrt(2), rel=2e-3)
     assert support_zone_statistics(force, x, np.zeros(0), window) is None
+    # a window ending 5 m before a support holds one sample of its stretch: no spread to give (was std 0)
+    assert support_zone_statistics(force, x, supports, (x >= 30.0) & (x <= 55.005)) is None
+    assert support_zone_statistics(force, x, supports, (x >= 30.0) & (x <= 55.015)).n_samples == 2
