@@ -50,7 +50,7 @@ class PassageHistory:
     lines : tuple of str, length n_l
         Result-name key of each OCL (``model.line_names``), the main OCL first.
     support_x_m : ndarray, shape (n_sup,)
-        Running coordinate of each support (steady arm) of the main OCL in m.
+        Running coordinate of each support (steady arm) of every OCL in m, the main OCL's first.
     dropper_x_m : ndarray, shape (n_d,)
         Running coordinate of each dropper in m.
     dropper_line : ndarray of int, shape (n_d,)
@@ -81,6 +81,8 @@ class PassageHistory:
         Force in each dropper in N (0 when slack).
     n_slack : ndarray of int, shape (n_t,)
         Number of slack droppers.
+    support_line : ndarray of int, shape (n_sup,), optional
+        Index into ``lines`` of each support's OCL (non-decreasing); default: all the main OCL's.
 
     Raises
     ------
@@ -111,12 +113,16 @@ class PassageHistory:
     support_uplift_m: NDArray[np.float64]
     dropper_force_N: NDArray[np.float64]
     n_slack: NDArray[np.intp]
+    support_line: NDArray[np.intp] | None = None
 
     def __post_init__(self) -> None:
         n_t, n_p, n_l = len(self.t_s), len(self.pantographs), len(self.lines)
         n_sup, n_d = len(self.support_x_m), len(self.dropper_x_m)
+        if self.support_line is None:  # every support the main OCL's
+            object.__setattr__(self, "support_line", np.zeros(n_sup, dtype=np.intp))
         shapes = {
-            "t_s": (n_t,), "support_x_m": (n_sup,), "dropper_x_m": (n_d,), "dropper_line": (n_d,),
+            "t_s": (n_t,), "support_x_m": (n_sup,), "support_line": (n_sup,), "dropper_x_m": (n_d,),
+            "dropper_line": (n_d,),
             "position_m": (n_t, n_p), "contact_force_N": (n_t, n_p), "in_contact": (n_t, n_p),
             "contact_point_m": (n_t, n_p, 3), "panhead_height_m": (n_t, n_p), "gap_m": (n_t, n_p),
             "line_contact_force_N": (n_t, n_p, n_l), "line_contact_height_m": (n_t, n_p, n_l),
@@ -229,8 +235,9 @@ def named_channels(history: PassageHistory) -> TimeHistory:
     """The columns of ``timeseries.csv``: :data:`CHANNELS` expanded over the history's instances.
 
     Column order: for each pantograph its ``pan{i}.*`` columns, then, when :meth:`PassageHistory.parts_resolved`,
-    its ``pan{i}.{line}.*`` columns OCL by OCL; then ``support{k}.uplift_m``; then every dropper's force,
-    ``dropper{k}.force_N`` for the main OCL and ``{line}.dropper{k}.force_N`` for the others; then
+    its ``pan{i}.{line}.*`` columns OCL by OCL; then ``support{k}.uplift_m`` for the main OCL and
+    ``{line}.support{k}.uplift_m`` for the others; then every dropper's force, ``dropper{k}.force_N`` for the
+    main OCL and ``{line}.dropper{k}.force_N`` for the others; then
     ``dropper.n_slack``.
 
     Parameters
@@ -258,8 +265,11 @@ def named_channels(history: PassageHistory) -> TimeHistory:
         if history.parts_resolved(i):
             for li, line in enumerate(history.lines):
                 add("pantograph_line", f"pan{i + 1}.{line}.", (i, li), pantograph=pantograph, line=line)
-    for k in range(len(history.support_x_m)):
-        add("support", f"support{k}.", (k,), k=k)
+    lines = np.asarray(history.support_line)
+    for j in range(len(history.support_x_m)):
+        li = int(lines[j])
+        k = j - int(np.searchsorted(lines, li, side="left"))  # its index within its OCL
+        add("support", f"support{k}." if li == 0 else f"{history.lines[li]}.support{k}.", (j,), k=k)
     for j, (li, k) in enumerate(zip(history.dropper_line, history.dropper_index_in_line())):
         line_prefix = "" if li == 0 else f"{history.lines[li]}."
         add("dropper", f"{line_prefix}dropper{k}.", (j,), k=int(k), x_m=float(history.dropper_x_m[j]))

@@ -122,6 +122,18 @@ class Model:
         return self.system.line.support_uz
 
     @property
+    def support_x_m(self) -> np.ndarray:
+        """Position along its track of every OCL's supports (steady arms), the main line's first (m), in the
+        order of :attr:`support_uz`, (n_sup,)."""
+        return np.concatenate([ln.station_x_m[ln.support_station] for ln in self.network.lines])
+
+    @property
+    def support_line(self) -> np.ndarray:
+        """The OCL (index in scenario order) of each support of :attr:`support_x_m`, (n_sup,) int."""
+        return np.concatenate([np.full(len(ln.support_station), k, dtype=np.intp)
+                               for k, ln in enumerate(self.network.lines)])
+
+    @property
     def line_names(self) -> tuple[str, ...]:
         return self.system.line.line_names
 
@@ -235,7 +247,6 @@ def _line_system(scenario: Scenario, network: Network, ops: BeamOperators, stati
         node_dofs = reduced[DOF_PER_NODE * wire_nodes[:, :, None] + np.arange(DOF_PER_NODE)].reshape(-1, 12)
         shape = WireShape(node_dofs=node_dofs, axis=ops.frames[all_beams, 0], length_m=ops.length_m[all_beams],
                           bend_m=_contact_wire_bends(scenario, network, ops, static))
-    cn = ocl.contact_nodes
     return LineSystem(
         mass=lumped_mass_diagonal(st, ops)[free],
         k_struct=k_struct,
@@ -258,7 +269,9 @@ def _line_system(scenario: Scenario, network: Network, ops: BeamOperators, stati
         wire_shape=shape,
         contact_kink=scenario.solver.contact_kink == "element_mean",
         compiled_points=scenario.solver.kernels != "numpy" and compiled_available(),
-        support_uz=reduced[DOF_PER_NODE * cn[ocl.support_station] + 2],
+        # every OCL's supports, the main line's first (Model.support_x_m, support_line)
+        support_uz=np.concatenate([reduced[DOF_PER_NODE * ln.contact_nodes[ln.support_station] + 2]
+                                   for ln in network.lines]),
         probe_dofs=contact_dofs[len(contact_dofs) // 2],
         cable=_cable_system(st, ops, static, free, reduced) if scenario.solver.mode == "nonlinear" else None,
         dof_node_m=st.positions_m[free // DOF_PER_NODE],

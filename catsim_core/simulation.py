@@ -160,7 +160,7 @@ def simulate(
         scenario=scenario,
         history=history,
         statistics=stats,
-        support_x_m=model.contact_x_m[model.ocl.support_station],
+        support_x_m=model.support_x_m,
         setup_time_s=setup,
         wall_time_s=wall,
         cpu_time_s=cpu,
@@ -183,7 +183,8 @@ class _Recorder:
         n_l = len(model.line_names)
         self.pantographs = model.pantograph_names
         self.lines = tuple(model.line_names)
-        self.support_x_m = model.contact_x_m[model.ocl.support_station]
+        self.support_x_m = model.support_x_m
+        self.support_line = model.support_line
         lines = model.network.lines
         self.dropper_x_m = np.concatenate([ln.station_x_m[ln.dropper_station] for ln in lines])
         self.dropper_line = np.concatenate([np.full(len(ln.dropper_station), li, dtype=np.intp)
@@ -223,7 +224,7 @@ class _Recorder:
         """The recorded history (it shares the recorder's arrays and makes them read-only)."""
         return PassageHistory(
             t_s=self.t_s, pantographs=self.pantographs, lines=self.lines, support_x_m=self.support_x_m,
-            dropper_x_m=self.dropper_x_m, dropper_line=self.dropper_line, position_m=self.position_m,
+            support_line=self.support_line, dropper_x_m=self.dropper_x_m, dropper_line=self.dropper_line, position_m=self.position_m,
             contact_force_N=self.contact_force_N, in_contact=self.in_contact,
             contact_point_m=self.contact_point_m, panhead_height_m=self.panhead_height_m, gap_m=self.gap_m,
             line_contact_force_N=self.line_contact_force_N, line_contact_height_m=self.line_contact_height_m,

@@ -183,3 +183,29 @@ def test_dropper_without_positive_length_is_refused_naming_the_system_height() -
     dh = ln.system_height_m - low
     tol = len(ln.dropper.positions_m) * w_d * dh * SPAN_M / (4 * ln.messenger.tension_N)
     assert allowed == pytest.approx(needed, abs=tol)
+
+
+def test_the_statistics_do_not_depend_on_the_order_of_the_lines():
+    """The same overlap with its two [[lines]] tables swapped: the uplift at the supports and the raw force
+    before them are taken over every OCL's supports (they were the first table's only: 32.4 against 22.5 mm
+    with the tables swapped, QA on two pantographs), so both orders give the same figures; the supports of
+    the second line are recorded as `<line>.support<k>`."""
+    from catsim_core.params import load_toml
+    from catsim_core.scenario import load_scenario_table
+
+    path = bundled_scenario("overlap_section")
+    table = load_toml(path)
+    swapped = dict(table, lines=list(reversed(table["lines"])))
+    short = ["operation.start_m=150", "operation.end_m=250", "output.statistics_start_m=165",
+             "output.statistics_end_m=245"]
+    a = simulate(load_scenario_table(table, path, short))
+    b = simulate(load_scenario_table(swapped, path, short))
+    sa, sb = a.statistics[0], b.statistics[0]
+    assert sa.max_uplift_at_support_mm == pytest.approx(sb.max_uplift_at_support_mm, rel=1e-9)
+    assert sa.support_zones.raw_std_N == pytest.approx(sb.support_zones.raw_std_N, rel=1e-9)
+    assert sa.contact_force.mean_N == pytest.approx(sb.contact_force.mean_N, rel=1e-9)
+    from catsim_core.history import named_channels
+
+    names = named_channels(a.history).names
+    assert sorted(set(a.history.support_line.tolist())) == [0, 1]
+    assert f"{a.history.lines[1]}.support0.uplift_m" in names and "support0.uplift_m" in names

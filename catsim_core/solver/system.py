@@ -113,7 +113,8 @@ class LineSystem:
     wire_index : WireIndex
         Plan index of the elements for the contact search.
     support_uz : ndarray (n_sup,) int
-        Reduced vertical DOF of the main contact wire at each support (steady arm); -1 where constrained.
+        Reduced vertical DOF of every OCL's contact wire at each of its supports (steady arms), the main OCL's
+        first (``Model.support_x_m``, ``support_line``); -1 where constrained.
     probe_dofs : ndarray (k,) int
         Reduced DOFs of a contact-wire node in the middle of the main line: where the length of the
         condensation windows is measured.
@@ -228,7 +229,7 @@ class LineSystem:
         return np.maximum(self.clamp_would_be_tension_N(u), 0.0)
 
     def support_uplift_and_dropper_force(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The main contact wire's uplift at every support (m), (n_sup,), and :meth:`clamp_tension_N` (N),
+        """Every OCL's contact wire uplift at each of its supports (m), (n_sup,), and :meth:`clamp_tension_N` (N),
         (n_d,), at the displacement ``u``: what a step's outputs read of the whole line."""
         sup = self.support_uz
         if self.compiled_points:
