@@ -38,8 +38,8 @@ PARTS = ("strip", "horn")
 class PassageHistory:
     """What a run records at every step ``t = n dt``, n = 0 .. n_steps, as arrays with explicit axes.
 
-    Shapes use n_t time samples, n_p pantographs, n_l OCLs, n_sup supports of the main OCL and n_d droppers
-    (all OCLs', the main OCL's first).
+    Shapes use n_t time samples, n_p pantographs, n_l OCLs, n_sup supports and n_d droppers (both all OCLs',
+    the main OCL's first).
 
     Attributes
     ----------
@@ -120,6 +120,10 @@ class PassageHistory:
         n_sup, n_d = len(self.support_x_m), len(self.dropper_x_m)
         if self.support_line is None:  # every support the main OCL's
             object.__setattr__(self, "support_line", np.zeros(n_sup, dtype=np.intp))
+        lines = np.asarray(self.support_line)
+        if lines.shape == (n_sup,) and n_sup and (np.any(np.diff(lines) < 0) or lines.min() < 0 or lines.max() >= n_l):
+            raise ValueError(f"PassageHistory.support_line must be OCL indices 0 .. {n_l - 1} in non-decreasing "
+                             f"order, got {lines.tolist()}")
         shapes = {
             "t_s": (n_t,), "support_x_m": (n_sup,), "support_line": (n_sup,), "dropper_x_m": (n_d,),
             "dropper_line": (n_d,),
@@ -222,8 +226,8 @@ CHANNELS: tuple[ChannelSpec, ...] = (
     ChannelSpec("pantograph_line", "gap", "m",
                 "{pantograph}: gap to the {line} wire (NaN when it does not cross the panhead)",
                 lambda h: h.line_gap_m),
-    ChannelSpec("support", "uplift", "m", "contact wire uplift at support {k} (steady arm) from static",
-                lambda h: h.support_uplift_m),
+    ChannelSpec("support", "uplift", "m", "contact wire uplift of {line} at its support {k} (steady arm, "
+                "{x_m:.2f} m) from static", lambda h: h.support_uplift_m),
     ChannelSpec("dropper", "force", "N", "force in the dropper at {x_m:.2f} m (0 when slack)",
                 lambda h: h.dropper_force_N),
     ChannelSpec("droppers", "n_slack", "1", "number of slack droppers", lambda h: h.n_slack),
@@ -269,7 +273,8 @@ def named_channels(history: PassageHistory) -> TimeHistory:
     for j in range(len(history.support_x_m)):
         li = int(lines[j])
         k = j - int(np.searchsorted(lines, li, side="left"))  # its index within its OCL
-        add("support", f"support{k}." if li == 0 else f"{history.lines[li]}.support{k}.", (j,), k=k)
+        add("support", f"support{k}." if li == 0 else f"{history.lines[li]}.support{k}.", (j,), k=k,
+            line=history.lines[li], x_m=float(history.support_x_m[j]))
     for j, (li, k) in enumerate(zip(history.dropper_line, history.dropper_index_in_line())):
         line_prefix = "" if li == 0 else f"{history.lines[li]}."
         add("dropper", f"{line_prefix}dropper{k}.", (j,), k=int(k), x_m=float(history.dropper_x_m[j]))

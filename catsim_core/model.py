@@ -72,6 +72,9 @@ class Model:
     pantograph_names : tuple of str
     line_titles : tuple of str
         Every OCL's own name (``line_names`` are their result-name keys).
+    run_track_lines : tuple of int
+        The OCLs laid on the track the pantographs run on (``Scenario.run_track_lines``): the supports the
+        statistics look at (another track's supports stand at positions along that track).
     """
 
     system: System
@@ -87,6 +90,7 @@ class Model:
     contact_tension_N: np.ndarray
     pantograph_names: tuple[str, ...]
     line_titles: tuple[str, ...]
+    run_track_lines: tuple[int, ...] = (0,)
 
     # the system's figures the reports read most, by their old names
     @property
@@ -219,6 +223,7 @@ def build_model(scenario: Scenario) -> Model:
         contact_tension_N=beam_axial_forces(st, static.u)[ocl.contact_beams],
         pantograph_names=tuple(p.name for p in scenario.pantographs),
         line_titles=tuple(ln.name for ln in scenario.ocls),
+        run_track_lines=scenario.run_track_lines,
     )
 
 

@@ -710,6 +710,13 @@ class Scenario:
         """The first OCL: the one whose supports and spans the statistics report."""
         return self.ocls[0]
 
+    @property
+    def run_track_lines(self) -> tuple[int, ...]:
+        """The OCLs (indices in :attr:`ocls`) laid on the track the pantographs run on: their supports are
+        where the run's positions are."""
+        run = self.track_of(self.operation.track or self.main_line.track)
+        return tuple(k for k, ln in enumerate(self.ocls) if self.track_of(ln.track) == run)
+
     def track_of(self, name: str) -> TrackParams | None:
         """The [[tracks]] entry ``name`` (empty: the first), None when the scenario has no tracks."""
         if not self.tracks:
@@ -833,11 +840,12 @@ class Scenario:
         # incoming line ends beyond the main one)
         extent = max(ln.start_m + ln.length_m for ln in self.ocls)
         length = extent if track is None else track.length_m
-        first = min(ln.start_m for ln in self.ocls)
+        first = min(self.ocls[k].start_m for k in self.run_track_lines)
         if self.operation.start_m - last_offset_m < first:
             raise parameter_error("operation.start_m", self.operation.start_m, "m",
-                                  f">= where the first OCL starts, {first:g} m, plus the last pantograph's offset "
-                                  f"{last_offset_m:g} m = {first + last_offset_m:g} m (every pantograph on the line)")
+                                  f">= where the earliest OCL on the run's track starts, {first:g} m, plus the last "
+                                  f"pantograph's offset {last_offset_m:g} m = {first + last_offset_m:g} m (every "
+                                  "pantograph on the line)")
         if self.operation.end_m > length:
             if track is not None:
                 allowed = f"<= the length of track {track.name!r}, {length:g} m"

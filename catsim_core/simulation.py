@@ -63,6 +63,8 @@ class SimulationResult:
         forces and the number of slack droppers; :func:`catsim_core.history.named_channels` names them as
         the columns of ``timeseries.csv``.
     statistics : tuple[PassageStatistics, ...]
+    support_x_m : ndarray (n_sup_main,)
+        The main OCL's support positions (m); every OCL's are ``history.support_x_m`` with ``support_line``.
     setup_time_s, wall_time_s, cpu_time_s : float
         Model build and factorisation; dynamic passage; processor time of the passage (all threads: unlike
         the wall time, not lengthened while other processes have the processor).
@@ -160,7 +162,7 @@ def simulate(
         scenario=scenario,
         history=history,
         statistics=stats,
-        support_x_m=model.support_x_m,
+        support_x_m=model.contact_x_m[model.ocl.support_station],
         setup_time_s=setup,
         wall_time_s=wall,
         cpu_time_s=cpu,
@@ -237,14 +239,18 @@ def passage_statistics(model: Model, history: PassageHistory, output: OutputPara
     """EN 50317 statistics of each pantograph over ``output.statistics_start_m .. statistics_end_m``.
 
     The window is the stretch of line each pantograph travels over; the uplift is the largest over the
-    supports inside the window while the pantograph is inside it. ``window`` = (start, end) in m replaces the
+    supports inside the window (of every OCL on the run's track, ``model.run_track_lines``) while the pantograph
+    is inside it, and the support zones are before those supports. ``window`` = (start, end) in m replaces the
     scenario's (a measured section of a line test, say). The loader makes every pantograph cross the
     scenario's own window; a trailing pantograph that does not reach a given ``window`` during the run gets no
     statistics (it is left out of the tuple).
     """
     out = output
     start, end = (out.statistics_start_m, out.statistics_end_m) if window is None else window
-    support_x = history.support_x_m
+    # the supports of the OCLs on the run's track, whose positions are along it (of every one of them: which
+    # line is the running one changes along an overlap, and the order of the [[lines]] tables must not matter)
+    on_track = np.isin(np.asarray(history.support_line), model.run_track_lines)
+    support_x = np.where(on_track, history.support_x_m, np.nan)
     in_window = (support_x >= start - 1e-9) & (support_x <= end + 1e-9)
     uplift = history.support_uplift_m[:, in_window]
     stats = []
@@ -256,7 +262,7 @@ def passage_statistics(model: Model, history: PassageHistory, output: OutputPara
         cf = contact_force_statistics(history.contact_force_N[:, i], model.dt, mask,
                                       cutoff_Hz=out.filter_cutoff_Hz)
         up = max_uplift_mm(uplift, mask) if uplift.shape[1] else float("nan")
-        zones = support_zone_statistics(history.contact_force_N[:, i], x, support_x, mask)
+        zones = support_zone_statistics(history.contact_force_N[:, i], x, support_x[on_track], mask)
         stats.append(PassageStatistics(name, cf, up, start, end, zones))
     return tuple(stats)
 

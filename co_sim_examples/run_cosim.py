@@ -29,7 +29,6 @@ import argparse
 import csv
 import math
 import sys
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -42,6 +41,7 @@ if __package__ in (None, ""):
 from co_sim_examples.host.coupling import (
     DIST,
     ROOT,
+    ScenarioError,
     ScenarioFacts,
     component_parameters,
     master_scenario,
@@ -123,11 +123,7 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed
     34.6343 N, actual maximum 228.173 N and minimum 61.2888 N, and no contact loss, from 1440 samples
     (``python co_sim_examples/run_cosim.py``, measured).
     """
-    facts = scenario_facts(scenario, fmu_dir)
-    if facts.pantographs > 1:  # the coupling table has one car body and one tunnel lift, on pan1
-        warnings.warn(f"the scenario has {facts.pantographs} pantographs: this master couples the car body's base "
-                      "motion and the tunnel's lift to pan1 only (the others run with their base at rest and no "
-                      "aerodynamic lift) and records pan1's outputs and statistics", stacklevel=2)
+    facts = scenario_facts(scenario, fmu_dir)  # with several pantographs, pan1 only (ScenarioFacts.pan1_only)
     speed = facts.speed_m_s if speed_m_s is None else float(speed_m_s)
     t0 = 0.0
     stop = facts.passage_time_s(speed) if stop_time_s is None else stop_time_s
@@ -242,6 +238,13 @@ def benchmark(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST,
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
+    if stop_time_s is not None:  # before any round: the direct run's window must be one every pantograph crosses
+        facts = scenario_facts(scenario, fmu_dir)
+        if stop_time_s * facts.speed_m_s <= facts.last_offset_m:
+            shortest = math.ceil(1e3 * facts.last_offset_m / facts.speed_m_s) / 1e3
+            raise ScenarioError(f"--stop-time {stop_time_s:g} s: the run would end before the last pantograph "
+                                f"({facts.last_offset_m:g} m behind the first) reaches the start of the first; "
+                                f"give more than {shortest:g} s")
     ctx = multiprocessing.get_context("spawn")
     cosim, direct = [], []
     inputs = None
@@ -425,11 +428,7 @@ def _direct_wall_time(scenario, stop_time_s, channels=None, fmu_dir=None) -> tup
             end = op.start_m + stop_time_s * op.speed_m_s + 1e-6
             # a window every pantograph crosses (the loader asks for one): from the start to where the last
             # one ends
-            last = max(p.offset_m for p in sc.pantographs)
-            if end - last <= op.start_m:
-                raise ValueError(f"--stop-time {stop_time_s:g} s: the run would end before the last pantograph "
-                                 f"({last:g} m behind the first) reaches the start of the first, {op.start_m:g} m; "
-                                 f"give more than {last / op.speed_m_s:.3g} s")
+            last = max(p.offset_m for p in sc.pantographs)  # benchmark() refused a run too short for it
             overrides += [f"operation.end_m={end}", f"output.statistics_start_m={op.start_m}",
                           f"output.statistics_end_m={end - last}"]
         scenario_run = load_scenario(path, overrides=overrides)
@@ -455,13 +454,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="with --benchmark: the FMU alone against the core in one process, in rounds taking turns")
     args = parser.parse_args(argv)
     _check_benchmark_options(parser, args)
-    with warnings.catch_warnings():  # a warning as one line of this script's, not Python's file:line form
-        warnings.showwarning = lambda message, *_a, **_k: print(f"run_cosim: warning: {message}", file=sys.stderr)
-        return _main(args)
-
-
-def _main(args: argparse.Namespace) -> int:
     try:
+        note = scenario_facts(args.scenario, args.fmu_dir).pan1_only()
+        if note:
+            print(f"run_cosim: warning: {note}", file=sys.stderr)
         if args.in_turns:
             _print_in_turns(overhead_in_turns(args.scenario, fmu_dir=args.fmu_dir))
             return 0
@@ -474,9 +470,9 @@ def _main(args: argparse.Namespace) -> int:
     except CoSimulationError as err:  # an FMU refused a step: its reason, not a traceback
         print(f"run_cosim: error: {err}", file=sys.stderr)
         return 1
-    except ValueError as err:  # a scenario or option the loader or a check refuses (ParameterError is one)
+    except ScenarioError as err:  # a scenario the loader refuses, or one this master cannot run as asked
         print(f"run_cosim: error: {err}", file=sys.stderr)
-        return 2
+        return 1
     print(f"{len(r.time_s) - 1} steps of {r.step_s} s in {r.wall_time_s:.1f} s (set-up {r.setup_time_s:.1f} s)")
     if r.statistics is not None:
         for key, value in r.statistics.as_dict().items():

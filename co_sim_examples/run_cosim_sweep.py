@@ -25,7 +25,7 @@ from pathlib import Path
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from co_sim_examples.host.coupling import DIST, ROOT, missing_fmus
+from co_sim_examples.host.coupling import DIST, ROOT, ScenarioError, missing_fmus, scenario_facts
 from co_sim_examples.run_cosim import stop_time_argument
 
 
@@ -116,6 +116,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"not found: {', '.join(missing)} (build the FMUs with build_fmu.py, or give --fmu-dir)")
     if args.scenario and not Path(args.scenario).is_file():
         parser.error(f"--scenario {args.scenario}: no such file")
+    try:
+        note = scenario_facts(args.scenario, args.fmu_dir).pan1_only()
+    except ScenarioError as err:
+        print(f"run_cosim_sweep: error: {err}", file=sys.stderr)
+        return 1
+    if note:
+        print(f"run_cosim_sweep: warning: {note}", file=sys.stderr)
     t0 = time.perf_counter()
     results = sweep(speeds, fmu_dir=args.fmu_dir, scenario=args.scenario, stop_time_s=args.stop_time,
                     workers=args.workers, scheduler=args.scheduler)

@@ -43,7 +43,7 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from co_sim_examples.host.coupling import DIST, missing_fmus, real_channels
+from co_sim_examples.host.coupling import DIST, ScenarioError, missing_fmus, real_channels, scenario_facts
 from co_sim_examples.host.ssp import write_ssp
 from co_sim_examples.run_cosim import stop_time_argument
 
@@ -196,8 +196,11 @@ def main(argv: list[str] | None = None) -> int:
     if missing:
         parser.error(f"not found: {', '.join(missing)} (build the FMUs with build_fmu.py)")
     try:
+        note = None if args.ssp is not None else scenario_facts(args.scenario, DIST).pan1_only()
+        if note:
+            print(f"run_libcosim: warning: {note}", file=sys.stderr)
         r = run(args.scenario, ssp=args.ssp, stop_time_s=args.stop_time)
-    except RuntimeError as err:  # libcosim refused the run: one line, not a traceback
+    except (RuntimeError, ScenarioError) as err:  # libcosim or the loader refused the run: one line
         print(f"run_libcosim: error: {err}", file=sys.stderr)
         return 1
     f = r.channels["catsim.pan1.contact_force"]

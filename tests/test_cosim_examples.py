@@ -452,9 +452,9 @@ def test_the_sweep_example_refuses_bad_arguments_before_its_cluster_starts(dist,
 
 def test_the_master_says_it_couples_pan1_only_and_refuses_a_benchmark_too_short_for_the_last(tmp_path):
     """FMUs built from a scenario of two pantographs 100 m apart, the master given no --scenario: it reads the
-    FMU's build scenario, warns in one line that the car body and the tunnel act on pan1 only, and a benchmark
-    whose 0.5 s (42 m) would end before the second pantograph reaches the first one's start is refused in one
-    line (it was a traceback)."""
+    FMU's build scenario (its passage, not the EN 50318 line's), warns in one line that the car body and the
+    tunnel act on pan1 only, and a benchmark whose 0.5 s (42 m) would end before the second pantograph reaches
+    the first one's start is refused in one line before any round (it was a traceback after one)."""
     from fmu_support import build_fmus
 
     two_mass = "masses_kg = [7.2, 15.0], stiffnesses_N_m = [4200.0, 50.0], dampings_Ns_m = [10.0, 90.0], " \
@@ -465,18 +465,20 @@ def test_the_master_says_it_couples_pan1_only_and_refuses_a_benchmark_too_short_
                         "output.statistics_start_m = 150.0\noutput.statistics_end_m = 200.0\n")
     dist = build_fmus(tmp_path / "dist", scenario=scenario)
     script = [sys.executable, str(ROOT / "co_sim_examples" / "run_cosim.py"), "--fmu-dir", str(dist)]
-    run = subprocess.run(script + ["--stop-time", "0.02", "--out", str(tmp_path / "o"), "--no-plots"],
+    # the whole passage of the FMU's own scenario: 130 .. 300 m at 300 km/h, 2.04 s (the EN 50318 line's 6.48 s
+    # ran the pantograph off this line)
+    run = subprocess.run(script + ["--out", str(tmp_path / "o"), "--no-plots"],
                          check=False, capture_output=True, text=True, cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     warned = [ln for ln in run.stderr.splitlines() if ln.startswith("run_cosim: warning:")]
     assert len(warned) == 1 and "2 pantographs" in warned[0] and "pan1 only" in warned[0], run.stderr
+    assert run.stdout.startswith("2040 steps of 0.001 s"), run.stdout
     header = (tmp_path / "o" / "cosim.csv").read_text().splitlines()[0]
-    assert "catsim.pan1.position" in header
     first = np.loadtxt(tmp_path / "o" / "cosim.csv", delimiter=",", skiprows=1, max_rows=1)
-    assert first[header.split(",").index("catsim.pan1.position")] == pytest.approx(130.0)  # the FMU's own start
+    assert first[header.split(",").index("catsim.pan1.position")] == pytest.approx(130.0)
     run = subprocess.run(script + ["--benchmark", "--stop-time", "0.5"], check=False, capture_output=True, text=True,
                          cwd=tmp_path)
-    assert run.returncode == 2 and run.stderr.strip().splitlines()[-1].startswith(
-        "run_cosim: error: --stop-time 0.5 s: the run would end before the last pantograph (100 m behind the first)"), \
-        run.stderr
-    assert "Traceback" not in run.stderr
+    assert run.returncode == 1 and run.stderr.strip().splitlines()[-1] == (
+        "run_cosim: error: --stop-time 0.5 s: the run would end before the last pantograph (100 m behind the first) "
+        "reaches the start of the first; give more than 1.2 s"), run.stderr
+    assert "Traceback" not in run.stderr and "three-FMU" not in run.stdout  # refused before any round ran

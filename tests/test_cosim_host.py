@@ -120,6 +120,10 @@ def test_a_master_given_no_scenario_reads_the_one_the_catenary_fmu_was_built_fro
     assert (facts.start_m, facts.speed_m_s) == (100.0, pytest.approx(250.0 / 3.6))
     assert coupling.scenario_facts(None, tmp_path).start_m == 30.0  # no FMU there: the bundled line
     assert coupling.scenario_facts(scenario, None).start_m == 100.0
+    # a measured line's data file is packed beside the scenario, which names it by its bare name
+    measured = build_fmus(tmp_path / "measured", only="catenary",
+                          scenario=ROOT / "catsim_core" / "scenarios" / "en50318_measured.toml")
+    assert coupling.scenario_facts(None, measured).pantographs == 1
 
 
 # ------------------------------------------------------------------------------------------------ master schedule

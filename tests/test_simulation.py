@@ -270,6 +270,16 @@ def test_pantograph_names_frame_files_and_the_first_lines_start_are_checked_at_l
         load_scenario(EN, ["pantographs[0].model=frame3d", "pantographs[0].masses_kg=[]",
                            "pantographs[0].frame3d=shinkansenn"])
     path.write_text(_with_trailing(100.0))
-    with pytest.raises(ParameterError, match=r"operation.start_m = 130.0 m is not allowed: >= where the first OCL starts, "
-                                             r"50 m, plus the last pantograph's offset 100 m = 150 m"):
+    with pytest.raises(ParameterError, match=r"operation.start_m = 130.0 m is not allowed: >= where the earliest OCL on the "
+                                             r"run's track starts, 50 m, plus the last pantograph's offset 100 m = "
+                                             r"150 m"):
         load_scenario(path, ["line.start_m=50", "operation.start_m=130", "operation.end_m=470"])
+
+
+def test_the_statistics_look_at_the_supports_of_the_lines_on_the_run_track() -> None:
+    """Support positions are along each OCL's own track: the crossing's pantograph runs on the side track, and
+    the main line's supports stand at positions along the main track (its X = 100 m support is not under the
+    pantograph), so only the side line's count; the overlap's two lines share the track."""
+    assert load_scenario(bundled_scenario("koyama2021_crossing")).run_track_lines == (1,)
+    assert load_scenario(bundled_scenario("overlap_section")).run_track_lines == (0, 1)
+    assert load_scenario(EN).run_track_lines == (0,)

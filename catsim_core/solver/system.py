@@ -113,8 +113,7 @@ class LineSystem:
     wire_index : WireIndex
         Plan index of the elements for the contact search.
     support_uz : ndarray (n_sup,) int
-        Reduced vertical DOF of every OCL's contact wire at each of its supports (steady arms), the main OCL's
-        first (``Model.support_x_m``, ``support_line``); -1 where constrained.
+        Vertical DOF of each OCL's contact wire at its supports, main OCL first (``Model.support_x_m``); -1: fixed.
     probe_dofs : ndarray (k,) int
         Reduced DOFs of a contact-wire node in the middle of the main line: where the length of the
         condensation windows is measured.

@@ -32,7 +32,12 @@ BUNDLED = ROOT / "catsim_core" / "scenarios" / "en50318_2002.toml"
 parameter is empty (a build from another scenario packs that one, :func:`master_scenario`)."""
 
 PACKED_SCENARIO = "resources/catsim_default_scenario.toml"
-"""Where CatenaryPantograph.fmu keeps its build scenario (the one it runs with ``scenario`` empty)."""
+"""Where CatenaryPantograph.fmu keeps its build scenario (the one it runs with ``scenario`` empty); the data
+files it names (a measured line's ``catsim_measured_*.csv``) lie beside it."""
+
+
+class ScenarioError(ValueError):
+    """A scenario a master cannot use (the loader's message, or a check of the master's own): one line."""
 
 BASE = ("dx", "dy", "dz", "vz", "roll", "pitch", "yaw")
 """The base-motion channels the car body hands to the catenary (``pan_base.<b>`` -> ``pan1.base.<b>``)."""
@@ -145,6 +150,8 @@ class ScenarioFacts:
     time_step_s : float
         The core's time step.
     pantographs : int
+    last_offset_m : float
+        How far the last pantograph runs behind the first (m).
     """
 
     speed_m_s: float
@@ -155,6 +162,16 @@ class ScenarioFacts:
     filter_cutoff_Hz: float
     time_step_s: float
     pantographs: int
+    last_offset_m: float = 0.0
+
+    def pan1_only(self) -> str | None:
+        """The masters' note for a scenario of several pantographs (their coupling table has one car body and
+        one tunnel lift, on pan1), or None."""
+        if self.pantographs < 2:
+            return None
+        return (f"the scenario has {self.pantographs} pantographs: this master couples the car body's base motion "
+                "and the tunnel's lift to pan1 only (the others run with their base at rest and no aerodynamic "
+                "lift) and records pan1's outputs and statistics")
 
     def passage_time_s(self, speed_m_s: float | None = None) -> float:
         """Time (s) from ``start_m`` to ``end_m`` at ``speed_m_s`` (default: the scenario's speed)."""
@@ -169,7 +186,7 @@ op, out = sc.operation, sc.output
 print(json.dumps({"speed_m_s": op.speed_m_s, "start_m": op.start_m, "end_m": op.end_m,
                   "statistics_start_m": out.statistics_start_m, "statistics_end_m": out.statistics_end_m,
                   "filter_cutoff_Hz": out.filter_cutoff_Hz, "time_step_s": sc.solver.time_step_s,
-                  "pantographs": len(sc.pantographs)}))
+                  "pantographs": len(sc.pantographs), "last_offset_m": max(p.offset_m for p in sc.pantographs)}))
 """
 
 
@@ -189,14 +206,16 @@ def master_scenario(scenario: str | Path | None, fmu_dir: str | Path | None) -> 
         yield BUNDLED
         return
     with zipfile.ZipFile(fmu) as archive, tempfile.TemporaryDirectory(prefix="catsim_master_") as tmp:
-        try:
-            data = archive.read(PACKED_SCENARIO)
-        except KeyError:
-            raise ValueError(f"{fmu} has no {PACKED_SCENARIO}: it is no CatenaryPantograph FMU of this catsim "
-                             "(python build_fmu.py builds one)") from None
-        path = Path(tmp) / Path(PACKED_SCENARIO).name
-        path.write_bytes(data)
-        yield path
+        if PACKED_SCENARIO not in archive.namelist():
+            raise ScenarioError(f"{fmu} has no {PACKED_SCENARIO}: it is no CatenaryPantograph FMU of this catsim "
+                                "(python build_fmu.py builds one)")
+        # the scenario and the data files beside it (it names them by their bare names), as the FMU finds them
+        folder = str(Path(PACKED_SCENARIO).parent) + "/"
+        for name in archive.namelist():
+            rest = name[len(folder):]
+            if name.startswith(folder + "catsim_") and "/" not in rest and not rest.endswith((".py", ".json")):
+                (Path(tmp) / rest).write_bytes(archive.read(name))
+        yield Path(tmp) / Path(PACKED_SCENARIO).name
 
 
 def scenario_facts(scenario: str | Path | None = None, fmu_dir: str | Path | None = None) -> ScenarioFacts:
@@ -224,7 +243,8 @@ def scenario_facts(scenario: str | Path | None = None, fmu_dir: str | Path | Non
                              check=False)
     if run.returncode != 0:
         lines = [ln for ln in run.stderr.strip().splitlines() if ln.strip()]
-        raise ValueError(lines[-1] if lines else f"cannot read scenario {path}")
+        where = "" if scenario else f"the scenario packed in {Path(fmu_dir or '') / 'CatenaryPantograph.fmu'}: "
+        raise ScenarioError(where + (lines[-1] if lines else f"cannot read scenario {path}"))
     return ScenarioFacts(**json.loads(run.stdout))
 
 
@@ -236,7 +256,8 @@ def component_parameters(facts: ScenarioFacts, scenario: str | Path | None = Non
     """The parameter values a master sets, per component (the fmpy master's and the SSP's parameter sets).
 
     All three get the train speed; the catenary the scenario (an absolute path: the FMU reads it from the
-    file system; empty: its bundled EN 50318 line); the car body the pantograph's start position.
+    file system; empty: the scenario it was built from, :func:`master_scenario`); the car body the pantograph's
+    start position.
 
     Parameters
     ----------
