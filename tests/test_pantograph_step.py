@@ -24,48 +24,18 @@ def crossing():
     return build_model(load_scenario(bundled_scenario("koyama2021_crossing")))
 
 
-@pytest.mark.parametrize("kernels", ["numpy", pytest.param("compiled", marks=needs_numba)])
-def test_frame_predictor_solves_its_newmark_equation(kernels: str) -> None:
-    model = build_model(load_scenario(bundled_scenario("koyama2021_crossing"), [f"solver.kernels={kernels}"]))
+def _predictor_against_its_equation(name: str, kernels: str, seed: int):
+    """A stepper of scenario ``name``, a state of random pantograph motion, its predictor ``q*`` and the dense
+    solve of the predictor's definition: S_p q* = f + M (c0 q + c2 q' + c3 q'') + C (c1 q + c4 q' + c5 q''),
+    S_p = K + c1 C + c0 M."""
+    model = build_model(load_scenario(bundled_scenario(name), [f"solver.kernels={kernels}"]))
     stepper = LinearizedStepper(model.system)
-    ops = stepper.pantographs
-    assert ops._frames[0] is not None  # the 330-DOF frame takes the banded path
-    assert (ops._rhs_kernel is not None) == (kernels == "compiled")
     state = stepper.initial_state()
-    rng = np.random.default_rng(7)
+    rng = np.random.default_rng(seed)
     n = model.system.pantographs[0].model.n_dof
     state.q[0], state.qd[0], state.qdd[0] = 1e-3 * rng.standard_normal((3, n))
     inp = PantographInputs(lift_N=12.0, base_dz_m=2e-3, base_vz_m_s=-0.05)
-    (q_star,) = ops.predictors(state, [inp])
-    # S_p q* = f + M (c0 q + c2 q' + c3 q'') + C (c1 q + c4 q' + c5 q''), S_p = K + c1 C + c0 M
-    ps = model.system.pantographs[0]
-    p, nm = ps.model, model.system.plan.newmark
-    f = p.force(ps.lift_N + inp.lift_N, inp.base_dz_m, inp.base_vz_m_s)
-    q, qd, qdd = state.q[0], state.qd[0], state.qdd[0]
-    rhs = (f + p.mass_kg @ (nm.c0 * q + nm.c2 * qd + nm.c3 * qdd)
-           + p.damping @ (nm.c1 * q + nm.c4 * qd + nm.c5 * qdd))
-    s_p = p.stiffness + nm.c1 * p.damping + nm.c0 * p.mass_kg
-    expected = np.linalg.solve(s_p, rhs)
-    np.testing.assert_allclose(q_star, expected, rtol=0.0, atol=1e-11 * np.abs(expected).max())
-    # the responses' rows S_p^-1 come from the same factor: S_p S_p^-1 = I
-    np.testing.assert_allclose(s_p @ ops.s_inv[0], np.eye(n), rtol=0.0, atol=1e-10)
-
-
-@pytest.mark.parametrize("kernels", ["numpy", pytest.param("compiled", marks=needs_numba)])
-def test_dense_predictor_and_update_solve_their_newmark_equations(kernels: str) -> None:
-    """The two-mass pantograph (dense, 2 DOF): the predictor (one compiled call with the compiled kernels)
-    solves S_p q* = f + M (c0 q + c2 q' + c3 q'') + C (c1 q + c4 q' + c5 q''); the update gives
-    q = q* - response and Newmark's a = c0 dq - c2 v - c3 a_n, v = c1 dq - c4 v - c5 a_n."""
-    model = build_model(load_scenario(bundled_scenario("en50318_2002"), [f"solver.kernels={kernels}"]))
-    stepper = LinearizedStepper(model.system)
-    ops = stepper.pantographs
-    assert ops._frames[0] is None and (ops._dense_kernels is not None) == (kernels == "compiled")
-    state = stepper.initial_state()
-    rng = np.random.default_rng(11)
-    n = model.system.pantographs[0].model.n_dof
-    state.q[0], state.qd[0], state.qdd[0] = 1e-3 * rng.standard_normal((3, n))
-    inp = PantographInputs(lift_N=12.0, base_dz_m=2e-3, base_vz_m_s=-0.05)
-    (q_star,) = ops.predictors(state, [inp])
+    (q_star,) = stepper.pantographs.predictors(state, [inp])
     ps = model.system.pantographs[0]
     p, nm = ps.model, model.system.plan.newmark
     f = p.force(ps.lift_N + inp.lift_N, inp.base_dz_m, inp.base_vz_m_s)
@@ -73,8 +43,32 @@ def test_dense_predictor_and_update_solve_their_newmark_equations(kernels: str) 
     rhs = (f + p.mass_kg @ (nm.c0 * q + nm.c2 * qd + nm.c3 * qdd)
            + p.damping @ (nm.c1 * q + nm.c4 * qd + nm.c5 * qdd))
     s_p = p.stiffness + nm.c1 * p.damping + nm.c0 * p.mass_kg
-    np.testing.assert_allclose(q_star, np.linalg.solve(s_p, rhs), rtol=1e-13, atol=0.0)
-    response = 1e-4 * rng.standard_normal(n)
+    return stepper, state, q_star, np.linalg.solve(s_p, rhs), s_p, (q, qd, qdd), nm, rng
+
+
+@pytest.mark.parametrize("kernels", ["numpy", pytest.param("compiled", marks=needs_numba)])
+def test_frame_predictor_solves_its_newmark_equation(kernels: str) -> None:
+    stepper, _state, q_star, expected, s_p, _q, _nm, _rng = _predictor_against_its_equation(
+        "koyama2021_crossing", kernels, 7)
+    ops = stepper.pantographs
+    assert ops._frames[0] is not None  # the 330-DOF frame takes the banded path
+    assert (ops._rhs_kernel is not None) == (kernels == "compiled")
+    np.testing.assert_allclose(q_star, expected, rtol=0.0, atol=1e-11 * np.abs(expected).max())
+    # the responses' rows S_p^-1 come from the same factor: S_p S_p^-1 = I
+    np.testing.assert_allclose(s_p @ ops.s_inv[0], np.eye(len(q_star)), rtol=0.0, atol=1e-10)
+
+
+@pytest.mark.parametrize("kernels", ["numpy", pytest.param("compiled", marks=needs_numba)])
+def test_dense_predictor_and_update_solve_their_newmark_equations(kernels: str) -> None:
+    """The two-mass pantograph (dense, 2 DOF): the predictor (one compiled call with the compiled kernels)
+    solves its equation; the update gives q = q* - response and Newmark's a = c0 dq - c2 v - c3 a_n,
+    v = c1 dq - c4 v - c5 a_n."""
+    stepper, state, q_star, expected, _s_p, (q, qd, qdd), nm, rng = _predictor_against_its_equation(
+        "en50318_2002", kernels, 11)
+    ops = stepper.pantographs
+    assert ops._frames[0] is None and (ops._dense_kernels is not None) == (kernels == "compiled")
+    np.testing.assert_allclose(q_star, expected, rtol=1e-13, atol=0.0)
+    response = 1e-4 * rng.standard_normal(len(q_star))
     ops.update(state, [q_star], [response])
     du = q_star - response - q
     np.testing.assert_allclose(state.q[0], q_star - response, rtol=1e-15, atol=0.0)
