@@ -499,8 +499,15 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     use_user_cache()
     _check_json_target(args.json)
+    given = [name for name, v in (("--set", args.set), ("--scenario", args.scenario), ("--threads", args.threads),
+                                  ("--mode", args.mode != "linearized"), ("--repeat", args.repeat != 1)) if v]
+    if args.sweep_cases and given:
+        raise ValueError(f"--sweep-cases times the shipped study of EN 50318 passages and takes --workers only, not "
+                         f"{', '.join(given)}")
+    if not args.sweep_cases and args.workers is not None:
+        raise ValueError("--workers goes with --sweep-cases (the Dask workers of the study it times)")
     if args.sweep_cases:
-        result = bench.sweep_speedup(workers=args.workers, n_cases=args.sweep_cases)
+        result = bench.sweep_speedup(workers=args.workers or 2, n_cases=args.sweep_cases)
         print(_table([(key, _format_value(value)) for key, value in result.items()], right=(False, True)))
         if args.json is not None:
             write_json(args.json, result)
@@ -545,9 +552,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         except ImportError:
             raise ValueError("catsim sweep needs dask.distributed: pip install 'catsim[sweep]' (or use --serial)") \
                 from None
+    if args.serial and args.scheduler:
+        raise ValueError("--serial runs the cases in this process; --scheduler would run them on a cluster: give one")
     st = studies.load_study(args.study)
     out = ensure_output_dir(args.out)
-    print(f"{len(st.cases)} cases of {st.source.name} ({', '.join(st.keys) or 'no key'} varied), "
+    print(f"{len(st.cases)} case{'s' if len(st.cases) != 1 else ''} of {st.source.name} ({', '.join(st.keys) or 'no key'} varied), "
           f"{'serially' if args.serial else args.scheduler or f'{args.workers or os.cpu_count()} local workers'}",
           flush=True)
     with _StudyBar() as bar:
@@ -654,8 +663,8 @@ def _parser() -> argparse.ArgumentParser:
     ben.add_argument("--sweep-cases", type=_positive_int, metavar="N",
                      help="instead: time a study of N EN 50318 passages (200 to 340 km/h) on --workers Dask "
                           "workers against the same N serially, and print the speed-up")
-    ben.add_argument("--workers", type=_positive_int, default=2, metavar="N",
-                     help="with --sweep-cases: Dask worker processes (default: %(default)s)")
+    ben.add_argument("--workers", type=_positive_int, default=None, metavar="N",
+                     help="with --sweep-cases: Dask worker processes (default: 2)")
     ben.set_defaults(func=_cmd_bench)
 
     swp = commands.add_parser("sweep", help="run a parameter study on dask.distributed",

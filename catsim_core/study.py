@@ -61,7 +61,7 @@ from typing import Any
 import numpy as np
 
 from catsim_core.history import named_channels
-from catsim_core.params import ParameterError, apply_overrides, load_toml, shipped_toml, toml_value
+from catsim_core.params import InputWarning, ParameterError, apply_overrides, load_toml, shipped_toml, toml_value
 from catsim_core.results import write_json, write_timeseries_csv
 from catsim_core.scenario import load_scenario, scenario_path, scenario_table
 
@@ -148,6 +148,11 @@ def _check_value(scenario: Path, key: str, value: Any, where: str, study_file: P
     check across fields (a window start beyond the base's end, say) may pass with the case's other values, so
     each case's whole set is judged by :func:`_refusal` (before, a study could never move the evaluation
     window below the base's start)."""
+    if isinstance(value, Mapping):  # TOML made a table of it: most often a dotted key written without quotes
+        inner = ", ".join(f"{k} = ..." for k in value)
+        raise ParameterError(f"{where}: {key} = {{{inner}}} is a table, not a value: a dotted key must be quoted in a "
+                             f"study file, e.g. \"{key}.{next(iter(value), 'key')}\" = ... [in {study_file}]", key=key,
+                             value=value, source=str(study_file))
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -180,9 +185,9 @@ def _sample_size(sample: Mapping[str, Any], study_file: Path) -> tuple[int, int]
     if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= 100_000:
         raise ParameterError(f"[sample]: n = {n!r} must be a whole number of samples, 1 to 100000 [in {study_file}]",
                              key="sample.n", value=n, source=str(study_file))
-    if not isinstance(seed, int) or isinstance(seed, bool):
-        raise ParameterError(f"[sample]: seed = {seed!r} must be a whole number [in {study_file}]", key="sample.seed",
-                             value=seed, source=str(study_file))
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ParameterError(f"[sample]: seed = {seed!r} must be a whole number >= 0 [in {study_file}]",
+                             key="sample.seed", value=seed, source=str(study_file))
     return n, seed
 
 
@@ -334,6 +339,12 @@ def load_study(path: str | Path) -> Study:
 
 def _check_part_types(grid: Any, explicit: Any, source: Path) -> None:
     """``[grid]`` must be a table of non-empty lists, ``cases`` an array of tables."""
+    if isinstance(grid, Mapping):
+        for key, values in grid.items():
+            if isinstance(values, Mapping):  # a dotted key without quotes
+                raise ParameterError(f"[grid]: {key} is a table: a dotted key must be quoted in a study file, e.g. "
+                                     f"\"{key}.{next(iter(values), 'key')}\" = [...] [in {source}]", key=key,
+                                     source=str(source))
     if not isinstance(grid, Mapping) or not all(isinstance(v, list) and v for v in grid.values()):
         raise ParameterError(f"[grid]: every key takes a non-empty list of values, e.g. \"operation.speed_km_h\" = "
                              f"[250.0, 300.0] [in {source}]", key="grid", source=str(source))
@@ -388,15 +399,20 @@ def _combined_cases(points: list[dict[str, Any]], explicit_rows: list[tuple[dict
                     samples: list[dict[str, Any]]) -> list[Case]:
     """Every grid point with every explicit case (its values and scenario) and every draw, one case per
     resolved scenario (the first of equal ones), each marked with why its scenario refuses it, if it does."""
-    cases, seen = [], set()
+    cases, seen, repeated = [], set(), 0
     for point, (row, own), drawn in itertools.product(points, explicit_rows, samples):
         values = {**point, **row, **drawn}
         overrides = tuple(_override(k, v) for k, v in values.items())
         cid = case_id(own, overrides)
         if cid in seen:  # the same resolved scenario twice: one case
+            repeated += 1
             continue
         seen.add(cid)
         cases.append(Case(cid, values, str(own), overrides, _refusal(own, overrides)))
+    if repeated:  # said, since a sample's or a grid's count then differs from the cases run
+        warnings.warn(f"{repeated} of the study's {len(cases) + repeated} combinations resolve to the scenario of an "
+                      f"earlier one (equal values, a value equal to the scenario's own, or equal draws of a choice) "
+                      f"and are run once: {len(cases)} cases, one row each in results.csv", InputWarning, stacklevel=3)
     return cases
 
 

@@ -464,7 +464,7 @@ class CatsimSlave(Fmi2Slave):
             if not math.isfinite(v):
                 return f"input {s.name} = {v!r} is not finite; fmi2DoStep({t}, {h}) refused"
             if not (s.min is None or v >= s.min) or not (s.max is None or v <= s.max):
-                return (f"input {s.name} = {v!r} {s.unit} is outside its range {s.range_text()}; "
+                return (f"input {s.name} = {_with_unit(v, s.unit)} is outside its range {s.range_text()}; "
                         f"fmi2DoStep({t}, {h}) refused")
         return None
 
@@ -564,7 +564,7 @@ def _checked_value(spec: VarSpec, value):
     # a parameter passes the setter's range check on the way in; a state file must pass it too (a CarBody
     # wavelength of 0 from a state would divide by zero at the next step)
     if spec.causality == "parameter" and spec.kind in ("Real", "Integer") and not spec.admits(float(value)):
-        raise ValueError(f"saved {spec.name} = {value!r} {spec.unit} is outside its range {spec.range_text()}")
+        raise ValueError(f"saved {spec.name} = {_with_unit(value, spec.unit)} is outside its range {spec.range_text()}")
     return float(value) if spec.kind == "Real" else value
 
 
@@ -582,7 +582,7 @@ def _attr_setter(slave: CatsimSlave, spec: VarSpec):
         if spec.causality == "parameter" and spec.kind in ("Real", "Integer"):
             value = float(value) if spec.kind == "Real" else int(value)
             if not spec.admits(value):
-                slave.log_error(f"parameter {spec.name} = {value!r} {spec.unit} is outside its range "
+                slave.log_error(f"parameter {spec.name} = {_with_unit(value, spec.unit)} is outside its range "
                                 f"{spec.range_text()}; the value is ignored (it stays {getattr(slave, spec.attr)!r})")
                 return
         setattr(slave, spec.attr, value)
@@ -707,3 +707,8 @@ def _decode(x, arrays: list):
             raise StateFileError(f"catsim FMU state with a bad {tag!r} entry") from None
         raise StateFileError(f"catsim FMU state with an unknown entry {tag!r} in its header")
     return x
+
+
+def _with_unit(value, unit: str) -> str:
+    """``value`` as Python writes it, and its unit after one space if it has one (no double space without)."""
+    return f"{value!r} {unit}" if unit else repr(value)

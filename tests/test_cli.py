@@ -682,3 +682,18 @@ def test_a_failing_quantity_prints_the_digits_that_put_it_outside(monkeypatch: p
     code, stdout, _ = _main(["validate", "en50318"])
     row = next(line for line in stdout.splitlines() if line.endswith("FAIL"))
     assert code == 1 and f"{q['value']:.10g}" in row and f"{q['min']:.10g} .. {q['max']:.10g}" in row, row
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["bench", "--sweep-cases", "1", "--set", "nosuch.key=1"],
+     "--sweep-cases times the shipped study of EN 50318 passages and takes --workers only, not --set"),
+    (["bench", "--sweep-cases", "1", "--mode", "nonlinear", "--threads", "2"], "not --threads, --mode"),
+    (["bench", "--workers", "3"], "--workers goes with --sweep-cases"),
+    (["sweep", "speed_sweep", "--out", "OUT", "--serial", "--scheduler", "tcp://127.0.0.1:1"],
+     "--serial runs the cases in this process; --scheduler would run them on a cluster: give one"),
+])
+def test_options_that_would_be_ignored_are_refused(args, message, tmp_path: Path) -> None:
+    """QA: `bench --sweep-cases` ran with --set, --scenario, --mode, --threads and --repeat ignored (a misspelt
+    key included), --workers without it was ignored, and `sweep --serial --scheduler` ignored the scheduler."""
+    code, _, stderr = _main([str(tmp_path / "o") if a == "OUT" else a for a in args])
+    assert code == 2 and message in stderr and stderr.count("\n") == 1, stderr

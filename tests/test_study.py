@@ -459,3 +459,37 @@ def test_a_scheduler_address_that_never_answers_is_given_up(tmp_path, monkeypatc
     finally:
         server.close()
     assert time.monotonic() - t0 < 20
+
+
+def test_study_files_with_unquoted_dotted_keys_negative_seeds_or_repeated_cases(tmp_path):
+    """QA of studies: a dotted key without quotes (TOML makes a table of it) was a TypeError traceback in
+    [[cases]], [grid] and [sample], and a misleading [grid] message; a negative seed was scipy's bare message;
+    combinations that resolve to one scenario were merged without a word."""
+    import warnings
+
+    from catsim_core.params import InputWarning, ParameterError
+
+    study = tmp_path / "s.toml"
+    for body, message in (
+            ('[[cases]]\noperation.speed_km_h = 200.0\n',
+             (r'\[\[cases\]\] 1: operation = \{speed_km_h = \.\.\.\} is a table, not a value: a dotted key must be '
+             r'quoted in a study file, e.g. "operation.speed_km_h" = \.\.\.')),
+            ('[grid]\noperation.speed_km_h = [200.0]\n',
+             (r'\[grid\]: operation is a table: a dotted key must be quoted in a study file, e.g. '
+             r'"operation.speed_km_h" = \[\.\.\.\]')),
+            ('[grid]\n"operation" = [{speed_km_h = 200.0}]\n', r"\[grid\]: operation = \{speed_km_h = \.\.\.\} is a table"),
+            ('[sample]\nn = 2\nseed = -1\n"line.presag_m" = {uniform = [0.0, 0.05]}\n',
+             r"\[sample\]: seed = -1 must be a whole number >= 0")):
+        study.write_text('scenario = "en50318_2002"\n' + body)
+        with pytest.raises(ParameterError, match=message):
+            load_study(study)
+    study.write_text('scenario = "en50318_2002"\n[[cases]]\n"operation.speed_km_h" = 300.0\n[[cases]]\n'
+                     '"line.presag_m" = 0.055\n[[cases]]\n"line.presag_m" = 0.02\n')
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        cases = load_study(study).cases
+    assert len(cases) == 2  # 300 km/h and a presag of 0.055 m are the scenario's own values
+    said = [str(w.message) for w in caught if issubclass(w.category, InputWarning)]
+    assert said == [("1 of the study's 3 combinations resolve to the scenario of an earlier one (equal values, a "
+                    "value equal to the scenario's own, or equal draws of a choice) and are run once: 2 cases, one "
+                    "row each in results.csv")], said
