@@ -149,9 +149,10 @@ def _stage_layout(tmp: Path, scenario: Path):
 
 
 def _staged_data_files(table: dict, folder: Path) -> tuple[dict, list[Path]]:
-    """The data files a resolved scenario names (``[line.measured] file``, also of ``[[lines]]``; absolute after
-    :func:`catsim_core.scenario.scenario_table`) copied into ``folder`` as ``catsim_measured_<k>_<name>``, and the
-    table naming those copies, which sit beside the bundled scenario in the FMU's resources."""
+    """The data files a resolved scenario names (``[line.measured] file``, also of ``[[lines]]``, and a 3D
+    pantograph's ``frame3d`` file; absolute after :func:`catsim_core.scenario.scenario_table`) copied into
+    ``folder`` as ``catsim_measured_<k>_<name>`` and ``catsim_frame3d_<k>_<name>``, and the table naming those
+    copies, which sit beside the bundled scenario in the FMU's resources."""
     lines = [table["line"]] if isinstance(table.get("line"), dict) else list(table.get("lines", []))
     staged = []
     for k, line in enumerate(lines):
@@ -161,6 +162,15 @@ def _staged_data_files(table: dict, folder: Path) -> tuple[dict, list[Path]]:
             target = folder / f"catsim_measured_{k}_{source.name}"
             shutil.copyfile(source, target)
             measured["file"] = target.name
+            staged.append(target)
+    # a 3D pantograph's own parameter file (a bundled name needs nothing): the FMU's host may be elsewhere
+    for k, pan in enumerate(table.get("pantographs", [])):
+        name = pan.get("frame3d") if isinstance(pan, dict) else None
+        if isinstance(name, str) and name.endswith(".toml"):
+            source = Path(name)
+            target = folder / f"catsim_frame3d_{k}_{source.name}"
+            shutil.copyfile(source, target)
+            pan["frame3d"] = target.name
             staged.append(target)
     return table, staged
 

@@ -530,7 +530,7 @@ class PantographParams:
         if self.model == "frame3d":
             bundled = sorted(p.stem for p in (Path(__file__).parent / "pantograph" / "data").glob("*.toml"))
             allowed = (f"a bundled 3D pantograph name ({', '.join(bundled)}) or an existing TOML file (a relative "
-                       "path from the working folder), for model = 'frame3d'")
+                       "path from the scenario file's folder), for model = 'frame3d'")
             if not self.frame3d:
                 raise parameter_error("frame3d", "", "", allowed)
             # checked here, with its key: the model reads the file only when it is built, after the loader
@@ -996,8 +996,9 @@ def _scenario_table(path: Path, chain: tuple[Path, ...]) -> dict[str, Any]:
 
 def _resolve_data_files(table: dict[str, Any], path: Path) -> dict[str, Any]:
     """``table`` (read from ``path``) with the data files it names (``[line.measured] file``, also of
-    ``[[lines]]``) made absolute, relative to ``path``'s folder: a scenario that starts from it as its
-    ``base`` finds them. A copy where anything changes; values of the wrong type are left to the loader."""
+    ``[[lines]]``, and a 3D pantograph's ``frame3d`` TOML file) made absolute, relative to ``path``'s folder: a
+    scenario that starts from it as its ``base`` finds them, wherever it runs from. A copy where anything
+    changes; values of the wrong type are left to the loader."""
     def resolved(line: Any) -> Any:
         measured = line.get("measured") if isinstance(line, Mapping) else None
         if not isinstance(measured, Mapping):
@@ -1007,11 +1008,19 @@ def _resolve_data_files(table: dict[str, Any], path: Path) -> dict[str, Any]:
             return line
         return {**line, "measured": {**measured, "file": str((path.parent / file).resolve())}}
 
+    def frame_file(pan: Any) -> Any:
+        name = pan.get("frame3d") if isinstance(pan, Mapping) else None
+        if not isinstance(name, str) or not name.endswith(".toml") or Path(name).is_absolute():
+            return pan  # a bundled name, or already absolute
+        return {**pan, "frame3d": str((path.parent / name).resolve())}
+
     out = dict(table)
     if "line" in out:
         out["line"] = resolved(out["line"])
     if isinstance(out.get("lines"), list):
         out["lines"] = [resolved(ln) for ln in out["lines"]]
+    if isinstance(out.get("pantographs"), list):
+        out["pantographs"] = [frame_file(p) for p in out["pantographs"]]
     return out
 
 

@@ -392,3 +392,27 @@ def test_a_cosimulation_error_survives_pickling_with_its_fields():
         ("fmi2SetReal", 3, "car_body", 0.25, "input out of range")
     assert str(back) == "car_body: fmi2SetReal at t = 0.25 s answered error: input out of range"
     assert repr(back) == f"CoSimulationError({str(back)!r})"  # what a sweep's recorded failure shows
+
+
+def test_a_3d_pantograph_file_is_found_beside_its_scenario_and_packed_into_the_fmu(tmp_path, monkeypatch):
+    """A scenario naming its own 3D pantograph file by a relative path: the path is the scenario folder's (it
+    was the working folder's), and build_fmu.py packs the file beside the FMU's scenario (it packed none, so
+    the FMU needed the file at the build's path on its host); a master reads the packed scenario with it."""
+    from fmu_support import build_fmus
+
+    from catsim_core.scenario import load_scenario
+
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    (folder / "my_frame.toml").write_bytes((ROOT / "catsim_core" / "pantograph" / "data" / "shinkansen.toml").read_bytes())
+    scenario = folder / "s.toml"
+    scenario.write_text('base = "koyama2021_crossing"\n[[pantographs]]\nname = "mine"\nmodel = "frame3d"\n'
+                        'frame3d = "my_frame.toml"\nstatic_uplift_N = 54.0\n')
+    monkeypatch.chdir(tmp_path)  # not the scenario's folder
+    assert load_scenario(scenario).pantographs[0].frame3d == str((folder / "my_frame.toml").resolve())
+    dist = build_fmus(tmp_path / "dist", only="catenary", scenario=scenario)
+    with zipfile.ZipFile(dist / "CatenaryPantograph.fmu") as archive:
+        assert "resources/catsim_frame3d_0_my_frame.toml" in archive.namelist()
+        packed = archive.read("resources/catsim_default_scenario.toml").decode()
+    assert 'frame3d = "catsim_frame3d_0_my_frame.toml"' in packed
+    assert coupling.scenario_facts(None, dist).pantographs == 1
