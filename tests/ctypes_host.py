@@ -9,8 +9,10 @@ It needs no numpy and no fmpy, so it runs in a Python that lacks what the FMU ne
 environment, an older interpreter): the host-requirement tests use it to see what such a host is told.
 """
 
+import atexit
 import ctypes
 import pathlib
+import shutil
 import sys
 import tempfile
 import zipfile
@@ -55,6 +57,8 @@ def _free(address):
 def main(argv):
     fmu, steps = argv[1], int(argv[2]) if len(argv) > 2 else 0
     folder = pathlib.Path(tempfile.mkdtemp(prefix="ctypes_host_"))
+    # removed at exit, after the FMU's own exit handlers (registered later, run earlier): every run left one
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
     with zipfile.ZipFile(fmu) as z:
         z.extractall(folder)
         text = z.read("modelDescription.xml").decode()
