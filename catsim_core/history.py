@@ -154,8 +154,16 @@ class PassageHistory:
 
     def dropper_index_in_line(self) -> NDArray[np.intp]:
         """Index of each dropper within its OCL (``k`` of ``dropper{k}``), shape (n_d,)."""
-        first = np.searchsorted(self.dropper_line, self.dropper_line, side="left")
-        return np.arange(len(self.dropper_line)) - first
+        return _index_in_line(self.dropper_line)
+
+    def support_index_in_line(self) -> NDArray[np.intp]:
+        """Index of each support within its OCL (``k`` of ``support{k}``), shape (n_sup,)."""
+        return _index_in_line(np.asarray(self.support_line))
+
+
+def _index_in_line(lines: NDArray[np.intp]) -> NDArray[np.intp]:
+    """Each item's index among those of its OCL, for ``lines`` (the OCL of each item) non-decreasing."""
+    return np.arange(len(lines)) - np.searchsorted(lines, lines, side="left")
 
 
 Scope = Literal["pantograph", "pantograph_line", "support", "dropper", "droppers"]
@@ -269,11 +277,8 @@ def named_channels(history: PassageHistory) -> TimeHistory:
         if history.parts_resolved(i):
             for li, line in enumerate(history.lines):
                 add("pantograph_line", f"pan{i + 1}.{line}.", (i, li), pantograph=pantograph, line=line)
-    lines = np.asarray(history.support_line)
-    for j in range(len(history.support_x_m)):
-        li = int(lines[j])
-        k = j - int(np.searchsorted(lines, li, side="left"))  # its index within its OCL
-        add("support", f"support{k}." if li == 0 else f"{history.lines[li]}.support{k}.", (j,), k=k,
+    for j, (li, k) in enumerate(zip(np.asarray(history.support_line), history.support_index_in_line())):
+        add("support", f"support{k}." if li == 0 else f"{history.lines[li]}.support{k}.", (j,), k=int(k),
             line=history.lines[li], x_m=float(history.support_x_m[j]))
     for j, (li, k) in enumerate(zip(history.dropper_line, history.dropper_index_in_line())):
         line_prefix = "" if li == 0 else f"{history.lines[li]}."
