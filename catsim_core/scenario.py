@@ -863,9 +863,8 @@ class Scenario:
 
     @property
     def wave_speed_m_s(self) -> float:
-        """Transverse wave speed of the contact wire, ``sqrt(T / rho_A)`` (m/s)."""
-        cw = self.main_line.contact_wire
-        return math.sqrt(cw.tension_N / cw.resolved().mass_per_length_kg_m)
+        """Transverse wave speed of the main line's contact wire, ``sqrt(T / rho_A)`` (m/s)."""
+        return self.wave_speeds_m_s[0]
 
     @property
     def step_travel_m(self) -> float:
@@ -992,6 +991,19 @@ def _scenario_table(path: Path, chain: tuple[Path, ...]) -> dict[str, Any]:
     ``chain`` holds the files that named this one as their base, to refuse a cycle.
     """
     return _with_base(load_toml(path), path, chain)
+
+
+def data_files(table: Mapping[str, Any], folder: Path) -> list[Path]:
+    """The files a scenario table names and a run reads (a line's ``[line.measured] file``, also of
+    ``[[lines]]``, and a 3D pantograph's ``frame3d`` TOML file), relative ones from ``folder``; after
+    :func:`scenario_table` they are absolute already."""
+    lines = [table.get("line")] + list(table.get("lines") or [])
+    measured = [ln["measured"].get("file") for ln in lines
+                if isinstance(ln, Mapping) and isinstance(ln.get("measured"), Mapping)]
+    frames = [p.get("frame3d") for p in table.get("pantographs") or [] if isinstance(p, Mapping)]
+    names = [n for n in measured if isinstance(n, str) and n]
+    names += [n for n in frames if isinstance(n, str) and n.endswith(".toml")]  # not a bundled name
+    return [Path(n) if Path(n).is_absolute() else folder / n for n in names]
 
 
 def _resolve_data_files(table: dict[str, Any], path: Path) -> dict[str, Any]:

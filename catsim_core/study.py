@@ -63,7 +63,7 @@ import numpy as np
 from catsim_core.history import named_channels
 from catsim_core.params import InputWarning, ParameterError, apply_overrides, load_toml, shipped_toml, toml_value
 from catsim_core.results import write_json, write_timeseries_csv
-from catsim_core.scenario import load_scenario, scenario_path, scenario_table
+from catsim_core.scenario import data_files, load_scenario, scenario_path, scenario_table
 
 __all__ = ["Case", "CaseTask", "Study", "StudyProgress", "bundled_study", "case_id", "case_summary", "load_study",
            "run_case", "run_study"]
@@ -231,11 +231,12 @@ def _quantile(kind: str, args: list[Any], x: float) -> Any:
 
 def case_id(scenario: str | Path, overrides: Sequence[str]) -> str:
     """The hash naming a case's folder: its scenario file resolved (base merged in), its overrides applied, and
-    the bytes of the data files it names by path (``[line.measured] file``): the table holds only their paths,
+    the bytes of the data files it names by path (``[line.measured] file``, a 3D pantograph's TOML file,
+    :func:`catsim_core.scenario.data_files`): the table holds only their paths,
     so a measurement file changed under the same name would otherwise find the old results cached; and the
     version and code of the catsim that runs it (:func:`source_digest`)."""
     table = apply_overrides(scenario_table(scenario), list(overrides))
-    files = _data_files(table, Path(scenario).parent)
+    files = data_files(table, Path(scenario).parent)
     if files:
         table["__data_files__"] = {str(p): _file_digest(p) for p in files}
     # and the code that runs it: results cached by another catsim (an upgrade, an edited checkout) are run again
@@ -271,18 +272,6 @@ def _installed_code_digest() -> str:
 
     libraries = ",".join(f"{n}={version(n)}" for n in ("numpy", "scipy", "numba"))
     return f"{catsim_core.__version__}:{source_digest(Path(catsim_core.__file__).parent)}:{libraries}"
-
-
-def _data_files(table: Mapping[str, Any], folder: Path) -> list[Path]:
-    """The measured-geometry files the lines of a resolved scenario table name (relative ones from ``folder``)."""
-    lines = [table.get("line")] + list(table.get("lines") or [])
-    out = []
-    for line in lines:
-        measured = line.get("measured") if isinstance(line, Mapping) else None
-        if isinstance(measured, Mapping) and isinstance(measured.get("file"), str):
-            path = Path(measured["file"])
-            out.append(path if path.is_absolute() else folder / path)
-    return out
 
 
 def _file_digest(path: Path) -> str:

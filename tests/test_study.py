@@ -493,3 +493,19 @@ def test_study_files_with_unquoted_dotted_keys_negative_seeds_or_repeated_cases(
     assert said == [("1 of the study's 3 combinations resolve to the scenario of an earlier one (equal values, a "
                     "value equal to the scenario's own, or equal draws of a choice) and are run once: 2 cases, one "
                     "row each in results.csv")], said
+
+
+def test_a_changed_3d_pantograph_file_changes_the_case_id(tmp_path):
+    """The case id hashes every file a scenario reads by path (catsim_core.scenario.data_files): a 3D
+    pantograph's own TOML file too, not only measured lines."""
+    from catsim_core.study import case_id
+
+    frame = tmp_path / "frame.toml"
+    source = Path(__file__).resolve().parents[1] / "catsim_core" / "pantograph" / "data" / "shinkansen.toml"
+    frame.write_bytes(source.read_bytes())
+    scenario = tmp_path / "s.toml"
+    scenario.write_text('base = "koyama2021_crossing"\n[[pantographs]]\nname = "mine"\nmodel = "frame3d"\n'
+                        'frame3d = "frame.toml"\nstatic_uplift_N = 54.0\n')
+    first = case_id(scenario, [])
+    frame.write_bytes(source.read_bytes() + b"\n# changed\n")
+    assert case_id(scenario, []) != first
