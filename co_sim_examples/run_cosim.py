@@ -93,7 +93,7 @@ class CoSimResult:
 def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed_m_s: float | None = None,
         stop_time_s: float | None = None, step_s: float = 1e-3, car_body: bool = True, tunnel: bool = True,
         car_parameters: dict | None = None, aero_parameters: dict | None = None,
-        out_dir: str | Path | None = None, plots: bool = False) -> CoSimResult:
+        out_dir: str | Path | None = None, plots: bool = False, facts: ScenarioFacts | None = None) -> CoSimResult:
     """Couple the three FMUs at fixed steps and return the time histories and the contact-force statistics.
 
     Parameters
@@ -114,6 +114,9 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed
         Further parameters of the car body and of the tunnel, by FMI name.
     out_dir : path, optional
         Write ``cosim.csv`` (and ``contact_force.png`` if ``plots``) there.
+    facts : ScenarioFacts, optional
+        ``scenario_facts(scenario, fmu_dir)``, if the caller has read them already (each reading starts an
+        interpreter, 0.7 s).
 
     Notes
     -----
@@ -123,7 +126,8 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed
     34.6343 N, actual maximum 228.173 N and minimum 61.2888 N, and no contact loss, from 1440 samples
     (``python co_sim_examples/run_cosim.py``, measured).
     """
-    facts = scenario_facts(scenario, fmu_dir)  # with several pantographs, pan1 only (ScenarioFacts.pan1_only)
+    if facts is None:  # with several pantographs, pan1 only (ScenarioFacts.pan1_only)
+        facts = scenario_facts(scenario, fmu_dir)
     speed = facts.speed_m_s if speed_m_s is None else float(speed_m_s)
     t0 = 0.0
     stop = facts.passage_time_s(speed) if stop_time_s is None else stop_time_s
@@ -455,7 +459,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     _check_benchmark_options(parser, args)
     try:
-        note = scenario_facts(args.scenario, args.fmu_dir).pan1_only()
+        facts = scenario_facts(args.scenario, args.fmu_dir)
+        note = facts.pan1_only()
         if note:
             print(f"run_cosim: warning: {note}", file=sys.stderr)
         if args.in_turns:
@@ -466,7 +471,7 @@ def main(argv: list[str] | None = None) -> int:
                                        repeat=args.repeat, catenary_only=args.catenary_only), args.repeat)
             return 0
         r = run(args.scenario, fmu_dir=args.fmu_dir, stop_time_s=args.stop_time, out_dir=args.out,
-                plots=not args.no_plots)
+                plots=not args.no_plots, facts=facts)
     except CoSimulationError as err:  # an FMU refused a step: its reason, not a traceback
         print(f"run_cosim: error: {err}", file=sys.stderr)
         return 1
