@@ -17,6 +17,10 @@ for other masters)::
     TunnelAero.lift                               -> CatenaryPantograph.pan1.aero_lift
     CatenaryPantograph.pan1.position              -> TunnelAero.position
 
+and, for a scenario of several pantographs, the same for each ``pan<k>`` with its own car body and tunnel
+instance (``car<k>.*`` and ``aero<k>.*`` in the results; :func:`co_sim_examples.host.coupling.coupling`);
+the statistics and plots are then every pantograph's, each over the window along its own position.
+
 and the master is :func:`co_sim_examples.host.master.cosimulate`: fixed step ``h`` (1 ms), Jacobi, every FMU
 stepping from ``t_i = t0 + i h`` with the inputs from the outputs at ``t_i``, one FMI call per FMU and
 direction. Nothing here imports catsim_core before the FMUs are loaded (they must use their own packed copy);
@@ -43,6 +47,7 @@ from co_sim_examples.host.coupling import (
     ROOT,
     ScenarioError,
     ScenarioFacts,
+    channel_prefixes,
     component_parameters,
     master_scenario,
     scenario_facts,
@@ -62,9 +67,11 @@ class CoSimResult:
     time_s : ndarray (n + 1,)
         Communication points ``t0 + i h``.
     channels : dict of ndarray (n + 1,)
-        ``catsim.<output>``, ``car.<output>``, ``aero.lift``.
+        ``catsim.<output>``, ``car.<output>``, ``aero.lift`` (and ``car<k>.<output>``, ``aero<k>.lift`` of the
+        further pantographs).
     statistics : ContactForceStatistics or None
-        EN 50317 figures of the contact force over the scenario's window (None if the run does not reach it).
+        EN 50317 figures of pan1's contact force over the scenario's window (None if the run does not reach
+        it).
     wall_time_s : float
         The stepping loop, initialisation excluded.
     cpu_time_s : float
@@ -77,6 +84,9 @@ class CoSimResult:
         What :func:`write_results` wrote (``csv``, ``plot``).
     filter_cutoff_Hz : float
         The statistics' low-pass cut-off.
+    pantograph_statistics : tuple of (ContactForceStatistics or None)
+        Every pantograph's, in scenario order (the first is ``statistics``): each over the window along its
+        own position, as ``catsim run`` takes them.
     """
 
     time_s: np.ndarray
@@ -88,6 +98,7 @@ class CoSimResult:
     step_s: float
     files: dict[str, Path] = field(default_factory=dict)
     filter_cutoff_Hz: float = 20.0
+    pantograph_statistics: tuple = ()
 
 
 def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed_m_s: float | None = None,
@@ -126,38 +137,44 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed
     34.6343 N, actual maximum 228.173 N and minimum 61.2888 N, and no contact loss, from 1440 samples
     (``python co_sim_examples/run_cosim.py``, measured).
     """
-    if facts is None:  # with several pantographs, pan1 only (ScenarioFacts.pan1_only)
+    if facts is None:
         facts = scenario_facts(scenario, fmu_dir)
     speed = facts.speed_m_s if speed_m_s is None else float(speed_m_s)
     t0 = 0.0
     stop = facts.passage_time_s(speed) if stop_time_s is None else stop_time_s
     n_steps = int(np.floor((stop - t0) / step_s + 1e-9))
-    present = ["catenary", *(["car_body"] if car_body else []), *(["tunnel_aero"] if tunnel else [])]
+    components, connections = facts.coupling()
+    present = [c.name for c in components if c.name == "catenary" or (car_body and c.fmu == "CarBody.fmu")
+               or (tunnel and c.fmu == "TunnelAero.fmu")]
     parameters = component_parameters(facts, scenario, speed_m_s=speed, car_parameters=car_parameters,
                                       aero_parameters=aero_parameters, components=present)
-    m = cosimulate(fmu_dir, parameters, step_s=step_s, n_steps=n_steps, start_time_s=t0)
-    result = CoSimResult(m.time_s, m.channels, _statistics(facts, m.channels, step_s), wall_time_s=m.wall_time_s,
+    m = cosimulate(fmu_dir, parameters, step_s=step_s, n_steps=n_steps, start_time_s=t0, components=components,
+                   connections=connections)
+    every = tuple(_statistics(facts, m.channels, step_s, k) for k in range(1, facts.pantographs + 1))
+    result = CoSimResult(m.time_s, m.channels, every[0], wall_time_s=m.wall_time_s,
                          cpu_time_s=m.cpu_time_s, setup_time_s=m.setup_time_s, step_s=step_s,
-                         filter_cutoff_Hz=facts.filter_cutoff_Hz)
+                         filter_cutoff_Hz=facts.filter_cutoff_Hz, pantograph_statistics=every)
     if out_dir is not None:
         result.files.update(write_results(result, Path(out_dir), plots=plots))
     return result
 
 
-def _statistics(facts: ScenarioFacts, channels: dict, step_s: float) -> ContactForceStatistics | None:
-    """Contact-force statistics over the scenario's evaluation window, or None if the run ends before it."""
+def _statistics(facts: ScenarioFacts, channels: dict, step_s: float, k: int = 1) -> ContactForceStatistics | None:
+    """Pantograph ``k``'s contact-force statistics over the scenario's evaluation window along its own position,
+    or None if the run ends before it has crossed the window."""
     from catsim_core.statistics import contact_force_statistics
 
-    x = channels["catsim.pan1.position"]
+    x = channels[f"catsim.pan{k}.position"]
     mask = (x >= facts.statistics_start_m) & (x <= facts.statistics_end_m)
     if x[-1] < facts.statistics_end_m or mask.sum() < 10:
         return None
-    return contact_force_statistics(channels["catsim.pan1.contact_force"], step_s, mask,
+    return contact_force_statistics(channels[f"catsim.pan{k}.contact_force"], step_s, mask,
                                     cutoff_Hz=facts.filter_cutoff_Hz)
 
 
 def write_results(result: CoSimResult, out_dir: Path, *, plots: bool = False) -> dict[str, Path]:
-    """``cosim.csv`` (one column per channel, SI units in the header) and, if asked, ``contact_force.png``."""
+    """``cosim.csv`` (one column per channel, SI units in the header) and, if asked, ``contact_force.png`` (and
+    ``contact_force_pan<k>.png`` for every further pantograph, as ``catsim run`` names them)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     files = {"csv": out_dir / "cosim.csv"}
     names = list(result.channels)
@@ -168,11 +185,14 @@ def write_results(result: CoSimResult, out_dir: Path, *, plots: bool = False) ->
         w.writerows(data.tolist())
     if plots:
         files["plot"] = plot_contact_force(result, out_dir / "contact_force.png")
+        for k in range(2, len(result.pantograph_statistics) + 1):
+            files[f"plot_pan{k}"] = plot_contact_force(result, out_dir / f"contact_force_pan{k}.png", k)
     return files
 
 
-def plot_contact_force(result: CoSimResult, path: Path) -> Path:
-    """The contact force (unfiltered and filtered), the base motion and the lift along the line, as a PNG."""
+def plot_contact_force(result: CoSimResult, path: Path, k: int = 1) -> Path:
+    """Pantograph ``k``'s contact force (unfiltered and filtered), base motion and lift along the line, as a
+    PNG."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -180,22 +200,25 @@ def plot_contact_force(result: CoSimResult, path: Path) -> Path:
 
     from catsim_core.statistics import lowpass_zero_phase
 
+    car, aero = channel_prefixes(k)
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
-    x = result.channels["catsim.pan1.position"]
-    force = result.channels["catsim.pan1.contact_force"]
+    x = result.channels[f"catsim.pan{k}.position"]
+    force = result.channels[f"catsim.pan{k}.contact_force"]
+    if len(result.pantograph_statistics) > 1:
+        axes[0].set_title(f"pantograph {k} of {len(result.pantograph_statistics)}")
     axes[0].plot(x, force, lw=0.5, color="0.6", label="unfiltered, every communication step")
     if len(force) > 30:  # filtfilt needs a few samples
         axes[0].plot(x, lowpass_zero_phase(force, result.step_s, result.filter_cutoff_Hz), lw=0.9,
                      label=f"low-pass {result.filter_cutoff_Hz:g} Hz (as the statistics)")
     axes[0].legend(loc="upper right", fontsize="small")
     axes[0].set_ylabel("contact force (N)")
-    if "car.pan_base.dz" in result.channels:
-        axes[1].plot(x, 1e3 * result.channels["car.pan_base.dz"], lw=0.8, label="base dz")
-        axes[1].plot(x, 1e3 * result.channels["car.pan_base.dy"], lw=0.8, label="base dy")
+    if f"{car}.pan_base.dz" in result.channels:
+        axes[1].plot(x, 1e3 * result.channels[f"{car}.pan_base.dz"], lw=0.8, label="base dz")
+        axes[1].plot(x, 1e3 * result.channels[f"{car}.pan_base.dy"], lw=0.8, label="base dy")
         axes[1].legend()
     axes[1].set_ylabel("base motion (mm)")
-    if "aero.lift" in result.channels:
-        axes[2].plot(x, result.channels["aero.lift"], lw=0.8)
+    if f"{aero}.lift" in result.channels:
+        axes[2].plot(x, result.channels[f"{aero}.lift"], lw=0.8)
     axes[2].set_ylabel("aerodynamic lift (N)")
     axes[2].set_xlabel("pantograph position (m)")
     fig.tight_layout()
@@ -286,7 +309,7 @@ def overhead_in_turns(scenario: str | Path | None = None, *, fmu_dir: str | Path
     for the core's run too) and steps two passages of the same scenario in ``rounds`` rounds of ``steps``
     steps each, taking turns first (as ``catsim bench`` times its ratios). The FMU gets, per communication
     step of the model's own step ``dt`` (1 ms on the bundled line, as :func:`run`'s master), the FMI traffic
-    of that master: ``fmi2SetReal`` of its 8 inputs, ``fmi2DoStep``, ``fmi2GetReal`` of the 6 Real outputs
+    of that master: ``fmi2SetReal`` of its inputs (8 per pantograph), ``fmi2DoStep``, ``fmi2GetReal`` of the Real outputs
     the master records and ``fmi2GetBoolean`` of ``pan1.in_contact``, copied into a record row. The core gets
     what :func:`catsim_core.simulation.simulate` does per step without its recording
     (:func:`~catsim_core.solver.stepping.advance` and the step's outputs). Inputs are zero in both. A change
@@ -315,12 +338,12 @@ def overhead_in_turns(scenario: str | Path | None = None, *, fmu_dir: str | Path
 def _overhead_in_turns(scenario, fmu_dir, steps: int, rounds: int) -> dict[str, Any]:
     from fmpy.fmi2 import fmi2Boolean, fmi2Real, fmi2True, fmi2Warning
 
-    from co_sim_examples.host.coupling import COMPONENTS, CONNECTIONS
     from co_sim_examples.host.fmu import Slave
 
     facts = scenario_facts(scenario, fmu_dir)
-    catenary = next(c for c in COMPONENTS if c.name == "catenary")
-    inputs = [c.end_connector for c in CONNECTIONS if c.end_element == "catenary"]
+    components, connections = facts.coupling()
+    catenary = next(c for c in components if c.name == "catenary")
+    inputs = [c.end_connector for c in connections if c.end_element == "catenary"]
     slave = Slave(Path(fmu_dir) / catenary.fmu, "catenary")
     try:
         slave.initialize(0.0, component_parameters(facts, scenario, components=["catenary"])["catenary"])
@@ -383,11 +406,11 @@ def _overhead_in_turns(scenario, fmu_dir, steps: int, rounds: int) -> dict[str, 
 
 def _cosim_wall_time(scenario, fmu_dir, stop_time_s, examples: bool = True) -> tuple[float, float, int, dict]:
     r = run(scenario, fmu_dir=fmu_dir, stop_time_s=stop_time_s, car_body=examples, tunnel=examples)
-    inputs = {k: v for k, v in r.channels.items() if k.startswith(("car.", "aero."))}
+    inputs = {k: v for k, v in r.channels.items() if not k.startswith("catsim.")}  # the car bodies' and tunnels'
     return r.wall_time_s, r.cpu_time_s, len(r.time_s) - 1, inputs
 
 
-def replay_inputs(channels: dict[str, np.ndarray]):
+def replay_inputs(channels: dict[str, np.ndarray], pantographs: int = 1):
     """The co-simulation's inputs to CatenaryPantograph as :func:`catsim_core.simulation.simulate` takes them.
 
     With the Jacobi master of :func:`run`, catsim's step from ``t_{n-1}`` to ``t_n`` has the car body's and
@@ -398,21 +421,28 @@ def replay_inputs(channels: dict[str, np.ndarray]):
     Parameters
     ----------
     channels : dict of ndarray (n + 1,)
-        ``car.pan_base.<dx, dy, dz, vz, roll, pitch, yaw>`` and ``aero.lift`` (any missing: zero).
+        ``car.pan_base.<dx, dy, dz, vz, roll, pitch, yaw>`` and ``aero.lift`` of pan1, ``car<k>.*`` and
+        ``aero<k>.lift`` of pantograph ``k`` (any missing: zero).
+    pantographs : int
+        The scenario's pantographs.
     """
     from catsim_core.solver.state import PantographInputs
 
     zero = np.zeros(len(next(iter(channels.values())))) if channels else np.zeros(1)
     fields = {"base_dx_m": "dx", "base_dy_m": "dy", "base_dz_m": "dz", "base_vz_m_s": "vz",
               "base_roll_rad": "roll", "base_pitch_rad": "pitch", "base_yaw_rad": "yaw"}
-    columns = {f: channels.get(f"car.pan_base.{b}", zero).tolist() for f, b in fields.items()}
-    columns["lift_N"] = channels.get("aero.lift", zero).tolist()
-    names = list(columns)
-    rows = [PantographInputs()] + [PantographInputs(**{f: columns[f][k] for f in names})
-                                   for k in range(len(columns["lift_N"]))]
+    per_pantograph = []
+    for k in range(1, pantographs + 1):
+        car, aero = channel_prefixes(k)
+        columns = {f: channels.get(f"{car}.pan_base.{b}", zero).tolist() for f, b in fields.items()}
+        columns["lift_N"] = channels.get(f"{aero}.lift", zero).tolist()
+        names = list(columns)
+        per_pantograph.append([PantographInputs()] + [PantographInputs(**{f: columns[f][n] for f in names})
+                                                      for n in range(len(columns["lift_N"]))])
+    rows = list(zip(*per_pantograph))
 
     def inputs(n: int) -> list:
-        return [rows[n]]  # rows[n] holds record row n - 1; rows[0]: the start values
+        return list(rows[n])  # rows[n] holds record row n - 1; rows[0]: the start values
 
     return inputs
 
@@ -436,7 +466,8 @@ def _direct_wall_time(scenario, stop_time_s, channels=None, fmu_dir=None) -> tup
             overrides += [f"operation.end_m={end}", f"output.statistics_start_m={op.start_m}",
                           f"output.statistics_end_m={end - last}"]
         scenario_run = load_scenario(path, overrides=overrides)
-    direct = simulate(scenario_run, inputs=None if channels is None else replay_inputs(channels))
+    direct = simulate(scenario_run, inputs=None if channels is None
+                      else replay_inputs(channels, len(scenario_run.pantographs)))
     return direct.wall_time_s, direct.cpu_time_s, direct.steps
 
 
@@ -460,9 +491,6 @@ def main(argv: list[str] | None = None) -> int:
     _check_benchmark_options(parser, args)
     try:
         facts = scenario_facts(args.scenario, args.fmu_dir)
-        note = facts.pan1_only()
-        if note:
-            print(f"run_cosim: warning: {note}", file=sys.stderr)
         if args.in_turns:
             _print_in_turns(overhead_in_turns(args.scenario, fmu_dir=args.fmu_dir))
             return 0
@@ -479,9 +507,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"run_cosim: error: {err}", file=sys.stderr)
         return 1
     print(f"{len(r.time_s) - 1} steps of {r.step_s} s in {r.wall_time_s:.1f} s (set-up {r.setup_time_s:.1f} s)")
-    if r.statistics is not None:
-        for key, value in r.statistics.as_dict().items():
-            print(f"  {key}: {value:.6g}" if isinstance(value, float) else f"  {key}: {value}")
+    several = len(r.pantograph_statistics) > 1
+    for k, stats in enumerate(r.pantograph_statistics, start=1):
+        if several:
+            print(f"pan{k}:" if stats is not None else f"pan{k}: the run ends before it has crossed the window")
+        if stats is not None:
+            for key, value in stats.as_dict().items():
+                print(f"  {key}: {value:.6g}" if isinstance(value, float) else f"  {key}: {value}")
     for f in r.files.values():
         print(f"wrote {f}")
     return 0

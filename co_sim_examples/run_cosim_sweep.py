@@ -4,7 +4,10 @@
 [--scheduler ADDRESS] [--out DIR]`` runs :func:`co_sim_examples.run_cosim.run` (car body, tunnel and catenary
 FMUs coupled by the fmpy master) once per speed, each as one task on a dask.distributed cluster (a
 ``LocalCluster`` of worker processes with one thread each, or a running scheduler), and writes
-``cosim_sweep.json`` and ``cosim_sweep.csv`` (the contact-force statistics per speed) into DIR.
+``cosim_sweep.json`` and ``cosim_sweep.csv`` (the contact-force statistics per speed) into DIR. With a
+scenario of several pantographs every one is coupled to its own car body and tunnel (as in run_cosim.py); the
+statistics are then every pantograph's (``pantograph_statistics`` in the JSON, columns ``pan<k>.<figure>`` in
+the CSV for the second and further ones).
 
 Each worker is a fresh process, so the FMUs it loads run their own packed catsim_core; the cases of one
 worker share the FMUs' modules (one build, so the same code) and each makes its own instances. Build the FMUs
@@ -34,9 +37,12 @@ def cosim_case(speed_km_h: float, fmu_dir: str, scenario: str | None, stop_time_
     from co_sim_examples.run_cosim import run
 
     r = run(scenario, fmu_dir=fmu_dir, speed_m_s=speed_km_h / 3.6, stop_time_s=stop_time_s)
-    return {"speed_km_h": speed_km_h, "steps": len(r.time_s) - 1, "wall_time_s": r.wall_time_s,
-            "end_position_m": float(r.channels["catsim.pan1.position"][-1]),
-            "statistics": None if r.statistics is None else r.statistics.as_dict()}
+    every = [None if s is None else s.as_dict() for s in r.pantograph_statistics]
+    case = {"speed_km_h": speed_km_h, "steps": len(r.time_s) - 1, "wall_time_s": r.wall_time_s,
+            "end_position_m": float(r.channels["catsim.pan1.position"][-1]), "statistics": every[0]}
+    if len(every) > 1:
+        case["pantograph_statistics"] = every
+    return case
 
 
 def sweep(speeds_km_h, *, fmu_dir: str | Path = DIST, scenario: str | Path | None = None,
@@ -82,13 +88,19 @@ def write(results: list[dict], out_dir: Path) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "cosim_sweep.json").write_text(json.dumps(results, indent=2) + "\n")
     stat_keys = sorted({k for r in results if r.get("statistics") for k in r["statistics"]})
+    n_pan = max((len(r.get("pantograph_statistics", ())) for r in results), default=0)
+    further = [(k, key) for k in range(2, n_pan + 1) for key in stat_keys]  # the trailing pantographs' figures
     with (out_dir / "cosim_sweep.csv").open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["speed_km_h", "steps", "wall_time_s", *stat_keys, "error"])
+        w.writerow(["speed_km_h", "steps", "wall_time_s", *stat_keys, *(f"pan{k}.{key}" for k, key in further),
+                    "error"])
         for r in results:
             s = r.get("statistics") or {}
+            every = r.get("pantograph_statistics") or []
             w.writerow([r["speed_km_h"], r.get("steps", ""), r.get("wall_time_s", ""),
-                        *(s.get(k, "") for k in stat_keys), r.get("error", "")])
+                        *(s.get(k, "") for k in stat_keys),
+                        *((every[k - 1] or {}).get(key, "") if k <= len(every) else "" for k, key in further),
+                        r.get("error", "")])
     return [out_dir / "cosim_sweep.json", out_dir / "cosim_sweep.csv"]
 
 
@@ -117,20 +129,20 @@ def main(argv: list[str] | None = None) -> int:
     if args.scenario and not Path(args.scenario).is_file():
         parser.error(f"--scenario {args.scenario}: no such file")
     try:
-        note = scenario_facts(args.scenario, args.fmu_dir).pan1_only()
+        scenario_facts(args.scenario, args.fmu_dir)
     except ScenarioError as err:
         print(f"run_cosim_sweep: error: {err}", file=sys.stderr)
         return 1
-    if note:
-        print(f"run_cosim_sweep: warning: {note}", file=sys.stderr)
     t0 = time.perf_counter()
     results = sweep(speeds, fmu_dir=args.fmu_dir, scenario=args.scenario, stop_time_s=args.stop_time,
                     workers=args.workers, scheduler=args.scheduler)
     for r in results:
-        s = r.get("statistics")
-        print(f"{r['speed_km_h']:6.1f} km/h: " + (r["error"] if "error" in r else
-              "no statistics (the run ends before the window)" if s is None else
-              f"F_m {s['mean_N']:.1f} N, sigma {s['std_N']:.1f} N, contact loss {s['contact_loss_percent']:.2f} %"))
+        every = r.get("pantograph_statistics") or [r.get("statistics")]
+        for k, s in enumerate(every, start=1):
+            which = f" pan{k}" if len(every) > 1 else ""
+            print(f"{r['speed_km_h']:6.1f} km/h{which}: " + (r["error"] if "error" in r else
+                  "no statistics (the run ends before the window)" if s is None else
+                  f"F_m {s['mean_N']:.1f} N, sigma {s['std_N']:.1f} N, contact loss {s['contact_loss_percent']:.2f} %"))
     for path in write(results, Path(args.out)):
         print(f"wrote {path}")
     print(f"{len(results)} co-simulations in {time.perf_counter() - t0:.1f} s")

@@ -43,7 +43,7 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from co_sim_examples.host.coupling import DIST, ScenarioError, missing_fmus, real_channels, scenario_facts
+from co_sim_examples.host.coupling import DIST, ScenarioError, coupling, missing_fmus, real_channels
 from co_sim_examples.host.ssp import write_ssp
 from co_sim_examples.run_cosim import stop_time_argument
 
@@ -51,7 +51,8 @@ STEP_NS = 1_000_000
 # executions kept to the end of the process (see ``release`` of :func:`run`)
 _KEPT: list = []
 CHANNELS: dict[str, tuple[str, str]] = real_channels()
-"""Channel name (as in run_cosim.CoSimResult.channels) -> (component, variable): the recorded Real outputs."""
+"""Channel name (as in run_cosim.CoSimResult.channels) -> (component, variable): the recorded Real outputs of a
+scenario with one pantograph (:func:`channels_of` gives those of the SSP run)."""
 
 
 @dataclass(frozen=True)
@@ -149,6 +150,16 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, ssp: 
     return LibcosimResult(time_ns, time_ns * 1e-9, channels, wall, setup, None if tmp else ssp)
 
 
+def channels_of(variables: dict[str, dict]) -> dict[str, tuple[str, str]]:
+    """The recorded Real channels of an execution whose slaves have ``variables`` (slave name -> {variable name:
+    ...}): those of :func:`~co_sim_examples.host.coupling.coupling` for as many pantographs as the catenary has
+    (``pan<k>.contact_force``), of the components there are."""
+    n = 1
+    while f"pan{n + 1}.contact_force" in variables.get("catenary", {}):
+        n += 1
+    return {name: (comp, var) for name, (comp, var) in real_channels(coupling(n)[0]).items() if comp in variables}
+
+
 def _observe(execution, n_steps: int):
     """A time-series observer of every channel, added to ``execution``; and channel -> (slave, reference)."""
     from libcosimpy.CosimEnums import CosimVariableType
@@ -159,7 +170,7 @@ def _observe(execution, n_steps: int):
     observer = CosimObserver.create_time_series(buffer_size=n_steps + 10)
     if not execution.add_observer(observer):
         raise RuntimeError("libcosim: could not add the time-series observer")
-    where = {name: (index[comp], refs[comp][var]) for name, (comp, var) in CHANNELS.items()}
+    where = {name: (index[comp], refs[comp][var]) for name, (comp, var) in channels_of(refs).items()}
     for name, (slave, ref) in where.items():
         if not observer.start_time_series(slave, ref, CosimVariableType.REAL):
             raise RuntimeError(f"libcosim: cannot observe {name}")
@@ -196,16 +207,17 @@ def main(argv: list[str] | None = None) -> int:
     if missing:
         parser.error(f"not found: {', '.join(missing)} (build the FMUs with build_fmu.py)")
     try:
-        note = None if args.ssp is not None else scenario_facts(args.scenario, DIST).pan1_only()
-        if note:
-            print(f"run_libcosim: warning: {note}", file=sys.stderr)
         r = run(args.scenario, ssp=args.ssp, stop_time_s=args.stop_time)
     except (RuntimeError, ScenarioError) as err:  # libcosim or the loader refused the run: one line
         print(f"run_libcosim: error: {err}", file=sys.stderr)
         return 1
-    f = r.channels["catsim.pan1.contact_force"]
     print(f"{len(r.time_s) - 1} steps of {STEP_NS} ns in {r.wall_time_s:.1f} s (set-up {r.setup_time_s:.1f} s)")
-    print(f"contact force: mean {f.mean():.3f} N, std {f.std():.3f} N, min {f.min():.3f} N, max {f.max():.3f} N")
+    forces = [name for name in r.channels if name.startswith("catsim.pan") and name.endswith(".contact_force")]
+    for name in forces:
+        f = r.channels[name]
+        which = f"{name.split('.')[1]} " if len(forces) > 1 else ""
+        print(f"{which}contact force: mean {f.mean():.3f} N, std {f.std():.3f} N, min {f.min():.3f} N, "
+              f"max {f.max():.3f} N")
     return 0
 
 

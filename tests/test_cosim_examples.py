@@ -450,11 +450,15 @@ def test_the_sweep_example_refuses_bad_arguments_before_its_cluster_starts(dist,
     assert message in capsys.readouterr().err
 
 
-def test_the_master_says_it_couples_pan1_only_and_refuses_a_benchmark_too_short_for_the_last(tmp_path):
+def test_the_master_couples_every_pantograph_and_refuses_a_benchmark_too_short_for_the_last(tmp_path):
     """FMUs built from a scenario of two pantographs 100 m apart, the master given no --scenario: it reads the
-    FMU's build scenario (its passage, not the EN 50318 line's), warns in one line that the car body and the
-    tunnel act on pan1 only, and a benchmark whose 0.5 s (42 m) would end before the second pantograph reaches
-    the first one's start is refused in one line before any round (it was a traceback after one)."""
+    FMU's build scenario (its passage, not the EN 50318 line's) and couples each pantograph to a car body and a
+    tunnel of its own (the second car started 100 m behind the first); its statistics and plot are pan2's too,
+    and a direct run given both pantographs' recorded inputs computes what the FMU computed for both. A
+    benchmark whose 0.5 s (42 m) would end before the second pantograph reaches the first one's start is
+    refused in one line before any round (it was a traceback after one)."""
+    import json
+
     from fmu_support import build_fmus
 
     two_mass = "masses_kg = [7.2, 15.0], stiffnesses_N_m = [4200.0, 50.0], dampings_Ns_m = [10.0, 90.0], " \
@@ -467,15 +471,40 @@ def test_the_master_says_it_couples_pan1_only_and_refuses_a_benchmark_too_short_
     script = [sys.executable, str(ROOT / "co_sim_examples" / "run_cosim.py"), "--fmu-dir", str(dist)]
     # the whole passage of the FMU's own scenario: 130 .. 300 m at 300 km/h, 2.04 s (the EN 50318 line's 6.48 s
     # ran the pantograph off this line)
-    run = subprocess.run(script + ["--out", str(tmp_path / "o"), "--no-plots"],
-                         check=False, capture_output=True, text=True, cwd=tmp_path)
+    run = subprocess.run(script + ["--out", str(tmp_path / "o")], check=False, capture_output=True, text=True,
+                         cwd=tmp_path)
     assert run.returncode == 0, run.stderr
-    warned = [ln for ln in run.stderr.splitlines() if ln.startswith("run_cosim: warning:")]
-    assert len(warned) == 1 and "2 pantographs" in warned[0] and "pan1 only" in warned[0], run.stderr
+    assert "warning" not in run.stderr, run.stderr
     assert run.stdout.startswith("2040 steps of 0.001 s"), run.stdout
-    header = (tmp_path / "o" / "cosim.csv").read_text().splitlines()[0]
-    first = np.loadtxt(tmp_path / "o" / "cosim.csv", delimiter=",", skiprows=1, max_rows=1)
-    assert first[header.split(",").index("catsim.pan1.position")] == pytest.approx(130.0)
+    assert "\npan1:\n  mean_N: " in run.stdout and "\npan2:\n  mean_N: " in run.stdout, run.stdout
+    assert (tmp_path / "o" / "contact_force.png").is_file() and (tmp_path / "o" / "contact_force_pan2.png").is_file()
+    header = (tmp_path / "o" / "cosim.csv").read_text().splitlines()[0].split(",")
+    data = np.loadtxt(tmp_path / "o" / "cosim.csv", delimiter=",", skiprows=1)
+    ch = {name: data[:, k] for k, name in enumerate(header)}
+    assert ch["catsim.pan1.position"][0] == pytest.approx(130.0)
+    assert ch["catsim.pan2.position"][0] == pytest.approx(30.0)
+    # the second car meets the same track 100 m (1.2 s) later: its roof moves on its own, by millimetres
+    assert 1e-5 < np.abs(ch["car2.pan_base.dz"]).max() < 0.02
+    assert np.abs(ch["car2.pan_base.dz"] - ch["car.pan_base.dz"]).max() > 1e-5
+    assert {"aero2.lift", "catsim.pan2.contact_force", "catsim.pan2.in_contact"} <= set(ch)
+    # the direct run of the same passage with both pantographs' recorded inputs (the benchmark's replay)
+    code = ("import json, sys, numpy as np\n"
+            f"sys.path.insert(0, {str(ROOT)!r})\n"
+            "from co_sim_examples.run_cosim import replay_inputs\n"
+            "from catsim_core.scenario import load_scenario\n"
+            "from catsim_core.simulation import simulate\n"
+            f"header = open({str(tmp_path / 'o' / 'cosim.csv')!r}).readline().strip().split(',')\n"
+            f"data = np.loadtxt({str(tmp_path / 'o' / 'cosim.csv')!r}, delimiter=',', skiprows=1)\n"
+            "ch = {n: data[:, k] for k, n in enumerate(header) if not n.startswith(('catsim.', 'time'))}\n"
+            f"h = simulate(load_scenario({str(scenario)!r}), inputs=replay_inputs(ch, 2)).history\n"
+            "print(json.dumps(h.contact_force_N[:, :2].T.tolist()))\n")
+    direct = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, cwd=tmp_path)
+    forces = np.array(json.loads(direct.stdout))
+    for k in (1, 2):
+        fmu = ch[f"catsim.pan{k}.contact_force"]
+        # the CSV holds repr() digits: the FMU's numbers to the last bit
+        np.testing.assert_allclose(fmu, forces[k - 1][:len(fmu)], rtol=1e-9, atol=1e-9, err_msg=f"pan{k}")
+    assert np.abs(ch["catsim.pan2.contact_force"] - ch["catsim.pan1.contact_force"]).max() > 1.0
     run = subprocess.run(script + ["--benchmark", "--stop-time", "0.5"], check=False, capture_output=True, text=True,
                          cwd=tmp_path)
     assert run.returncode == 1 and run.stderr.strip().splitlines()[-1] == (

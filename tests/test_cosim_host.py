@@ -95,11 +95,76 @@ def test_component_parameters_give_the_speed_to_all_and_the_start_to_the_car_bod
     assert bundled == {"catenary": {"scenario": "", "train_speed": 10.0}}
 
 
+def test_two_pantographs_get_a_car_body_and_a_tunnel_each():
+    """The coupling of a scenario with two pantographs: pan1's components and channels as with one, then
+    ``car_body_2`` and ``tunnel_aero_2`` (channels ``car2.*``, ``aero2.lift``) coupled to pan2 as pan1's are."""
+    assert coupling.coupling(1) == (COMPONENTS, CONNECTIONS)
+    components, connections = coupling.coupling(2)
+    assert [c.name for c in components] == ["catenary", "car_body", "tunnel_aero", "car_body_2", "tunnel_aero_2"]
+    assert [c.prefix for c in components] == ["catsim", "car", "aero", "car2", "aero2"]
+    assert components[0].recorded == (*CATSIM_OUT, *(n.replace("pan1.", "pan2.") for n in CATSIM_OUT))
+    assert components[0].recorded_boolean == ("pan1.in_contact", "pan2.in_contact")
+    assert connections[:len(CONNECTIONS)] == CONNECTIONS
+    assert [str(c) for c in connections[len(CONNECTIONS):]] == [
+        *(f"car_body_2.pan_base.{b} -> catenary.pan2.base.{b}" for b in BASE),
+        "tunnel_aero_2.lift -> catenary.pan2.aero_lift", "catenary.pan2.position -> tunnel_aero_2.position"]
+    channels = coupling.real_channels(components)
+    assert channels["aero2.lift"] == ("tunnel_aero_2", "lift")
+    assert channels["car2.pan_base.dz"] == ("car_body_2", "pan_base.dz")
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="pantographs = .*a whole number of at least 1"):
+            coupling.coupling(bad)  # type: ignore[arg-type]
+
+
+def test_the_schedule_of_two_pantographs_sets_all_the_catenarys_inputs_in_one_call():
+    """Catenary (12 Real outputs, slots 0-11), then car body and tunnel of pan1 (12-19) and of pan2 (20-27): the
+    catenary's 16 inputs come from consecutive slots, one fmi2SetReal; 5 steps and 9 transfers a step."""
+    components, connections = coupling.coupling(2)
+    plan = schedule(components, connections, feedthrough=["catenary"])
+    sets = [t for t in plan.transfers() if t.function == "fmi2SetReal" and t.component == "catenary"]
+    assert sets == [Transfer("fmi2SetReal", "catenary", tuple(
+        f"pan{k}.{n}" for k in (1, 2) for n in (*(f"base.{b}" for b in BASE), "aero_lift")), 12)]
+    assert Transfer("fmi2SetReal", "tunnel_aero_2", ("position",), 6 + CATSIM_OUT.index("pan1.position")) \
+        in plan.transfers()
+    assert len(plan.transfers()) + len(plan.order) == 14
+
+
+def test_libcosim_observes_every_pantographs_channels_of_the_components_there_are():
+    """run_libcosim takes the channels from the SSP run's slaves: a catenary with pan2's outputs has two
+    pantographs' car bodies and tunnels observed."""
+    from co_sim_examples.run_libcosim import CHANNELS, channels_of
+
+    one = {"catenary": {"pan1.contact_force": 0}, "car_body": {}, "tunnel_aero": {}}
+    assert channels_of(one) == CHANNELS
+    two = {**one, "catenary": {"pan1.contact_force": 0, "pan2.contact_force": 1}, "car_body_2": {}, "tunnel_aero_2": {}}
+    assert channels_of(two) == coupling.real_channels(coupling.coupling(2)[0])
+    without = {k: v for k, v in two.items() if k != "tunnel_aero_2"}  # a component the SSP lacks: no channel
+    assert set(channels_of(two)) - set(channels_of(without)) == {"aero2.lift"}
+
+
+def test_each_car_body_starts_where_its_pantograph_does(tmp_path):
+    """A trailing pantograph 100 m behind the first: its car body starts 100 m behind, on the same track; both
+    car bodies take the same extra parameters, both tunnels theirs; a component the coupling lacks is named."""
+    facts = coupling.ScenarioFacts(speed_m_s=50.0, start_m=130.0, end_m=300.0, statistics_start_m=150.0,
+                                   statistics_end_m=200.0, filter_cutoff_Hz=20.0, time_step_s=1e-3, pantographs=2,
+                                   last_offset_m=100.0, offsets_m=(0.0, 100.0))
+    names = [c.name for c in facts.coupling()[0]]
+    params = component_parameters(facts, None, car_parameters={"mass": 3.0e4}, aero_parameters={"tunnel_start": 5.0},
+                                  components=names)
+    assert list(params) == names
+    assert params["car_body"] == {"train_speed": 50.0, "pantograph_start_position": 130.0, "mass": 3.0e4}
+    assert params["car_body_2"] == {"train_speed": 50.0, "pantograph_start_position": 30.0, "mass": 3.0e4}
+    assert params["tunnel_aero"] == params["tunnel_aero_2"] == {"train_speed": 50.0, "tunnel_start": 5.0}
+    with pytest.raises(KeyError, match="no component 'car_body_3' in the coupling of 2 pantograph"):
+        component_parameters(facts, None, components=["catenary", "car_body_3"])
+
+
 def test_scenario_facts_are_read_by_the_loader_and_a_bad_file_gives_its_message(tmp_path):
     """The +30 K scenario starts from the EN 50318 one (base = ...): its facts are that line's."""
     facts = coupling.scenario_facts(ROOT / "catsim_core" / "scenarios" / "en50318_2002_plus30K.toml")
     assert (facts.speed_m_s, facts.start_m, facts.end_m) == (pytest.approx(SPEED), 30.0, 570.0)
     assert (facts.statistics_start_m, facts.statistics_end_m, facts.pantographs) == (240.0, 360.0, 1)
+    assert facts.offsets_m == (0.0,) and facts.last_offset_m == 0.0
     bad = tmp_path / "bad.toml"
     bad.write_text((ROOT / "catsim_core" / "scenarios" / "en50318_2002.toml").read_text()
                    .replace("speed_km_h = 300.0", "sped_km_h = 300.0"))

@@ -6,6 +6,11 @@ Three components, named as in the SSP and the masters' results::
     tunnel_aero.lift                               -> catenary.pan1.aero_lift
     catenary.pan1.position                         -> tunnel_aero.position
 
+A scenario of several pantographs gets a car body and a tunnel for each (:func:`coupling`): pantograph ``k``
+from 2 on has ``car_body_k`` (its car, started ``offset_m`` behind the first one's, so it meets the same
+track later) and ``tunnel_aero_k`` (the same tunnel, at its own position), with the channel prefixes
+``car<k>`` and ``aero<k>``, coupled to ``pan<k>`` as pan1's are.
+
 The table also says which outputs a master records (the channels ``catsim.<output>``, ``car.<output>``,
 ``aero.<output>``), which parameters it sets (:func:`component_parameters`) and what it needs of the scenario
 (:func:`scenario_facts`, read by catsim_core's loader in a separate interpreter). No FMI library is imported
@@ -41,9 +46,10 @@ class ScenarioError(ValueError):
 
 BASE = ("dx", "dy", "dz", "vz", "roll", "pitch", "yaw")
 """The base-motion channels the car body hands to the catenary (``pan_base.<b>`` -> ``pan1.base.<b>``)."""
-CATSIM_OUT = ("pan1.contact_force", "pan1.contact_height", "pan1.panhead_height", "pan1.gap", "pan1.position",
-              "pan1.base_force.z")
-"""The catenary's Real outputs the masters record."""
+PANTOGRAPH_OUT = ("contact_force", "contact_height", "panhead_height", "gap", "position", "base_force.z")
+"""The catenary's Real outputs of each pantograph the masters record (``pan<k>.<output>``)."""
+CATSIM_OUT = tuple(f"pan1.{n}" for n in PANTOGRAPH_OUT)
+"""The catenary's Real outputs the masters record with one pantograph."""
 
 
 @dataclass(frozen=True)
@@ -87,19 +93,56 @@ class Connection:
         return f"{self.start_element}.{self.start_connector} -> {self.end_element}.{self.end_connector}"
 
 
-COMPONENTS: tuple[Component, ...] = (
-    Component("catenary", "CatenaryPantograph.fmu", "catsim", CATSIM_OUT, ("pan1.in_contact",)),
-    Component("car_body", "CarBody.fmu", "car", tuple(f"pan_base.{b}" for b in BASE), exposed=("body.z",)),
-    Component("tunnel_aero", "TunnelAero.fmu", "aero", ("lift",)),
-)
-"""The components in the order the fmpy master steps and records them."""
+def car_body_name(k: int) -> str:
+    """The car body component of pantograph ``k`` (1, 2, ...): ``car_body``, ``car_body_2``, ..."""
+    return "car_body" if k == 1 else f"car_body_{k}"
 
-CONNECTIONS: tuple[Connection, ...] = (
-    *(Connection("car_body", f"pan_base.{b}", "catenary", f"pan1.base.{b}") for b in BASE),
-    Connection("tunnel_aero", "lift", "catenary", "pan1.aero_lift"),
-    Connection("catenary", "pan1.position", "tunnel_aero", "position"),
-)
-"""Every transfer of a communication step; an input without a connection keeps its start value."""
+
+def tunnel_name(k: int) -> str:
+    """The tunnel component of pantograph ``k``: ``tunnel_aero``, ``tunnel_aero_2``, ..."""
+    return "tunnel_aero" if k == 1 else f"tunnel_aero_{k}"
+
+
+def channel_prefixes(k: int) -> tuple[str, str]:
+    """The channel prefixes of pantograph ``k``'s car body and tunnel in the masters' results: ``car``, ``aero``
+    for the first, ``car<k>``, ``aero<k>`` for the others."""
+    suffix = "" if k == 1 else str(k)
+    return f"car{suffix}", f"aero{suffix}"
+
+
+def coupling(pantographs: int = 1) -> tuple[tuple[Component, ...], tuple[Connection, ...]]:
+    """The components, in the order the fmpy master steps and records them, and the connections of a scenario
+    of ``pantographs`` pantographs: the catenary with every pantograph's outputs, then for each pantograph its
+    car body and its tunnel (see module docstring).
+
+    Raises
+    ------
+    ValueError
+        ``pantographs`` is not a whole number of at least 1.
+    """
+    if not isinstance(pantographs, int) or isinstance(pantographs, bool) or pantographs < 1:
+        raise ValueError(f"pantographs = {pantographs!r}: a whole number of at least 1")
+    ks = range(1, pantographs + 1)
+    components = [Component("catenary", "CatenaryPantograph.fmu", "catsim",
+                            tuple(f"pan{k}.{n}" for k in ks for n in PANTOGRAPH_OUT),
+                            tuple(f"pan{k}.in_contact" for k in ks))]
+    connections: list[Connection] = []
+    for k in ks:
+        car, tunnel = car_body_name(k), tunnel_name(k)
+        car_prefix, aero_prefix = channel_prefixes(k)
+        components += [Component(car, "CarBody.fmu", car_prefix, tuple(f"pan_base.{b}" for b in BASE),
+                                 exposed=("body.z",)),
+                       Component(tunnel, "TunnelAero.fmu", aero_prefix, ("lift",))]
+        connections += [*(Connection(car, f"pan_base.{b}", "catenary", f"pan{k}.base.{b}") for b in BASE),
+                        Connection(tunnel, "lift", "catenary", f"pan{k}.aero_lift"),
+                        Connection("catenary", f"pan{k}.position", tunnel, "position")]
+    return tuple(components), tuple(connections)
+
+
+COMPONENTS, CONNECTIONS = coupling(1)
+"""The coupling of a scenario with one pantograph: the components in the order the fmpy master steps and
+records them, and every transfer of a communication step (an input without a connection keeps its start
+value)."""
 
 
 def missing_fmus(fmu_dir: str | Path, components: Iterable[Component] = COMPONENTS) -> list[str]:
@@ -152,6 +195,8 @@ class ScenarioFacts:
     pantographs : int
     last_offset_m : float
         How far the last pantograph runs behind the first (m).
+    offsets_m : tuple of float
+        How far each pantograph runs behind the first (m; 0 for the first).
     """
 
     speed_m_s: float
@@ -163,15 +208,11 @@ class ScenarioFacts:
     time_step_s: float
     pantographs: int
     last_offset_m: float = 0.0
+    offsets_m: tuple[float, ...] = (0.0,)
 
-    def pan1_only(self) -> str | None:
-        """The masters' note for a scenario of several pantographs (their coupling table has one car body and
-        one tunnel lift, on pan1), or None."""
-        if self.pantographs < 2:
-            return None
-        return (f"the scenario has {self.pantographs} pantographs: this master couples the car body's base motion "
-                "and the tunnel's lift to pan1 only (the others run with their base at rest and no aerodynamic "
-                "lift) and records pan1's outputs and statistics")
+    def coupling(self) -> tuple[tuple[Component, ...], tuple[Connection, ...]]:
+        """The components and connections of this scenario's pantographs (:func:`coupling`)."""
+        return coupling(self.pantographs)
 
     def passage_time_s(self, speed_m_s: float | None = None) -> float:
         """Time (s) from ``start_m`` to ``end_m`` at ``speed_m_s`` (default: the scenario's speed)."""
@@ -186,7 +227,8 @@ op, out = sc.operation, sc.output
 print(json.dumps({"speed_m_s": op.speed_m_s, "start_m": op.start_m, "end_m": op.end_m,
                   "statistics_start_m": out.statistics_start_m, "statistics_end_m": out.statistics_end_m,
                   "filter_cutoff_Hz": out.filter_cutoff_Hz, "time_step_s": sc.solver.time_step_s,
-                  "pantographs": len(sc.pantographs), "last_offset_m": max(p.offset_m for p in sc.pantographs)}))
+                  "pantographs": len(sc.pantographs), "last_offset_m": max(p.offset_m for p in sc.pantographs),
+                  "offsets_m": [p.offset_m for p in sc.pantographs]}))
 """
 
 
@@ -245,7 +287,8 @@ def scenario_facts(scenario: str | Path | None = None, fmu_dir: str | Path | Non
         lines = [ln for ln in run.stderr.strip().splitlines() if ln.strip()]
         where = "" if scenario else f"the scenario packed in {Path(fmu_dir or '') / 'CatenaryPantograph.fmu'}: "
         raise ScenarioError(where + (lines[-1] if lines else f"cannot read scenario {path}"))
-    return ScenarioFacts(**json.loads(run.stdout))
+    facts = json.loads(run.stdout)
+    return ScenarioFacts(**{**facts, "offsets_m": tuple(facts["offsets_m"])})
 
 
 def component_parameters(facts: ScenarioFacts, scenario: str | Path | None = None, *,
@@ -255,9 +298,10 @@ def component_parameters(facts: ScenarioFacts, scenario: str | Path | None = Non
                          ) -> dict[str, dict]:
     """The parameter values a master sets, per component (the fmpy master's and the SSP's parameter sets).
 
-    All three get the train speed; the catenary the scenario (an absolute path: the FMU reads it from the
-    file system; empty: the scenario it was built from, :func:`master_scenario`); the car body the pantograph's
-    start position.
+    All get the train speed; the catenary the scenario (an absolute path: the FMU reads it from the
+    file system; empty: the scenario it was built from, :func:`master_scenario`); each car body its pantograph's
+    start position (``operation.start_m`` less the pantograph's ``offset_m``); every car body the same
+    ``car_parameters`` and every tunnel the same ``aero_parameters``.
 
     Parameters
     ----------
@@ -269,17 +313,26 @@ def component_parameters(facts: ScenarioFacts, scenario: str | Path | None = Non
     car_parameters, aero_parameters : mapping, optional
         Further parameters of the car body and of the tunnel, by FMI name; they override the above.
     components : iterable of str
-        The components there are.
+        The components there are (of :func:`coupling` for the scenario's pantographs).
 
     Returns
     -------
     dict
         Component name -> {FMI name: value}, in the order of ``components``.
+
+    Raises
+    ------
+    KeyError
+        A component that is not in the scenario's coupling (a car body of a pantograph it does not have).
     """
     speed = facts.speed_m_s if speed_m_s is None else float(speed_m_s)
-    every = {
-        "catenary": {"scenario": str(Path(scenario).resolve()) if scenario else "", "train_speed": speed},
-        "car_body": {"train_speed": speed, "pantograph_start_position": facts.start_m, **(car_parameters or {})},
-        "tunnel_aero": {"train_speed": speed, **(aero_parameters or {})},
-    }
+    every = {"catenary": {"scenario": str(Path(scenario).resolve()) if scenario else "", "train_speed": speed}}
+    for k, offset in enumerate(facts.offsets_m, start=1):
+        every[car_body_name(k)] = {"train_speed": speed, "pantograph_start_position": facts.start_m - offset,
+                                   **(car_parameters or {})}
+        every[tunnel_name(k)] = {"train_speed": speed, **(aero_parameters or {})}
+    unknown = [name for name in components if name not in every]
+    if unknown:
+        raise KeyError(f"no component {', '.join(map(repr, unknown))} in the coupling of {facts.pantographs} "
+                       f"pantograph(s) (there are {', '.join(every)})")
     return {name: every[name] for name in components}

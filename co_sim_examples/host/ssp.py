@@ -13,6 +13,9 @@
       tunnel_aero.lift                               -> catenary.pan1.aero_lift
       catenary.pan1.position                         -> tunnel_aero.position
 
+- for a scenario of several pantographs, a car body and a tunnel instance for each further one
+  (``car_body_2``, ``tunnel_aero_2``, ... of the same two FMUs; :func:`~co_sim_examples.host.coupling.coupling`),
+  coupled to its ``pan<k>``;
 - the parameter values the fmpy master sets (:func:`~co_sim_examples.host.coupling.component_parameters`:
   ``scenario``, ``train_speed`` on all three, the car body's and tunnel's extra parameters) as an inline
   ``ssv:ParameterSet`` per component;
@@ -238,12 +241,15 @@ def write_ssp(dest: str | Path, fmu_dir: str | Path = DIST, scenario: str | Path
     speed = facts.speed_m_s if speed_m_s is None else float(speed_m_s)
     if stop_time_s is None:
         stop_time_s = facts.passage_time_s(speed)
+    components, connections = facts.coupling()  # a car body and a tunnel per pantograph
     params = component_parameters(facts, scenario, speed_m_s=speed, car_parameters=car_parameters,
-                                  aero_parameters=aero_parameters, components=[c.name for c in COMPONENTS])
-    ssd = system_structure(fmu_dir, params, start_time_s=start_time_s, stop_time_s=stop_time_s, step_s=step_s)
+                                  aero_parameters=aero_parameters, components=[c.name for c in components])
+    ssd = system_structure(fmu_dir, params, start_time_s=start_time_s, stop_time_s=stop_time_s, step_s=step_s,
+                           components=components, connections=connections)
     dest.parent.mkdir(parents=True, exist_ok=True)
     entries = [("SystemStructure.ssd", ssd)]
-    entries += [(f"resources/{f}", (fmu_dir / f).read_bytes()) for f in sorted(c.fmu for c in COMPONENTS)]
+    # one copy of each FMU, whatever the instances of it
+    entries += [(f"resources/{f}", (fmu_dir / f).read_bytes()) for f in sorted({c.fmu for c in components})]
     with zipfile.ZipFile(dest, "w") as zf:
         for arcname, data in entries:
             zi = zipfile.ZipInfo(arcname, date_time=ZIP_DATE)
