@@ -399,14 +399,20 @@ def _cmd_wear(args: argparse.Namespace) -> int:
     with _ProgressBar("passages") as bar:
         run = wear_traffic.run_wear(args.scenario, args.passages, out, overrides=overrides, workers=args.workers,
                                     serial=args.serial, progress=lambda done, n: bar(round(done), n))
-    table = wear_traffic.wear_table(run)
-    written = [_write_columns_csv(out / "wear.csv", table), write_json(out / "wear.json", run.report)]
-    if not args.no_plots and plotting.plots_available():
-        r, g = run.report, run.grid
-        written.append(plotting.plot_wear(
-            out / "wear.png", table["x_m"], table["residual_height_mm"], 1e3 * g.diameter_m,
-            1e3 * g.diameter_m * (1 - r["limit_percent"] / 100), title=f"{Path(args.scenario).name}: contact wire "
-            f"after {r['passages']} passages", window_m=tuple(r["evaluation_window_m"])))
+    written = [write_json(out / "wear.json", run.report)]
+    plots = not args.no_plots and plotting.plots_available()
+    for k, g in enumerate(run.grids):
+        # the main OCL's wear.csv and wear.png; every further worn OCL's wear_<key>.csv and wear_<key>.png
+        stem = "wear" if k == 0 else f"wear_{g.key}"
+        table = wear_traffic.wear_table(run, k)
+        written.insert(len(written) - 1, _write_columns_csv(out / f"{stem}.csv", table))
+        if plots:
+            r = run.report
+            of = f" of OCL {g.name!r}" if len(run.grids) > 1 else ""
+            written.append(plotting.plot_wear(
+                out / f"{stem}.png", table["x_m"], table["residual_height_mm"], 1e3 * g.diameter_m,
+                1e3 * g.diameter_m * (1 - r["limit_percent"] / 100), title=f"{Path(args.scenario).name}: contact "
+                f"wire{of} after {r['passages']} passages", window_m=tuple(r["evaluation_window_m"])))
     stale = wear_traffic.remove_stale_cycles(out, len(run.report["cycles"]))
     _print_wear(run.report)
     print(f"wrote {', '.join(p.name for p in written)} and cycles/ to {out}"
@@ -429,8 +435,14 @@ def _print_wear(report: Mapping[str, Any]) -> None:
     if report["passages_to_limit"] is None:
         print(f"wear limit {report['limit_percent']:g} %: not reached, and no wear to extrapolate")
     else:
-        print(f"wear limit {report['limit_percent']:g} % first at {report['first_limit_x_m']:.2f} m after "
+        of = f" of OCL {report['first_limit_line']!r}" if len(report["lines"]) > 1 else ""
+        print(f"wear limit {report['limit_percent']:g} % first at {report['first_limit_x_m']:.2f} m{of} after "
               f"{report['passages_to_limit']} passages ({report['passages_to_limit_basis']})")
+    if len(report["lines"]) > 1:
+        for ln in report["lines"]:
+            limit = ("no wear to extrapolate" if ln["passages_to_limit"] is None else
+                     f"limit at {ln['first_limit_x_m']:.2f} m after {ln['passages_to_limit']} passages")
+            print(f"  OCL {ln['line']!r}: largest wear {ln['max_wear_mm']:.3f} mm, {limit}")
 
 
 # -- catsim validate --------------------------------------------------------------------------------------

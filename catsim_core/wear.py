@@ -181,10 +181,12 @@ class WornWireParams:
 
 
 # ------------------------------------------------------------------------------------------------ the law
-def wear_rate_m2(force_N: np.ndarray, speed_m_s: float, current_A: float, wear: WearParams) -> np.ndarray:
+def wear_rate_m2(force_N: np.ndarray, speed_m_s: float, current_A: float | np.ndarray,
+                 wear: WearParams) -> np.ndarray:
     """Wear volume per sliding length (m^3/m = m^2) at the contact forces ``force_N`` (N), any shape.
 
-    ``k F / H + k_e I^2 R_c / V`` where ``F > 0``, 0 elsewhere (see module docstring); ``speed_m_s > 0``.
+    ``k F / H + k_e I^2 R_c / V`` where ``F > 0``, 0 elsewhere (see module docstring); ``speed_m_s > 0``;
+    ``current_A`` (A) a number or an array of ``force_N``'s shape (the current through each contact).
     """
     f = np.asarray(force_N, dtype=float)
     electrical = wear.electrical_wear_m3_J * current_A**2 * wear.contact_resistance_ohm / speed_m_s

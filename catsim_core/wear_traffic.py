@@ -1,20 +1,22 @@
 """Wear over traffic: ``catsim wear``, the contact wire worn by many passages, its section updated as it wears.
 
-The wire is cut into the bins of its mesh (the main OCL's contact-wire elements, from node to node). A
-cycle runs one passage of every kind of train of the traffic mix (``[[wear.traffic]]``; without it, the
+Every OCL on the track the pantographs run on wears: at an overlap the pantograph carries both contact wires,
+and each is cut into the bins of its own mesh (its contact-wire elements, from node to node). A cycle runs one passage of every kind of train of the traffic mix (``[[wear.traffic]]``; without it, the
 scenario's own train) on the wire as worn so far: the passages are the cases of a study
 (:func:`catsim_core.study.run_study`, on dask or serially), each of which returns the volume it wore per bin
-(:func:`catsim_core.wear.passage_wear_volume_m3`). The wear per passage of the mix is the share-weighted sum;
+(:func:`catsim_core.wear.passage_wear_volume_m3`, from the contact force on that OCL). The wear per passage of the mix is the share-weighted sum;
 it is taken as constant for the ``[wear] update_every_passages`` passages of the cycle, after which the worn
-volume sets each bin's flat (:func:`catsim_core.wear.segment_depth_m`), the line is built again with that
-residual height (``[line.worn_wire]``: a lighter, thinner wire whose running surface is higher) and the next
-cycle runs. A worn spot that changes the contact force so changes its own wear rate.
+volume sets each bin's flat (:func:`catsim_core.wear.segment_depth_m`), the lines are built again with that
+residual height (``[line.worn_wire]``, or ``[lines.worn_wire]`` of each: a lighter, thinner wire whose running
+surface is higher) and the next cycle runs. A worn spot that changes the contact force so changes its own wear rate.
 
 The limit (``[wear] limit_percent`` of the new wire's height) is looked for in the scenario's evaluation
 window (``[output] statistics_start_m .. statistics_end_m``), which leaves out the run-in and run-out of the
 passages. Within a cycle the volume grows linearly with the passages, so the passage at which a bin reaches
 the limit is interpolated in the cycle; where no bin reaches it in the run, the passages to the limit are
-extrapolated from the last cycle's wear rate, and ``wear.json`` says which.
+extrapolated from the last cycle's wear rate, and ``wear.json`` says which. With several OCLs worn,
+``wear.json``'s figures are those of the first to reach the limit (``first_limit_line``), and its ``lines``
+give each OCL's own.
 
 Every cycle's study is kept in ``DIR/cycles/<k>/`` (its cases' ``summary.json`` and ``passage_wear.csv``): a
 run stopped part-way resumes from the cases already there, as a study does.
@@ -44,7 +46,8 @@ from catsim_core.wear import (
     wear_rate_m2,
 )
 
-__all__ = ["PASSAGE_WEAR_FILE", "WearGrid", "WearRun", "passage_wear_task", "run_wear", "wear_grid", "wear_table"]
+__all__ = ["PASSAGE_WEAR_FILE", "WearGrid", "WearRun", "passage_wear_task", "run_wear", "wear_grid", "wear_grids",
+           "wear_table"]
 
 PASSAGE_WEAR_FILE = "passage_wear.csv"
 """What a cycle's case writes into its folder: the volume its passage wore per bin."""
@@ -55,7 +58,7 @@ WearProgress = Callable[[float, int], None]
 
 @dataclass(frozen=True)
 class WearGrid:
-    """The bins along the main contact wire, and its new section.
+    """The bins along one OCL's contact wire, and its new section.
 
     Attributes
     ----------
@@ -64,12 +67,19 @@ class WearGrid:
     diameter_m, section_area_m2 : float
         The new wire's height (its catalogue diameter) and nominal section.
     tension_N : float
+    line : int
+        The OCL's index in the scenario (``Scenario.ocls``).
+    name, key : str
+        The OCL's name and its key in file and result names (``LineParams.key``).
     """
 
     edges_m: np.ndarray
     diameter_m: float
     section_area_m2: float
     tension_N: float
+    line: int = 0
+    name: str = ""
+    key: str = "line"
 
     @property
     def x_m(self) -> np.ndarray:
@@ -90,37 +100,58 @@ class WearGrid:
         return segment_area_m2(depth_m, self.diameter_m) * self.length_m
 
 
-def wear_grid(scenario: Scenario) -> WearGrid:
-    """The bins of the scenario's main contact wire: the stations of its mesh (as the model lays them out)."""
+def wear_grid(scenario: Scenario, line: int = 0) -> WearGrid:
+    """The bins of the contact wire of the scenario's OCL ``line`` (default: the main one): the stations of its
+    mesh (as the model lays them out)."""
     from catsim_core.ocl.layout import stations
 
-    line = scenario.main_line
-    st = stations(line, scenario.solver.element_length_m)
-    cw = line.contact_wire.resolved()
-    return WearGrid(line.start_m + st.x_m, cw.diameter_m, cw.nominal_area_m2, line.contact_wire.tension_N)
+    params = scenario.ocls[line]
+    st = stations(params, scenario.solver.element_length_m)
+    cw = params.contact_wire.resolved()
+    return WearGrid(params.start_m + st.x_m, cw.diameter_m, cw.nominal_area_m2, params.contact_wire.tension_N,
+                    line, params.name, params.key)
+
+
+def wear_grids(scenario: Scenario) -> list[WearGrid]:
+    """The grids of every OCL the pantographs can touch: those on the track they run on
+    (``Scenario.run_track_lines``), the main one first."""
+    return [wear_grid(scenario, k) for k in scenario.run_track_lines]
 
 
 # ------------------------------------------------------------------------------------------------ one passage
 def passage_wear_task(case: Case, keep_timeseries: bool = False) -> dict[str, Any]:
     """A cycle's case (a :data:`catsim_core.study.CaseTask`): run the passage and return its summary and the
-    volume it wore per bin of the main contact wire, as the file :data:`PASSAGE_WEAR_FILE`.
+    volume it wore per bin of every worn contact wire (:func:`wear_grids`), as the file
+    :data:`PASSAGE_WEAR_FILE` (columns ``line`` (the OCL's index), ``x_left_m``, ``x_right_m``, ``volume_m3``).
 
-    Every pantograph wears the wire where the main OCL's contact force on it is positive, at the train speed
-    and its traffic's current (``[wear] current_A``, which the cycle sets per kind of train).
+    Every pantograph wears each wire where the contact force of that OCL on it is positive, at the train speed
+    and its traffic's current (``[wear] current_A``, which the cycle sets per kind of train). Where it touches
+    two wires at once (an overlap) its current is shared between them in proportion to their contact forces
+    ([U]: the share of a sliding contact's conductance; a wire alone takes all of it), so the electrical term
+    is not counted twice.
     """
     from catsim_core.summary import run_summary
 
     scenario, result, shown = run_case(case)
     wear = scenario.wear or WearParams()
-    edges = np.asarray(result.static_profile["lines"][0]["station_x_m"], dtype=float)
     history = result.history
-    volume = np.zeros(len(edges) - 1)
-    for i in range(len(history.pantographs)):
-        rate = wear_rate_m2(history.line_contact_force_N[:, i, 0], scenario.operation.speed_m_s, wear.current_A, wear)
-        volume += passage_wear_volume_m3(edges, history.position_m[:, i], rate)
+    rows = []
+    lines = list(scenario.run_track_lines)
+    pressing = np.maximum(history.line_contact_force_N[:, :, lines], 0.0)  # (n_t, n_p, worn lines)
+    total = pressing.sum(axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        share = np.where(total[:, :, None] > 0.0, pressing / total[:, :, None], 0.0)
+    for j, line in enumerate(lines):
+        edges = np.asarray(result.static_profile["lines"][line]["station_x_m"], dtype=float)
+        volume = np.zeros(len(edges) - 1)
+        for i in range(len(history.pantographs)):
+            rate = wear_rate_m2(history.line_contact_force_N[:, i, line], scenario.operation.speed_m_s,
+                                wear.current_A * share[:, i, j], wear)
+            volume += passage_wear_volume_m3(edges, history.position_m[:, i], rate)
+        rows.append(np.column_stack([np.full(len(volume), line), edges[:-1], edges[1:], volume]))
     text = io.StringIO()
-    np.savetxt(text, np.column_stack([edges[:-1], edges[1:], volume]), fmt="%.17g", delimiter=",",
-               header="x_left_m,x_right_m,volume_m3", comments="")
+    np.savetxt(text, np.concatenate(rows), fmt="%.17g", delimiter=",", header="line,x_left_m,x_right_m,volume_m3",
+               comments="")
     out: dict[str, Any] = {"case_id": case.case_id,
                            "summary": run_summary(Path(case.scenario), list(case.overrides), scenario, result, shown),
                            "files": {PASSAGE_WEAR_FILE: text.getvalue()}}
@@ -130,12 +161,17 @@ def passage_wear_task(case: Case, keep_timeseries: bool = False) -> dict[str, An
     return out
 
 
-def _read_passage_wear(path: Path, grid: WearGrid) -> np.ndarray:
-    """The volumes (m^3) of a case's :data:`PASSAGE_WEAR_FILE`, on bins that must be ``grid``'s."""
+def _read_passage_wear(path: Path, grids: list[WearGrid]) -> list[np.ndarray]:
+    """The volumes (m^3) of a case's :data:`PASSAGE_WEAR_FILE` per grid, on bins that must be the grids'."""
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    if len(data) != len(grid.x_m) or not np.allclose(data[:, 0], grid.edges_m[:-1], atol=1e-9):
-        raise ValueError(f"{path}: its bins are not those of the wire's mesh (a case of another line?)")
-    return data[:, 2]
+    out = []
+    for grid in grids:
+        rows = data[data[:, 0] == grid.line]
+        if len(rows) != len(grid.x_m) or not np.allclose(rows[:, 1], grid.edges_m[:-1], atol=1e-9):
+            raise ValueError(f"{path}: its bins of OCL {grid.name!r} are not those of the wire's mesh (a case of "
+                             "another line?)")
+        out.append(rows[:, 3])
+    return out
 
 
 # ------------------------------------------------------------------------------------------------ a cycle
@@ -149,18 +185,20 @@ def _traffic(scenario: Scenario, wear: WearParams) -> list[dict[str, Any]]:
              "current_A": wear.current_A if t.current_A is None else t.current_A} for t in wear.traffic]
 
 
-def _worn_key(scenario: Scenario) -> str:
-    return "line.worn_wire" if scenario.line is not None else "lines[0].worn_wire"
+def _worn_key(scenario: Scenario, line: int = 0) -> str:
+    return "line.worn_wire" if scenario.line is not None else f"lines[{line}].worn_wire"
 
 
-def _cycle_cases(scenario_file: Path, overrides: list[str], scenario: Scenario, grid: WearGrid,
-                 depth_m: np.ndarray | None) -> list[Case]:
-    """One case per kind of train on the wire worn to ``depth_m`` (None: the scenario's wire as it is)."""
+def _cycle_cases(scenario_file: Path, overrides: list[str], scenario: Scenario, grids: list[WearGrid],
+                 depths_m: list[np.ndarray] | None) -> list[Case]:
+    """One case per kind of train on the wires worn to ``depths_m`` (one per grid; None: the scenario's wires
+    as they are)."""
     worn: list[str] = []
-    if depth_m is not None:
-        key = _worn_key(scenario)
+    for grid, depth_m in zip(grids, depths_m or []):
+        key = _worn_key(scenario, grid.line)
         residual = [float(v) for v in 1e3 * (grid.diameter_m - depth_m)]
-        worn = [f"{key}.x_m={toml_value([float(v) for v in grid.x_m])}", f"{key}.residual_height_mm={toml_value(residual)}"]
+        worn += [f"{key}.x_m={toml_value([float(v) for v in grid.x_m])}",
+                 f"{key}.residual_height_mm={toml_value(residual)}"]
     cases = []
     for k, kind in enumerate(_traffic(scenario, scenario.wear or WearParams())):
         own = [f"operation.speed_km_h={toml_value(kind['speed_km_h'])}", f"wear.current_A={toml_value(kind['current_A'])}"]
@@ -181,23 +219,39 @@ def _cycle_cases(scenario_file: Path, overrides: list[str], scenario: Scenario, 
 
 @dataclass(frozen=True)
 class WearRun:
-    """What ``catsim wear`` found: the grid, the worn volume after the run and the figures of ``wear.json``.
+    """What ``catsim wear`` found: the grids, the worn volumes after the run and the figures of ``wear.json``.
 
     Attributes
     ----------
-    grid : WearGrid
-    volume_m3 : ndarray (n,)
-        Volume worn off each bin after the run (including a scenario's worn wire at the start).
-    rate_m3 : ndarray (n,)
-        Volume worn per passage of the mix in the last cycle.
+    grids : list of WearGrid
+        One per worn OCL (:func:`wear_grids`), the main one first.
+    volumes_m3 : list of ndarray (n,)
+        Volume worn off each bin after the run (including a scenario's worn wire at the start), per grid.
+    rates_m3 : list of ndarray (n,)
+        Volume worn per passage of the mix in the last cycle, per grid.
     report : dict
         The content of ``wear.json``.
     """
 
-    grid: WearGrid
-    volume_m3: np.ndarray
-    rate_m3: np.ndarray
+    grids: list[WearGrid]
+    volumes_m3: list[np.ndarray]
+    rates_m3: list[np.ndarray]
     report: dict[str, Any]
+
+    @property
+    def grid(self) -> WearGrid:
+        """The main OCL's grid."""
+        return self.grids[0]
+
+    @property
+    def volume_m3(self) -> np.ndarray:
+        """The main OCL's worn volumes."""
+        return self.volumes_m3[0]
+
+    @property
+    def rate_m3(self) -> np.ndarray:
+        """The main OCL's volumes per passage."""
+        return self.rates_m3[0]
 
 
 def _first_limit(need_m3: np.ndarray, rate_m3: np.ndarray, inside: np.ndarray) -> tuple[float, int]:
@@ -212,7 +266,7 @@ def _first_limit(need_m3: np.ndarray, rate_m3: np.ndarray, inside: np.ndarray) -
 
 def run_wear(scenario_file: str | Path, passages: int, out_dir: str | Path, *, overrides: list[str] | None = None,
              workers: int | None = None, serial: bool = False, progress: WearProgress | None = None) -> WearRun:
-    """Run ``passages`` passages of the scenario's traffic, updating the worn wire every
+    """Run ``passages`` passages of the scenario's traffic, updating the worn wires every
     ``[wear] update_every_passages`` (see module docstring); the cycles' studies go to ``out_dir/cycles``.
 
     Raises
@@ -222,52 +276,87 @@ def run_wear(scenario_file: str | Path, passages: int, out_dir: str | Path, *, o
     ValueError
         A passage that failed (its error line), or a wire worn through.
     """
-    file, overrides = Path(scenario_file), list(overrides or [])
-    scenario = load_scenario(file, overrides=overrides)
-    wear, grid = scenario.wear or WearParams(), wear_grid(scenario)
-    window = (scenario.output.statistics_start_m, scenario.output.statistics_end_m)
-    inside = (grid.x_m >= window[0]) & (grid.x_m <= window[1])
     from catsim_core.ocl.layout import wear_depth_m
 
-    volume = grid.volume_m3(wear_depth_m(scenario.main_line, grid.x_m))
-    worn_at_start = scenario.main_line.worn_wire is not None
-    limit = grid.volume_m3(np.full(len(grid.x_m), wear.limit_percent / 100.0 * grid.diameter_m))
-    done, reached, stopped = 0, None, None
+    file, overrides = Path(scenario_file), list(overrides or [])
+    scenario = load_scenario(file, overrides=overrides)
+    wear, grids = scenario.wear or WearParams(), wear_grids(scenario)
+    window = (scenario.output.statistics_start_m, scenario.output.statistics_end_m)
+    inside = [(g.x_m >= window[0]) & (g.x_m <= window[1]) for g in grids]
+    volume = [g.volume_m3(wear_depth_m(scenario.ocls[g.line], g.x_m)) for g in grids]
+    worn_at_start = any(scenario.ocls[g.line].worn_wire is not None for g in grids)
+    limit = [g.volume_m3(np.full(len(g.x_m), wear.limit_percent / 100.0 * g.diameter_m)) for g in grids]
+    section = [g.section_area_m2 * g.length_m for g in grids]
+    done, stopped = 0, None
+    reached: list[tuple[int, int] | None] = [None] * len(grids)  # per grid: the passage and bin at the limit
     cycles: list[dict[str, Any]] = []
-    rate = np.zeros(len(grid.x_m))
+    rate = [np.zeros(len(g.x_m)) for g in grids]
     while done < passages:
         n = min(wear.update_every_passages, passages - done)
-        depth = grid.depth_m(volume) if (done or worn_at_start) else None
+        depth = [g.depth_m(v) for g, v in zip(grids, volume)] if (done or worn_at_start) else None
 
         def in_cycle(fraction: float, start: int = done, n: int = n) -> None:
             if progress is not None:
                 progress(start + fraction * n, passages)
 
-        rate = _cycle_rate(file, overrides, scenario, grid, depth, Path(out_dir) / "cycles" / f"{len(cycles):03d}",
+        rate = _cycle_rate(file, overrides, scenario, grids, depth, Path(out_dir) / "cycles" / f"{len(cycles):03d}",
                            workers=workers, serial=serial, progress=in_cycle)
-        if reached is None:
-            p, k = _first_limit(limit - volume, rate, inside)
-            reached = (done + math.ceil(p), k) if p <= n else None
-        volume = volume + n * rate
+        for g in range(len(grids)):
+            if reached[g] is None:
+                p, k = _first_limit(limit[g] - volume[g], rate[g], inside[g])
+                reached[g] = (done + math.ceil(p), k) if p <= n else None
+        volume = [v + n * r for v, r in zip(volume, rate)]
         # a flat that reaches the nominal section leaves the wire nothing to carry its tension (and the next
         # cycle's model no mass and no EA there): the run stops with the cycles it has, and says where and when
-        through = np.flatnonzero(volume >= grid.section_area_m2 * grid.length_m)
-        if through.size:
-            volume = np.minimum(volume, grid.section_area_m2 * grid.length_m)
-            stopped = (f"the contact wire is worn through its nominal section ({1e6 * grid.section_area_m2:g} mm^2) "
-                       f"at {grid.x_m[through[0]]:.2f} m within passages {done + 1} to {done + n}: the run stops "
-                       f"after them (asked for {passages}); a shorter wear.update_every_passages finds the passage "
-                       "more closely")
+        for g, grid in enumerate(grids):
+            through = np.flatnonzero(volume[g] >= section[g])
+            if through.size and stopped is None:
+                of = f" of OCL {grid.name!r}" if len(grids) > 1 else ""
+                stopped = (f"the contact wire{of} is worn through its nominal section "
+                           f"({1e6 * grid.section_area_m2:g} mm^2) at {grid.x_m[through[0]]:.2f} m within passages "
+                           f"{done + 1} to {done + n}: the run stops after them (asked for {passages}); a shorter "
+                           "wear.update_every_passages finds the passage more closely")
+            volume[g] = np.minimum(volume[g], section[g])
         cycles.append({"first_passage": done + 1, "passages": n, "folder": f"cycles/{len(cycles):03d}",
-                       "max_wear_mm": 1e3 * float(grid.depth_m(volume)[inside].max(initial=0.0))})
+                       "max_wear_mm": max(1e3 * float(grid.depth_m(v)[w].max(initial=0.0))
+                                          for grid, v, w in zip(grids, volume, inside))})
         done += n
         if progress is not None:
             progress(done, passages)
-        if through.size:
+        if stopped is not None:
             break
-    report = _report(scenario, wear, grid, volume, rate, done, reached, inside, limit, cycles, window)
-    report["stopped"] = stopped
-    return WearRun(grid, volume, rate, report)
+    lines = [_report(scenario, wear, grids[g], volume[g], rate[g], done, reached[g], inside[g], limit[g], window)
+             for g in range(len(grids))]
+    return WearRun(grids, volume, rate, _overall(lines, wear, done, cycles, window, stopped, scenario))
+
+
+def _overall(lines: list[dict[str, Any]], wear: WearParams, passages: int, cycles: list[dict[str, Any]],
+             window: tuple[float, float], stopped: str | None, scenario: Scenario) -> dict[str, Any]:
+    """The content of ``wear.json``: the figures of the line that reaches the limit first (else of the most
+    worn), ``first_limit_line`` naming it, and every worn line's own in ``lines``."""
+    reaching = [k for k, ln in enumerate(lines) if ln["passages_to_limit"] is not None]
+    first = (min(reaching, key=lambda k: lines[k]["passages_to_limit"]) if reaching
+             else max(range(len(lines)), key=lambda k: lines[k]["max_wear_mm"]))
+    head = lines[first]
+    return {
+        "passages": passages,
+        "law": wear.law,
+        "limit_percent": wear.limit_percent,
+        "max_wear_mm": max(ln["max_wear_mm"] for ln in lines),
+        "first_limit_x_m": head["first_limit_x_m"],
+        "first_limit_line": head["line"] if reaching else None,
+        "passages_to_limit": head["passages_to_limit"],
+        "passages_to_limit_basis": head["passages_to_limit_basis"],
+        "evaluation_window_m": list(window),
+        "update_every_passages": wear.update_every_passages,
+        "traffic": _traffic(scenario, wear),
+        "new_wire": head["new_wire"],
+        "max_stress_at_tension_MPa": head["max_stress_at_tension_MPa"],
+        "lines": lines,
+        "coefficient_provenance": DEFAULT_COEFFICIENTS,
+        "cycles": cycles,
+        "stopped": stopped,
+    }
 
 
 def remove_stale_cycles(out_dir: str | Path, n_cycles: int) -> int:
@@ -284,11 +373,12 @@ def remove_stale_cycles(out_dir: str | Path, n_cycles: int) -> int:
     return len(stale)
 
 
-def _cycle_rate(file: Path, overrides: list[str], scenario: Scenario, grid: WearGrid, depth_m: np.ndarray | None,
-                folder: Path, *, workers: int | None, serial: bool,
-                progress: Callable[[float], None] | None) -> np.ndarray:
-    """The volume per passage of the traffic mix (m^3 per bin), from one cycle's study in ``folder``."""
-    cases = _cycle_cases(file, overrides, scenario, grid, depth_m)
+def _cycle_rate(file: Path, overrides: list[str], scenario: Scenario, grids: list[WearGrid],
+                depths_m: list[np.ndarray] | None, folder: Path, *, workers: int | None, serial: bool,
+                progress: Callable[[float], None] | None) -> list[np.ndarray]:
+    """The volume per passage of the traffic mix (m^3 per bin) of every grid, from one cycle's study in
+    ``folder``."""
+    cases = _cycle_cases(file, overrides, scenario, grids, depths_m)
     # results.csv has a pantograph column of its own: the traffic's is traffic_pantograph
     study = Study(file, file, f"wear cycle of {file.name}", ("traffic", "speed_km_h", "traffic_pantograph", "share"),
                   (), (), tuple(cases))
@@ -301,14 +391,17 @@ def _cycle_rate(file: Path, overrides: list[str], scenario: Scenario, grid: Wear
     failed = [r for r in report["cases"] if r["status"] == "failed"]
     if failed:
         raise ValueError(f"a passage of {failed[0]['values']} failed: {failed[0]['error']} (see {folder})")
-    return sum((c.values["share"] * _read_passage_wear(folder / "cases" / c.case_id / PASSAGE_WEAR_FILE, grid)
-                for c in cases), np.zeros(len(grid.x_m)))
+    rate = [np.zeros(len(g.x_m)) for g in grids]
+    for c in cases:
+        for g, v in enumerate(_read_passage_wear(folder / "cases" / c.case_id / PASSAGE_WEAR_FILE, grids)):
+            rate[g] += c.values["share"] * v
+    return rate
 
 
 def _report(scenario: Scenario, wear: WearParams, grid: WearGrid, volume: np.ndarray, rate: np.ndarray, passages: int,
-            reached: tuple[int, int] | None, inside: np.ndarray, limit: np.ndarray, cycles: list[dict[str, Any]],
+            reached: tuple[int, int] | None, inside: np.ndarray, limit: np.ndarray,
             window: tuple[float, float]) -> dict[str, Any]:
-    """The content of ``wear.json``."""
+    """One worn OCL's figures in ``wear.json`` (its ``lines`` entry)."""
     depth = grid.depth_m(volume)
     to_limit: int | None
     basis: str | None
@@ -320,34 +413,29 @@ def _report(scenario: Scenario, wear: WearParams, grid: WearGrid, volume: np.nda
         basis = "extrapolated from the last update cycle's wear rate" if k >= 0 else None
     area_left = grid.section_area_m2 - volume / grid.length_m
     return {
-        "passages": passages,
-        "law": wear.law,
-        "limit_percent": wear.limit_percent,
+        "line": grid.name,
+        "key": grid.key,
         "max_wear_mm": 1e3 * float(depth[inside].max(initial=0.0)),
         "first_limit_x_m": float(grid.x_m[k]) if k >= 0 else None,
         "passages_to_limit": to_limit,
         "passages_to_limit_basis": basis,
-        "evaluation_window_m": list(window),
-        "update_every_passages": wear.update_every_passages,
-        "traffic": _traffic(scenario, wear),
-        "new_wire": {"type": scenario.main_line.contact_wire.type, "height_mm": 1e3 * grid.diameter_m,
+        "new_wire": {"type": scenario.ocls[grid.line].contact_wire.type, "height_mm": 1e3 * grid.diameter_m,
                      "section_mm2": 1e6 * grid.section_area_m2,
                      "stress_at_tension_MPa": 1e-6 * grid.tension_N / grid.section_area_m2},
         # None where the wire is worn through (no section left to carry the tension)
         "max_stress_at_tension_MPa": (1e-6 * grid.tension_N / smallest
                                       if (smallest := float(area_left[inside].min(initial=grid.section_area_m2))) > 0.0
                                       else None),
-        "coefficient_provenance": DEFAULT_COEFFICIENTS,
-        "cycles": cycles,
     }
 
 
-def wear_table(run: WearRun) -> dict[str, np.ndarray]:
-    """The columns of ``wear.csv``: ``x_m``, ``wear_per_passage_mm`` (the height the last passage wore),
-    ``wear_mm``, ``residual_height_mm``, ``residual_percent``."""
-    g = run.grid
-    depth = g.depth_m(run.volume_m3)
-    before = g.depth_m(np.maximum(run.volume_m3 - run.rate_m3, 0.0))
+def wear_table(run: WearRun, line: int = 0) -> dict[str, np.ndarray]:
+    """The columns of ``wear.csv`` (of the main OCL; ``line``: of ``run.grids[line]``): ``x_m``,
+    ``wear_per_passage_mm`` (the height the last passage wore), ``wear_mm``, ``residual_height_mm``,
+    ``residual_percent``."""
+    g, volume, rate = run.grids[line], run.volumes_m3[line], run.rates_m3[line]
+    depth = g.depth_m(volume)
+    before = g.depth_m(np.maximum(volume - rate, 0.0))
     return {"x_m": g.x_m, "wear_per_passage_mm": 1e3 * (depth - before), "wear_mm": 1e3 * depth,
             "residual_height_mm": 1e3 * (g.diameter_m - depth),
             "residual_percent": 100.0 * (g.diameter_m - depth) / g.diameter_m}

@@ -268,3 +268,54 @@ def test_a_residual_height_whose_flat_reaches_the_section_is_refused() -> None:
                                              rf"{lowest:.3f} mm, where the flat's area reaches the nominal section"):
         _scenario("line.worn_wire.x_m=[100.0, 120.0]", "line.worn_wire.residual_height_mm=[2.2, 2.2]")
     _scenario("line.worn_wire.x_m=[100.0, 120.0]", f"line.worn_wire.residual_height_mm=[{lowest + 0.01}, 5.0]")
+
+
+def test_at_an_overlap_both_wires_wear_and_share_the_current(tmp_path, capsys) -> None:
+    """The overlap's middle span (O2-O3, 180-240 m), where the pantograph carries both contact wires: one passage
+    of ``catsim wear`` wears each wire by its own contact force, ``sum over bins = int k F_j / H + k_e I_j^2 R_c /
+    V ds`` with the pantograph's current shared in proportion to the forces, ``I_j = I F_j / (F_out + F_in)``
+    (a wire alone takes all of it: the electrical term is not counted twice). Before, only the first OCL wore."""
+    from catsim_core.cli import main
+    from catsim_core.simulation import simulate
+
+    overlap = bundled_scenario("overlap_section")
+    sets = ["operation.start_m=170", "operation.end_m=250", "output.statistics_start_m=180",
+            "output.statistics_end_m=240"]
+    out = tmp_path / "out"
+    args = ["wear", str(overlap), "--passages", "1", "--out", str(out), "--serial", "--no-plots"]
+    assert main(args + [a for s in sets for a in ("--set", s)]) == 0
+    printed = capsys.readouterr().out
+    assert "OCL 'out': largest wear" in printed and "OCL 'in': largest wear" in printed
+    report = json.loads((out / "wear.json").read_text())
+    assert [ln["line"] for ln in report["lines"]] == ["out", "in"] and report["first_limit_line"] in ("out", "in")
+    assert report["max_wear_mm"] == max(ln["max_wear_mm"] for ln in report["lines"]) > 0.0
+    case = next((out / "cycles" / "000" / "cases").iterdir())
+    data = np.loadtxt(case / "passage_wear.csv", delimiter=",", skiprows=1)
+    worn = {int(j): data[data[:, 0] == j, 3].sum() for j in (0, 1)}
+    # the same passage run directly: each wire's contact force along the contact point's path
+    sc = _quiet_load(overlap, sets)
+    hist = simulate(sc).history
+    w, v = WearParams(), sc.operation.speed_m_s
+    s = hist.position_m[:, 0]
+    force = np.maximum(hist.line_contact_force_N[:, 0, :2], 0.0)
+    total = force.sum(axis=1, keepdims=True)
+    current = np.where(total > 0.0, w.current_A * force / np.where(total > 0.0, total, 1.0), 0.0)
+    for j in (0, 1):
+        rate = np.where(force[:, j] > 0.0, w.wear_coefficient * force[:, j] / w.hardness_Pa
+                        + w.electrical_wear_m3_J * current[:, j] ** 2 * w.contact_resistance_ohm / v, 0.0)
+        assert worn[j] == pytest.approx(np.trapezoid(rate, s), rel=1e-9)
+    both = (force > 0.0).all(axis=1)
+    assert both.mean() > 0.5  # the middle span: mostly on both wires
+    # had each wire taken the whole current while both touch, the electrical wear there would be higher
+    naive = sum(np.trapezoid(np.where(force[:, j] > 0.0, w.electrical_wear_m3_J * w.current_A ** 2
+                                      * w.contact_resistance_ohm / v, 0.0), s) for j in (0, 1))
+    shared = sum(np.trapezoid(np.where(force[:, j] > 0.0, w.electrical_wear_m3_J * current[:, j] ** 2
+                                       * w.contact_resistance_ohm / v, 0.0), s) for j in (0, 1))
+    assert shared < 0.75 * naive
+    assert (out / "wear.csv").is_file() and (out / "wear_in.csv").is_file()
+
+
+def _quiet_load(path, overrides):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return load_scenario(path, overrides=overrides)
