@@ -149,29 +149,19 @@ def _stage_layout(tmp: Path, scenario: Path):
 
 
 def _staged_data_files(table: dict, folder: Path) -> tuple[dict, list[Path]]:
-    """The data files a resolved scenario names (``[line.measured] file``, also of ``[[lines]]``, and a 3D
-    pantograph's ``frame3d`` file; absolute after :func:`catsim_core.scenario.scenario_table`) copied into
-    ``folder`` as ``catsim_measured_<k>_<name>`` and ``catsim_frame3d_<k>_<name>``, and the table naming those
-    copies, which sit beside the bundled scenario in the FMU's resources."""
-    lines = [table["line"]] if isinstance(table.get("line"), dict) else list(table.get("lines", []))
+    """The data files a resolved scenario names (:func:`catsim_core.scenario.data_file_slots`: a measured
+    line's file, a 3D pantograph's parameter file; absolute after :func:`catsim_core.scenario.scenario_table`)
+    copied into ``folder`` as ``catsim_<kind>_<k>_<name>``, and the table naming those copies, which sit beside
+    the bundled scenario in the FMU's resources."""
+    from catsim_core.scenario import data_file_slots
+
     staged = []
-    for k, line in enumerate(lines):
-        measured = line.get("measured")
-        if isinstance(measured, dict) and isinstance(measured.get("file"), str):
-            source = Path(measured["file"])
-            target = folder / f"catsim_measured_{k}_{source.name}"
-            shutil.copyfile(source, target)
-            measured["file"] = target.name
-            staged.append(target)
-    # a 3D pantograph's own parameter file (a bundled name needs nothing): the FMU's host may be elsewhere
-    for k, pan in enumerate(table.get("pantographs", [])):
-        name = pan.get("frame3d") if isinstance(pan, dict) else None
-        if isinstance(name, str) and name.endswith(".toml"):
-            source = Path(name)
-            target = folder / f"catsim_frame3d_{k}_{source.name}"
-            shutil.copyfile(source, target)
-            pan["frame3d"] = target.name
-            staged.append(target)
+    for kind, k, holder, key in data_file_slots(table):
+        source = Path(holder[key])
+        target = folder / f"catsim_{kind}_{k}_{source.name}"
+        shutil.copyfile(source, target)
+        holder[key] = target.name
+        staged.append(target)
     return table, staged
 
 

@@ -993,46 +993,42 @@ def _scenario_table(path: Path, chain: tuple[Path, ...]) -> dict[str, Any]:
     return _with_base(load_toml(path), path, chain)
 
 
+def data_file_slots(table: Mapping[str, Any]) -> list[tuple[str, int, dict[str, Any], str]]:
+    """Where a scenario table names the files a run reads by path: ``(kind, k, holder, key)`` with the name
+    in ``holder[key]``, ``kind`` ``"measured"`` for the k-th line's ``[line.measured] file`` (``[line]`` then
+    ``[[lines]]``) and ``"frame3d"`` for the k-th pantograph's 3D parameter file (a TOML file, not a bundled
+    name). The one walk of them: the loader makes them absolute, the study hashes them, the FMU build packs
+    them. Holders are the table's own dicts (a caller that changes them works on a copy)."""
+    lines = ([table["line"]] if isinstance(table.get("line"), Mapping) else []) + \
+        [ln for ln in table.get("lines") or [] if isinstance(ln, Mapping)]
+    slots: list[tuple[str, int, dict[str, Any], str]] = []
+    for k, ln in enumerate(lines):
+        measured = ln.get("measured")
+        if isinstance(measured, dict) and isinstance(measured.get("file"), str) and measured["file"]:
+            slots.append(("measured", k, measured, "file"))
+    for k, pan in enumerate(table.get("pantographs") or []):
+        if isinstance(pan, dict) and isinstance(pan.get("frame3d"), str) and pan["frame3d"].endswith(".toml"):
+            slots.append(("frame3d", k, pan, "frame3d"))
+    return slots
+
+
 def data_files(table: Mapping[str, Any], folder: Path) -> list[Path]:
-    """The files a scenario table names and a run reads (a line's ``[line.measured] file``, also of
-    ``[[lines]]``, and a 3D pantograph's ``frame3d`` TOML file), relative ones from ``folder``; after
-    :func:`scenario_table` they are absolute already."""
-    lines = [table.get("line")] + list(table.get("lines") or [])
-    measured = [ln["measured"].get("file") for ln in lines
-                if isinstance(ln, Mapping) and isinstance(ln.get("measured"), Mapping)]
-    frames = [p.get("frame3d") for p in table.get("pantographs") or [] if isinstance(p, Mapping)]
-    names = [n for n in measured if isinstance(n, str) and n]
-    names += [n for n in frames if isinstance(n, str) and n.endswith(".toml")]  # not a bundled name
-    return [Path(n) if Path(n).is_absolute() else folder / n for n in names]
+    """The files a scenario table names and a run reads (:func:`data_file_slots`), relative ones from
+    ``folder``; after :func:`scenario_table` they are absolute already."""
+    names = [Path(holder[key]) for _kind, _k, holder, key in data_file_slots(table)]
+    return [n if n.is_absolute() else folder / n for n in names]
 
 
 def _resolve_data_files(table: dict[str, Any], path: Path) -> dict[str, Any]:
-    """``table`` (read from ``path``) with the data files it names (``[line.measured] file``, also of
-    ``[[lines]]``, and a 3D pantograph's ``frame3d`` TOML file) made absolute, relative to ``path``'s folder: a
-    scenario that starts from it as its ``base`` finds them, wherever it runs from. A copy where anything
-    changes; values of the wrong type are left to the loader."""
-    def resolved(line: Any) -> Any:
-        measured = line.get("measured") if isinstance(line, Mapping) else None
-        if not isinstance(measured, Mapping):
-            return line
-        file = measured.get("file")
-        if not isinstance(file, str) or not file or Path(file).is_absolute():
-            return line
-        return {**line, "measured": {**measured, "file": str((path.parent / file).resolve())}}
-
-    def frame_file(pan: Any) -> Any:
-        name = pan.get("frame3d") if isinstance(pan, Mapping) else None
-        if not isinstance(name, str) or not name.endswith(".toml") or Path(name).is_absolute():
-            return pan  # a bundled name, or already absolute
-        return {**pan, "frame3d": str((path.parent / name).resolve())}
-
-    out = dict(table)
-    if "line" in out:
-        out["line"] = resolved(out["line"])
-    if isinstance(out.get("lines"), list):
-        out["lines"] = [resolved(ln) for ln in out["lines"]]
-    if isinstance(out.get("pantographs"), list):
-        out["pantographs"] = [frame_file(p) for p in out["pantographs"]]
+    """``table`` (read from ``path``) with the data files it names (:func:`data_file_slots`) made absolute,
+    relative to ``path``'s folder: a scenario that starts from it as its ``base`` finds them, wherever it runs
+    from. A copy where anything changes; values of the wrong type are left to the loader."""
+    if not any(not Path(holder[key]).is_absolute() for _kind, _k, holder, key in data_file_slots(table)):
+        return table
+    out = copy.deepcopy(table)
+    for _kind, _k, holder, key in data_file_slots(out):
+        if not Path(holder[key]).is_absolute():
+            holder[key] = str((path.parent / holder[key]).resolve())
     return out
 
 
