@@ -140,7 +140,8 @@ def test_a_compensated_wire_must_end_within_about_5_degrees_of_the_x_axis(en5031
     nodes = layout.node_numbers(st)
     pos = np.array([[0.0, 0.0, 5.0], [0.0, 0.0, 6.0], [10.0, 10.0 * slope, 5.0], [10.0, 10.0 * slope, 6.0]])
     if degrees is not None:
-        with pytest.raises(ParameterError, match=rf"termination_start = 'compensated'.* ends at {degrees} degrees"):
+        with pytest.raises(ParameterError, match=rf"termination_start = 'compensated' of OCL '{line.name}': .* its "
+                                                 rf"end span runs {degrees} degrees off X"):
             layout.terminations(line, pos, st, nodes)
         assert math.degrees(math.atan(slope)) == pytest.approx(float(degrees), abs=0.05)
         return
@@ -172,3 +173,78 @@ def test_rayleigh_damping_has_the_damping_ratio_at_both_frequencies_and_less_bet
 
     assert [ratio(f[0]), ratio(f[1])] == pytest.approx([zeta, zeta], rel=1e-12)
     assert ratio(math.sqrt(f[0] * f[1])) < zeta
+
+
+def _short_line(heading_deg: float, temperature_change_K: float):
+    """The EN 50318 line cut to four spans on a straight track at ``heading_deg``, built (static state)."""
+    import warnings
+    from pathlib import Path
+
+    from catsim_core.model import build_model
+    from catsim_core.scenario import load_scenario_table
+
+    table = {"base": str(bundled_scenario("en50318_2002")),
+             "tracks": [{"name": "t", "heading_deg": heading_deg,
+                         "horizontal": [{"kind": "straight", "length_m": 400.0}]}],
+             "line": {"n_spans": 4}, "operation": {"start_m": 30.0, "end_m": 200.0},
+             "output": {"statistics_start_m": 120.0, "statistics_end_m": 180.0},
+             "environment": {"temperature_change_K": temperature_change_K}}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return build_model(load_scenario_table(table, Path("short.toml")))
+
+
+def test_a_line_turned_about_the_vertical_is_the_same_line() -> None:
+    """The four-span line along X and along Y (heading 90 degrees), 40 K warm: its supports' springs act along
+    and across the track and its ends hold the torsion about the wire's own axis, so the contact wire's static
+    displacements are the first line's turned by 90 degrees, to rounding. Before, the steady arms held the
+    wire along global Y: the line along Y was free sideways at its supports (0.268 m off at the first interior
+    one) and held along itself, and its ends were held in vertical bending instead of torsion."""
+    a, b = _short_line(0.0, 40.0), _short_line(90.0, 40.0)
+    ua = a.static.u.reshape(-1, 6)[a.ocl.contact_nodes, :3]
+    ub = b.static.u.reshape(-1, 6)[b.ocl.contact_nodes, :3]
+    turned_back = np.stack([ub[:, 1], -ub[:, 0], ub[:, 2]], axis=1)  # (x, y) of the line along Y, turned by -90
+    assert np.abs(ua).max() > 0.2  # the warm wire sags by 0.21 m at mid-span
+    np.testing.assert_allclose(turned_back, ua, rtol=0, atol=1e-12)
+
+
+def test_the_steady_arms_of_a_curve_hold_the_stagger_whatever_the_temperature() -> None:
+    """On the R 2000 m curve (steady arms free along the track, stiff across it) a temperature change moves the
+    contact wire along the track at the supports, not across it: the largest offset from the pantograph's
+    centreline stays at the cold-free 0.2225 m within 1 mm at -40, +40 and +80 K. Before, the arms held the
+    wire along global Y only, and the offset grew to 0.250 m at +40 K and 0.278 m at +80 K."""
+    import warnings
+
+    from catsim_core.model import build_model
+    from catsim_core.static_state import evaluate_static_state
+
+    curve = bundled_scenario("curve_r2000_200kmh")
+    offsets = {}
+    for dk in (0.0, -40.0, 40.0, 80.0):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sc = load_scenario(curve, [f"environment.temperature_change_K={dk}"])
+            state = evaluate_static_state(sc, build_model(sc))
+        offsets[dk] = max(abs(w["largest_lateral_offset_m"]) for w in state.summary()["working_width"])
+    assert offsets[0.0] == pytest.approx(0.2225, abs=5e-4)
+    for dk in (-40.0, 40.0, 80.0):
+        assert abs(offsets[dk] - offsets[0.0]) < 1e-3, (dk, offsets)
+
+
+def test_a_spring_with_its_own_axes_is_stiff_across_and_free_along_its_running_axis() -> None:
+    """A ground spring turned 30 degrees about Z, stiffness (0, k_l, k_v) along its running, lateral and
+    vertical axes: a displacement along the running axis costs nothing, one along the lateral axis gives
+    ``-k_l`` along it, and the assembled matrix is the force's gradient, ``A^T diag(k) A``."""
+    from catsim_core.fem.model import SpringSet, spring_forces, spring_stiffness
+
+    c, s = math.cos(math.radians(30.0)), math.sin(math.radians(30.0))
+    axes = np.array([[[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]])
+    k_l, k_v = 2.0e5, 3.0e4
+    springs = SpringSet(np.array([0]), np.array([-1]), np.array([[0.0, k_l, k_v]]), np.zeros((1, 3)),
+                        np.zeros(1, bool), axes)
+    along, across = np.zeros(6), np.zeros(6)
+    along[:3], across[:3] = axes[0, 0], axes[0, 1]
+    assert np.abs(spring_forces(springs, 1e-3 * along, 6)).max() < 1e-12
+    np.testing.assert_allclose(spring_forces(springs, 1e-3 * across, 6)[:3], -k_l * 1e-3 * axes[0, 1], rtol=1e-12)
+    k = spring_stiffness(springs, 6).toarray()[:3, :3]
+    np.testing.assert_allclose(k, axes[0].T @ np.diag([0.0, k_l, k_v]) @ axes[0], rtol=1e-12, atol=1e-9)

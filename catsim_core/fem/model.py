@@ -66,11 +66,15 @@ class SpringSet:
     node_a, node_b : ndarray (n,) int
         ``node_b == -1`` ties node a to the ground.
     stiffness_N_m : ndarray (n, 3)
-        Stiffness along global X, Y, Z.
+        Stiffness along the spring's own axes (``axes``): running, lateral, vertical.
     preload_N : ndarray (n, 3)
-        Force on node a in the reference configuration.
+        Force on node a in the reference configuration (global components).
     slack_z : ndarray (n,) bool
         Vertical part is tension-only (force on a along +Z must stay >= 0).
+    axes : ndarray (n, 3, 3) or None
+        Each spring's axes as rows in global components, turned about the vertical only (the third row is
+        +Z): a steady arm is stiff across the track and free along it, whatever the track's heading. None:
+        the global X, Y, Z for every spring.
     """
 
     node_a: np.ndarray
@@ -78,12 +82,30 @@ class SpringSet:
     stiffness_N_m: np.ndarray
     preload_N: np.ndarray
     slack_z: np.ndarray
+    axes: np.ndarray | None = None
 
     @staticmethod
     def empty() -> SpringSet:
         return SpringSet(
             np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, bool)
         )
+
+    def axes_or_global(self) -> np.ndarray:
+        """``axes``, or the global axes for every spring where there are none, (n, 3, 3)."""
+        if self.axes is not None:
+            return self.axes
+        return np.broadcast_to(np.eye(3), (len(self.node_a), 3, 3))
+
+    def blocks(self, slack: np.ndarray | None = None) -> np.ndarray | None:
+        """Each spring's 3x3 stiffness in global components, ``A^T diag(k) A`` for its axes ``A``, with the
+        vertical stiffness of the ``slack`` ones left out; None when every spring is along the global axes
+        (its stiffness is then the diagonal ``stiffness_N_m``)."""
+        if self.axes is None:
+            return None
+        k = self.stiffness_N_m.copy()
+        if slack is not None:
+            k[slack, 2] = 0.0
+        return np.einsum("nki,nk,nkj->nij", self.axes, k, self.axes)
 
 
 @dataclass(frozen=True)
@@ -280,9 +302,12 @@ def spring_forces(
     un = u.reshape(-1, DOF_PER_NODE)[:, :3]
     ua = un[springs.node_a]
     ub = np.where((springs.node_b >= 0)[:, None], un[springs.node_b], 0.0)
-    fa = springs.stiffness_N_m * (ub - ua) + springs.preload_N
+    blocks = springs.blocks()
+    stretch = ub - ua
+    fa = (springs.stiffness_N_m * stretch if blocks is None else np.einsum("nij,nj->ni", blocks, stretch)) \
+        + springs.preload_N
     if slack is not None:
-        fa[slack, 2] = 0.0
+        fa[slack, 2] = 0.0  # the axes turn about Z only: the vertical part is the spring's own
     ia = DOF_PER_NODE * springs.node_a[:, None] + np.arange(3)
     np.add.at(f, ia.ravel(), fa.ravel())
     tied = springs.node_b >= 0
@@ -338,6 +363,9 @@ def _assembled(ops: BeamOperators, ke: np.ndarray, n_dof: int) -> sp.coo_matrix:
 
 def spring_stiffness(springs: SpringSet, n_dof: int, slack: np.ndarray | None = None) -> sp.csr_matrix:
     """Stiffness matrix of the springs, sparse (n_dof, n_dof)."""
+    blocks = springs.blocks(slack)
+    if blocks is not None:
+        return _spring_block_stiffness(springs, blocks, n_dof)
     k = springs.stiffness_N_m.copy()
     if slack is not None:
         k[slack, 2] = 0.0
@@ -354,6 +382,22 @@ def spring_stiffness(springs: SpringSet, n_dof: int, slack: np.ndarray | None = 
     return sp.coo_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_dof, n_dof)
     ).tocsr()
+
+
+def _spring_block_stiffness(springs: SpringSet, blocks: np.ndarray, n_dof: int) -> sp.csr_matrix:
+    """:func:`spring_stiffness` of springs with axes of their own: each spring's 3x3 block ``blocks``, (n, 3, 3),
+    on node a's translations, and for a spring between two nodes also on b's and, negated, between them. Zero
+    entries are left out, so that a spring along the global axes adds no entries beyond the diagonal ones."""
+    ia = DOF_PER_NODE * springs.node_a[:, None] + np.arange(3)
+    tied = springs.node_b >= 0
+    ib = DOF_PER_NODE * springs.node_b[tied][:, None] + np.arange(3)
+    bt = blocks[tied]
+    parts = [(ia, ia, blocks), (ib, ib, bt), (ia[tied], ib, -bt), (ib, ia[tied], -bt)]
+    rows = np.concatenate([np.broadcast_to(r[:, :, None], b.shape).ravel() for r, _c, b in parts])
+    cols = np.concatenate([np.broadcast_to(c[:, None, :], b.shape).ravel() for _r, c, b in parts])
+    vals = np.concatenate([b.ravel() for _r, _c, b in parts])
+    keep = vals != 0.0
+    return sp.coo_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n_dof, n_dof)).tocsr()
 
 
 def spring_clamp_forces(springs: SpringSet, u: np.ndarray) -> np.ndarray:

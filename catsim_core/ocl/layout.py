@@ -1126,15 +1126,17 @@ def spring_index(st: Stations) -> SpringIndex:
     return SpringIndex(*(np.arange(a, b) for a, b in itertools.pairwise(edges)))
 
 
-def line_springs(line: LineParams, st: Stations, nodes: NodeNumbers, clamp_preload_N: np.ndarray) -> SpringSet:
+def line_springs(line: LineParams, st: Stations, nodes: NodeNumbers, clamp_preload_N: np.ndarray,
+                 support_axes: np.ndarray | None = None) -> SpringSet:
     """The springs of a line, in the order of :func:`spring_index`.
 
     A clamp joins its dropper top to the node of its station the dropper hangs from, the messenger's or a
     stitch wire's (``clamp_lateral_stiffness_N_m`` in X and Y, ``clamp_stiffness_N_m`` in Z, slack when the
     dropper stops pulling), a hanger's its top to the auxiliary messenger the same way; steady arms and
-    supports tie the wires' support nodes to the ground, and a mid-point anchor adds its running stiffness to
-    the contact wire's and the messenger's at its support. The supports' preloads are left zero here (see
-    :func:`support_preloads`).
+    supports tie the wires' support nodes to the ground, with their running, lateral and vertical stiffness
+    along the track's axes at the support (``support_axes``), and a mid-point anchor adds its running
+    stiffness to the contact wire's and the messenger's at its support. The supports' preloads are left zero
+    here (see :func:`support_preloads`).
 
     Parameters
     ----------
@@ -1143,6 +1145,9 @@ def line_springs(line: LineParams, st: Stations, nodes: NodeNumbers, clamp_prelo
     nodes : NodeNumbers
     clamp_preload_N : ndarray (n_d + n_h, 3)
         Design clamp forces (N), from :func:`dropper_clamp_preloads`.
+    support_axes : ndarray (n_sup, 3, 3), optional
+        The running, lateral and vertical axes of each support (rows, global components;
+        :func:`support_axes`); default: the global X, Y, Z.
 
     Returns
     -------
@@ -1175,9 +1180,35 @@ def line_springs(line: LineParams, st: Stations, nodes: NodeNumbers, clamp_prelo
                               (n_sup, 1))]
         preload += [clamp_preload_N[n_d:], np.zeros((n_sup, 3))]
         slack += [np.ones(n_h, bool), np.zeros(n_sup, bool)]
+    axes = None
+    if support_axes is not None and not (support_axes == np.eye(3)).all():  # a line along X: the global axes
+        # the clamps are the same in X and Y (and each wire's supports take the support's axes)
+        clamp = np.broadcast_to(np.eye(3), (n_d, 3, 3))
+        blocks = [clamp, support_axes, support_axes]
+        if line.auxiliary_wire is not None:
+            blocks += [np.broadcast_to(np.eye(3), (len(st.hanger), 3, 3)), support_axes]
+        axes = np.concatenate(blocks)
     return SpringSet(node_a=np.concatenate(node_a), node_b=np.concatenate(node_b),
                      stiffness_N_m=np.concatenate(stiffness), preload_N=np.concatenate(preload),
-                     slack_z=np.concatenate(slack))
+                     slack_z=np.concatenate(slack), axes=axes)
+
+
+def support_axes(line: LineParams, alignment: Alignment) -> np.ndarray:
+    """The axes of every support's springs, (n_sup, 3, 3), rows in global components: running (the track's
+    direction in plan at the support), lateral (to its left, horizontal) and vertical (+Z). The first and last
+    support keep the global X, Y, Z: their wires' end nodes are held there in global DOFs (and a compensated
+    end's tensioning device pulls along X; :func:`terminations`)."""
+    n_sup = line.n_spans + 1
+    s_sup = line.start_m + line.span_length_m * np.arange(n_sup)
+    tangent = np.atleast_3d(alignment.frame(s_sup, cant=False))[..., 0].reshape(n_sup, 3)
+    run = tangent * np.array([1.0, 1.0, 0.0])
+    run /= np.linalg.norm(run, axis=1, keepdims=True)
+    axes = np.zeros((n_sup, 3, 3))
+    axes[:, 0] = run
+    axes[:, 1] = np.stack([-run[:, 1], run[:, 0], np.zeros(n_sup)], axis=1)
+    axes[:, 2, 2] = 1.0
+    axes[[0, -1]] = np.eye(3)
+    return axes
 
 
 def gravity_load(weight_N: np.ndarray) -> np.ndarray:
@@ -1239,8 +1270,9 @@ class Terminations:
 def terminations(line: LineParams, positions_m: np.ndarray, st: Stations, nodes: NodeNumbers) -> Terminations:
     """Constraints at the first and last support (see module docstring).
 
-    Every wire's end nodes (contact wire, messenger, auxiliary messenger) are held in uy, uz and rx;
-    ``fixed`` also holds ux, ``compensated`` leaves ux to the tensioning device.
+    Every wire's end nodes (contact wire, messenger, auxiliary messenger) are held in uy, uz and in the
+    rotation about the global axis nearest to the wire's direction there (rx, or ry for a wire that ends
+    nearer to Y); ``fixed`` also holds ux, ``compensated`` leaves ux to the tensioning device.
 
     Parameters
     ----------
@@ -1269,17 +1301,24 @@ def terminations(line: LineParams, positions_m: np.ndarray, st: Stations, nodes:
         station, neighbour = st.support[end], st.support[end] + (1 if end == 0 else -1)
         for wire, spring in ((w, int(sup[end])) for w, sup in wires_):
             node = wire[station]
-            fixed += [DOF_PER_NODE * node + k for k in (1, 2, 3)]
+            d_end = positions_m[wire[neighbour]] - positions_m[node]
+            # the wire's torsion is held about the global axis nearest to its direction (a line along Y has
+            # it about Y; before, rx held a line along Y in vertical bending at its ends and left it free to
+            # twist); between the axes the held rotation is a mix of torsion and bending
+            torsion = 3 if abs(d_end[0]) >= abs(d_end[1]) else 4
+            fixed += [DOF_PER_NODE * node + k for k in (1, 2, torsion)]
             if kind == "fixed":
                 fixed.append(DOF_PER_NODE * node)
                 continue
             # the balance weight pulls along X: the wire must end along X for that to be its axis
-            d_end = positions_m[wire[neighbour]] - positions_m[node]
             if abs(d_end[1]) > 0.09 * abs(d_end[0]):
+                key = "termination_start" if end == 0 else "termination_end"
+                off = np.degrees(np.arctan2(abs(d_end[1]), abs(d_end[0])))  # the end span's angle to the X axis
                 raise ParameterError(
-                    f"{'termination_start' if end == 0 else 'termination_end'} = 'compensated': the wire "
-                    f"must end along the X axis (within 5 degrees) for its tensioning device, but it ends "
-                    f"at {np.degrees(np.arctan2(d_end[1], d_end[0])):.1f} degrees; use 'fixed' there")
+                    f"{key} = 'compensated' of OCL {line.name!r}: its tensioning device pulls along the X axis, so "
+                    f"the wire must end within 5 degrees of it, but its end span runs {off:.1f} degrees off X; "
+                    "use 'fixed' there (or lay the track so that the line ends along X)", key=key,
+                    value="compensated")
             tensioned.append((node, spring))
     pairs = np.array(tensioned, int).reshape(-1, 2)
     return Terminations(np.array(sorted(fixed)), pairs[:, 0], pairs[:, 1])
@@ -1394,7 +1433,8 @@ def build_line(
                                            weight[np.concatenate([nodes.dropper_top, nodes.hanger_top])])
     gravity = gravity_load(weight)
     design = Structure(pos, elements.beam_set(rest_lengths(pos, elements, axial)),
-                       line_springs(line, st, nodes, clamp_preload), point_mass, np.zeros(0, int), gravity, GROUPS)
+                       line_springs(line, st, nodes, clamp_preload, support_axes(line, alignment)), point_mass,
+                       np.zeros(0, int), gravity, GROUPS)
     ends = terminations(line, pos, st, nodes)
     springs, load = balance_weights(support_preloads(design, st, nodes), ends, gravity)
     load = load + wind_load(pos, elements.nodes, elements.diameter_m, environment)

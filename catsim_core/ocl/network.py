@@ -131,6 +131,7 @@ def build_network(scenario: Scenario) -> Network:
     stiff = [st.springs.stiffness_N_m for st in st_list]
     pre = [st.springs.preload_N for st in st_list]
     slack = [st.springs.slack_z for st in st_list]
+    axes = [st.springs.axes_or_global() for st in st_list]
     positions = np.concatenate([st.positions_m for st in st_list])
     points = []
     for ka, xa, kb, xb, c in clamps:
@@ -141,10 +142,12 @@ def build_network(scenario: Scenario) -> Network:
         stiff.append(np.array([c.stiffness_N_m], float))
         pre.append(np.zeros((1, 3)))
         slack.append(np.zeros(1, bool))
+        axes.append(np.eye(3)[None])  # a crossing clamp along the global axes (system.Ties takes it so)
         pa, pb = positions[na + offsets[ka]], positions[nb + offsets[kb]]
         points.append(pa if pa[2] <= pb[2] else pb)
     springs = SpringSet(np.concatenate(node_a), np.concatenate(node_b), np.concatenate(stiff),
-                        np.concatenate(pre), np.concatenate(slack))
+                        np.concatenate(pre), np.concatenate(slack),
+                        None if all(st.springs.axes is None for st in st_list) else np.concatenate(axes))
     structure = Structure(
         positions_m=positions,
         beams=beams,
@@ -190,7 +193,7 @@ def _renumber(structure: Structure) -> tuple[Structure, np.ndarray]:
         positions_m=structure.positions_m[order],
         beams=replace(b, nodes=inv[b.nodes]),
         springs=SpringSet(inv[sp_.node_a], np.where(sp_.node_b >= 0, inv[np.maximum(sp_.node_b, 0)], -1),
-                          sp_.stiffness_N_m, sp_.preload_N, sp_.slack_z),
+                          sp_.stiffness_N_m, sp_.preload_N, sp_.slack_z, sp_.axes),
         point_mass=structure.point_mass[order],
         fixed_dofs=np.sort(DOF_PER_NODE * inv[fixed // DOF_PER_NODE] + fixed % DOF_PER_NODE),
         external_load_N=structure.external_load_N.reshape(-1, DOF_PER_NODE)[order].ravel(),
