@@ -345,7 +345,7 @@ def _write_plots(out: Path, scenario: Scenario, result: SimulationResult) -> lis
         # the design is drawn only when a temperature change or wind moves the wire off them; the title gives
         # their largest difference.
         plotting.plot_profile(out / "static_profile.png", profile["station_x_m"], curves, ylabel="contact wire "
-                              "height above rail (m)", title=f"{scenario.main_line.name}: static contact wire "
+                              "height, global Z (m)", title=f"{scenario.main_line.name}: static contact wire "
                               f"(largest deviation from the design height {1e3 * deviation:.1f} mm)"
                               if len(ocls) == 1 else f"static contact wires of {len(ocls)} OCLs (largest "
                               f"deviation from the design heights {1e3 * deviation:.1f} mm)", x_by_curve=x_by),

@@ -211,11 +211,14 @@ CHANNELS: tuple[ChannelSpec, ...] = (
                 lambda h: h.contact_force_N),
     ChannelSpec("pantograph", "in_contact", "1", "{pantograph}: 1 while the contact force is positive",
                 lambda h: h.in_contact),
-    ChannelSpec("pantograph", "contact_x", "m", "{pantograph}: contact point, running coordinate",
+    ChannelSpec("pantograph", "contact_x", "m", "{pantograph}: contact point, global X (the running coordinate on a track "
+                "laid straight along X)",
                 lambda h: h.contact_point_m[..., 0]),
-    ChannelSpec("pantograph", "contact_y", "m", "{pantograph}: contact point, lateral coordinate (stagger)",
+    ChannelSpec("pantograph", "contact_y", "m", "{pantograph}: contact point, global Y (the stagger on a track laid "
+                "straight along X at y = 0)",
                 lambda h: h.contact_point_m[..., 1]),
-    ChannelSpec("pantograph", "contact_height", "m", "{pantograph}: contact point height above rail",
+    ChannelSpec("pantograph", "contact_height", "m", "{pantograph}: contact point, global Z (its height above rail on a "
+                "level track at z = 0)",
                 lambda h: h.contact_point_m[..., 2]),
     ChannelSpec("pantograph", "panhead_height", "m", "{pantograph}: collector strip height above rail",
                 lambda h: h.panhead_height_m),

@@ -163,26 +163,32 @@ class Model:
 
 
 def _no_equilibrium_hint(scenario: Scenario) -> str:
-    """What most likely took the equilibrium away: a wire between fixed terminations that a temperature rise
-    has left without most of its tension (its share ``EA alpha dT / T``); else where to look."""
+    """What most likely took the equilibrium away: a wire between fixed ends that a temperature rise has left
+    without most of its tension (its share ``EA alpha dT / T``); else where to look. The contact wire, the
+    messenger and an auxiliary messenger are held by the terminations (fixed at both ends, or a balance
+    weight keeps the tension); a stitch wire by its two clamps on the messenger, whatever the terminations."""
     d_t = scenario.environment.temperature_change_K
-    worst = (0.0, "")
+    worst = (0.0, "", "")
     for k, ln in enumerate(scenario.ocls):
-        # a balance weight at either end keeps the tension whatever the temperature
-        if d_t <= 0.0 or (ln.termination_start, ln.termination_end) != ("fixed", "fixed"):
-            continue
-        for name in ("contact_wire", "messenger"):
+        fixed = (ln.termination_start, ln.termination_end) == ("fixed", "fixed")
+        held = [(name, "between fixed terminations") for name in ("contact_wire", "messenger", "auxiliary_wire")
+                if fixed and getattr(ln, name, None) is not None]
+        if ln.stitch_wire is not None:
+            held.append(("stitch_wire", "between its clamps on the messenger"))
+        for name, ends in held if d_t > 0.0 else ():
             wire = getattr(ln, name)
             kind = wire.resolved()
             loss = kind.ea_N * kind.thermal_expansion_1_K * d_t
             if loss / wire.tension_N > worst[0]:
-                where = f"lines[{k}].{name}" if len(scenario.ocls) > 1 else f"line.{name}"
-                worst = (loss / wire.tension_N, f"{loss:.0f} N of {where}'s {wire.tension_N:.0f} N tension")
-    share, text = worst
+                where = f"{scenario.line_key(k)}.{name}"
+                worst = (loss / wire.tension_N, f"{loss:.0f} N of {where}'s {wire.tension_N:.0f} N tension", ends)
+    share, text, ends = worst
     if share > 0.5:
-        return (f". environment.temperature_change_K = {d_t:g} K takes {text} between fixed terminations "
-                f"(EA alpha dT, {100 * share:.0f} %): the wire sags without end. Compensated terminations "
-                "(termination_start/end = \"compensated\") keep the tension, or give a smaller change")
+        remedy = ("more tension on it (tension_N) keeps it taut" if "stitch" in text else
+                  "compensated terminations (termination_start/end = \"compensated\") keep the tension")
+        return (f". environment.temperature_change_K = {d_t:g} K takes {text} {ends} (EA alpha dT, "
+                f"{100 * share:.0f} %): the wire sags without end. {remedy[0].upper() + remedy[1:]}, or give a "
+                "smaller change")
     return (". Look at the wires' tensions, the terminations, environment.temperature_change_K and "
             "environment.cross_wind_speed_m_s")
 

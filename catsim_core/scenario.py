@@ -586,7 +586,8 @@ class OperationParams:
 
 @dataclass(frozen=True, kw_only=True)
 class EnvironmentParams:
-    gravity_m_s2: float = param(9.81, unit="m/s^2", min=0.0, max=20.0, doc="gravitational acceleration")
+    gravity_m_s2: float = param(9.81, unit="m/s^2", min=0.0, min_exclusive=True, max=20.0,
+                                doc="gravitational acceleration (a line without weight has no sag to form: > 0)")
     temperature_change_K: float = param(0.0, unit="K", min=-80.0, max=80.0,
                                         doc="wire temperature change from the installation temperature")
     cross_wind_speed_m_s: float = param(0.0, unit="m/s", min=0.0, max=60.0, doc="lateral wind speed (+Y)")
@@ -705,6 +706,10 @@ class Scenario:
         """Every OCL of the scenario, the main one first."""
         return (self.line,) if self.line is not None else self.lines
 
+    def line_key(self, k: int) -> str:
+        """The table of OCL ``k`` as the scenario writes it: ``line`` or ``lines[k]`` (for messages)."""
+        return "line" if self.line is not None else f"lines[{k}]"
+
     @property
     def main_line(self) -> LineParams:
         """The first OCL: the one whose supports and spans the statistics report."""
@@ -808,13 +813,21 @@ class Scenario:
         known_tracks = "one of " + (", ".join(track_names) or "(no [[tracks]] given)")
         for k, ln in enumerate(self.ocls):
             if ln.track and ln.track not in track_names:
-                raise parameter_error(f"lines[{k}].track", ln.track, "", known_tracks)
+                raise parameter_error(f"{self.line_key(k)}.track", ln.track, "", known_tracks)
         if self.operation.track and self.operation.track not in track_names:
             raise parameter_error("operation.track", self.operation.track, "", known_tracks)
+        self._check_crossings(names)
+
+    def _check_crossings(self, names: list[str]) -> None:
+        """Every crossing joins two OCLs of the scenario, two different ones."""
         for k, cr in enumerate(self.crossings):
             for key in ("line_a", "line_b"):
                 if getattr(cr, key) not in names:
                     raise parameter_error(f"crossings[{k}].{key}", getattr(cr, key), "", "one of " + ", ".join(names))
+            if cr.line_b == cr.line_a:  # a clamp from a wire to itself would join a node to itself, silently
+                raise parameter_error(f"crossings[{k}].line_b", cr.line_b, "",
+                                      f"another OCL than line_a (one of {', '.join(n for n in names if n != cr.line_a)})"
+                                      if len(names) > 1 else "another OCL than line_a (the scenario has one)")
 
     def _check_pantographs(self) -> list[float]:
         """At least one pantograph, the first leading (offset 0), offsets increasing; returns the offsets (m)."""
@@ -857,9 +870,10 @@ class Scenario:
         for k, ln in enumerate(self.ocls):
             lt = self.track_of(ln.track)
             if lt is not None and ln.start_m + ln.length_m > lt.length_m + 1e-9:
-                raise parameter_error(f"lines[{k}].n_spans", ln.n_spans, "",
+                raise parameter_error(f"{self.line_key(k)}.n_spans", ln.n_spans, "",
                                       f"start_m + n_spans * span_length_m <= the length of track {lt.name!r}, "
-                                      f"{lt.length_m:g} m")
+                                      f"{lt.length_m:g} m (start_m = {ln.start_m:g} m, span_length_m = "
+                                      f"{ln.span_length_m:g} m)")
 
     @property
     def wave_speed_m_s(self) -> float:

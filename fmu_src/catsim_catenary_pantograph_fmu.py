@@ -260,7 +260,8 @@ def _pantograph_totals(p: str) -> tuple[VarSpec, ...]:
         VarSpec(f"{p}.in_contact", "Boolean", "output",
                 "true while the collector strip touches the contact wire"),
         _recorded(f"{p}.", "pantograph", "contact_height",
-                  "height of the contact point above rail level (m); NaN when no wire crosses the strip"),
+                  "global Z of the contact point (m; its height above rail on a level track at z = 0); NaN "
+                  "when no wire crosses the strip"),
         _recorded(f"{p}.", "pantograph", "panhead_height", "height of the collector strip above rail level (m)"),
         _recorded(f"{p}.", "pantograph", "gap",
                   "wire minus strip along the contact normal at the contact point (m), negative: penetration; "
@@ -282,7 +283,7 @@ def _pantograph_per_line(p: str, layout: Layout) -> tuple[VarSpec, ...]:
                              f"contact force between the contact wire of OCL {name!r} and the panhead, strips "
                              "and horns (N)"))
         out.append(_recorded(f"{p}.{ident}.", "pantograph_line", "contact_height",
-                             f"height above rail level of the contact point on OCL {name!r} (m); NaN when that "
+                             f"global Z of the contact point on OCL {name!r} (m); NaN when that "
                              "OCL's contact wire does not cross the panhead"))
     out.append(VarSpec(f"{p}.horn_contact", "Boolean", "output",
                        "true while a horn of the panhead carries contact force (any OCL)"))

@@ -94,3 +94,21 @@ def test_pantograph_bases_evaluated_by_blocks_equal_the_single_evaluations_bit_f
         ref_point, ref_frame = PanheadKinematics(model.system).base_point(0, x)
         np.testing.assert_array_equal(point, ref_point)
         np.testing.assert_array_equal(frame, ref_frame)
+
+
+@pytest.mark.parametrize(("override", "message"), [
+    ('crossings[0].line_b="main"', (r"^crossings\[0\]\.line_b = \"main\" is not allowed: another OCL than line_a "
+                                   r"\(one of side\)")),
+    ("crossings[0].near_m=-50", (r"^crossings\[0\]\.near_m = -50(\.0)? m is not allowed: within \[0, 200\] m, along "
+                                r"the track of line_a \('main'\)")),
+    ("lines[1].stagger_at_supports_m=[0.2, -0.2, 0.2, 2.2]",
+     r"^crossings\[0\] \('main' and 'side'\): the two contact wires do not cross in plan"),
+])
+def test_a_crossing_that_cannot_be_is_refused_by_its_key(override: str, message: str) -> None:
+    """A crossing of a line with itself (it joined the support node to itself and left the real crossing
+    unclamped, silently), a near_m off the track (the track's own message named only s) and two wires that do
+    not cross (the message named no crossing): each one message naming the crossing."""
+    from catsim_core.params import ParameterError
+
+    with pytest.raises(ParameterError, match=message):
+        build_model(load_scenario(bundled_scenario("koyama2021_crossing"), [override]))

@@ -260,3 +260,27 @@ def test_warm_line_with_fixed_ends_collects_far_worse_at_300_km_h_than_the_refer
     ref = _short_run(EN, SHORT_EN).statistics[0].contact_force
     assert warm.contact_loss_percent > 10.0 > 5 * ref.contact_loss_percent
     assert warm.std_N > 1.5 * ref.std_N
+
+
+def test_a_stitch_wire_a_warm_day_leaves_slack_is_named_as_the_reason() -> None:
+    """The stitched line 50 K warm: the stitch wire's ``EA alpha dT`` = 3.6e6 * 17e-6 * 50 = 3060 N is more than its
+    2800 N, whatever the terminations (its ends are its clamps on the messenger). The message named the
+    messenger's 10200 N of 16000 N, though the plain line keeps its equilibrium at +60 K."""
+    from catsim_core.solver.statics import StaticConvergenceError
+
+    with pytest.raises(StaticConvergenceError) as err, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        build_model(load_scenario(bundled_scenario("en50318_stitched"),
+                                  ["environment.temperature_change_K=50", "operation.speed_km_h=150"]))
+    text = str(err.value)
+    assert "takes 3060 N of line.stitch_wire's 2800 N tension between its clamps on the messenger" in text
+    assert "(EA alpha dT, 109 %)" in text and "messenger's" not in text
+
+
+def test_no_weight_is_refused_and_a_line_tables_key_is_its_own() -> None:
+    """``environment.gravity_m_s2 = 0`` ran with the wire 0.49 m above its design (no sag to form): now refused.
+    A ``[line]`` scenario's messages name ``line.track``, not ``lines[0].track``."""
+    with pytest.raises(ParameterError, match=r"^environment\.gravity_m_s2 = 0 m/s\^2 is out of range: must be > 0"):
+        load_scenario(bundled_scenario("en50318_2002"), ["environment.gravity_m_s2=0"])
+    with pytest.raises(ParameterError, match=r"^line\.track = \"nope\""):
+        load_scenario(bundled_scenario("curve_r2000_200kmh"), ["line.track=nope"])

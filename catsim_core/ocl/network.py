@@ -25,7 +25,7 @@ from scipy.sparse.csgraph import reverse_cuthill_mckee
 from catsim_core.alignment import Alignment, straight_track
 from catsim_core.fem.model import DOF_PER_NODE, BeamSet, SpringSet, Structure
 from catsim_core.ocl.layout import OclModel, build_line, registration_points
-from catsim_core.params import ParameterError
+from catsim_core.params import ParameterError, parameter_error
 from catsim_core.scenario import Scenario
 
 __all__ = ["Network", "build_network", "contact_wire_plan", "track_alignments"]
@@ -69,8 +69,10 @@ def contact_wire_plan(line, alignment: Alignment) -> np.ndarray:
     return registration_points(line, alignment)[0][:, :2]
 
 
-def _crossing(pa: np.ndarray, pb: np.ndarray, near_xy: np.ndarray | None) -> tuple[int, float, int, float]:
-    """Crossing of two plan polylines: (segment of a, fraction, segment of b, fraction); nearest to near_xy."""
+def _crossing(pa: np.ndarray, pb: np.ndarray, near_xy: np.ndarray | None,
+              where: str = "crossings") -> tuple[int, float, int, float]:
+    """Crossing of two plan polylines: (segment of a, fraction, segment of b, fraction); nearest to near_xy.
+    ``where`` names the crossing in the message of two that do not cross."""
     found = []
     for i in range(len(pa) - 1):
         a0, da = pa[i], pa[i + 1] - pa[i]
@@ -85,7 +87,9 @@ def _crossing(pa: np.ndarray, pb: np.ndarray, near_xy: np.ndarray | None) -> tup
             if 0.0 <= s <= 1.0 and 0.0 <= t <= 1.0:
                 found.append((i, s, j, t, a0 + s * da))
     if not found:
-        raise ParameterError("crossings: the two contact wires do not cross in plan")
+        raise ParameterError(f"{where}: the two contact wires do not cross in plan between their first and last "
+                             "supports (the chords through their registration points); a crossing needs the two "
+                             "lines laid so that they do, e.g. their tracks or staggers changed", key=where)
     if near_xy is not None:
         found.sort(key=lambda f: float(np.hypot(*(f[4] - near_xy))))
     i, s, j, t, _ = found[0]
@@ -103,11 +107,16 @@ def build_network(scenario: Scenario) -> Network:
     index = {ln.name: k for k, ln in enumerate(lines)}
     extra: list[list[float]] = [[] for _ in lines]
     clamps = []
-    for c in scenario.crossings:
+    for k, c in enumerate(scenario.crossings):
         ka, kb = index[c.line_a], index[c.line_b]
         la, lb = lines[ka], lines[kb]
-        near = None if c.near_m is None else aligns[la.track].point(c.near_m)[:2]
-        i, s, j, t = _crossing(contact_wire_plan(la, aligns[la.track]), contact_wire_plan(lb, aligns[lb.track]), near)
+        track = aligns[la.track]
+        if c.near_m is not None and not 0.0 <= c.near_m <= track.length_m:
+            raise parameter_error(f"crossings[{k}].near_m", c.near_m, "m",
+                                  f"within [0, {track.length_m:g}] m, along the track of line_a ({la.name!r})")
+        near = None if c.near_m is None else track.point(c.near_m)[:2]
+        i, s, j, t = _crossing(contact_wire_plan(la, track), contact_wire_plan(lb, aligns[lb.track]), near,
+                               f"crossings[{k}] ({c.line_a!r} and {c.line_b!r})")
         xa, xb = (i + s) * la.span_length_m, (j + t) * lb.span_length_m
         extra[ka].append(xa)
         extra[kb].append(xb)
