@@ -50,6 +50,7 @@ from co_sim_examples.host.coupling import (
     channel_prefixes,
     component_parameters,
     master_scenario,
+    missing_fmus,
     scenario_facts,
 )
 from co_sim_examples.host.master import CoSimulationError, cosimulate
@@ -87,6 +88,8 @@ class CoSimResult:
     pantograph_statistics : tuple of (ContactForceStatistics or None)
         Every pantograph's, in scenario order (the first is ``statistics``): each over the window along its
         own position, as ``catsim run`` takes them.
+    warnings : tuple of str
+        The FMUs' warnings (:attr:`co_sim_examples.host.master.MasterRun.warnings`).
     """
 
     time_s: np.ndarray
@@ -99,10 +102,15 @@ class CoSimResult:
     files: dict[str, Path] = field(default_factory=dict)
     filter_cutoff_Hz: float = 20.0
     pantograph_statistics: tuple = ()
+    warnings: tuple[str, ...] = ()
+
+
+STEP_S = 1e-3
+"""The communication step of :func:`run` (s), the bundled line's own step."""
 
 
 def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed_m_s: float | None = None,
-        stop_time_s: float | None = None, step_s: float = 1e-3, car_body: bool = True, tunnel: bool = True,
+        stop_time_s: float | None = None, step_s: float = STEP_S, car_body: bool = True, tunnel: bool = True,
         car_parameters: dict | None = None, aero_parameters: dict | None = None,
         out_dir: str | Path | None = None, plots: bool = False, facts: ScenarioFacts | None = None) -> CoSimResult:
     """Couple the three FMUs at fixed steps and return the time histories and the contact-force statistics.
@@ -153,7 +161,7 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed
     every = tuple(_statistics(facts, m.channels, step_s, k) for k in range(1, facts.pantographs + 1))
     result = CoSimResult(m.time_s, m.channels, every[0], wall_time_s=m.wall_time_s,
                          cpu_time_s=m.cpu_time_s, setup_time_s=m.setup_time_s, step_s=step_s,
-                         filter_cutoff_Hz=facts.filter_cutoff_Hz, pantograph_statistics=every)
+                         filter_cutoff_Hz=facts.filter_cutoff_Hz, pantograph_statistics=every, warnings=m.warnings)
     if out_dir is not None:
         result.files.update(write_results(result, Path(out_dir), plots=plots))
     return result
@@ -481,7 +489,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--stop-time", type=stop_time_argument, help="simulated time (s); default: the whole passage")
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument("--benchmark", action="store_true", help="time the co-simulation against the core")
-    parser.add_argument("--repeat", type=int, default=1,
+    parser.add_argument("--repeat", type=_positive_int, default=1,
                         help="with --benchmark: alternate the two runs this many times, keep the shortest of each")
     parser.add_argument("--catenary-only", action="store_true",
                         help="with --benchmark: CatenaryPantograph alone (no car body, no tunnel), the FMU's own cost")
@@ -489,6 +497,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="with --benchmark: the FMU alone against the core in one process, in rounds taking turns")
     args = parser.parse_args(argv)
     _check_benchmark_options(parser, args)
+    _check_paths(parser, args)
     try:
         facts = scenario_facts(args.scenario, args.fmu_dir)
         if args.in_turns:
@@ -506,6 +515,14 @@ def main(argv: list[str] | None = None) -> int:
     except ScenarioError as err:  # a scenario the loader refuses, or one this master cannot run as asked
         print(f"run_cosim: error: {err}", file=sys.stderr)
         return 1
+    _print_run(r)
+    return 0
+
+
+def _print_run(r: CoSimResult) -> None:
+    """The FMUs' warnings (stderr), the steps, every pantograph's statistics and the files written."""
+    for text in r.warnings:
+        print(f"run_cosim: warning: {text}", file=sys.stderr)
     print(f"{len(r.time_s) - 1} steps of {r.step_s} s in {r.wall_time_s:.1f} s (set-up {r.setup_time_s:.1f} s)")
     several = len(r.pantograph_statistics) > 1
     for k, stats in enumerate(r.pantograph_statistics, start=1):
@@ -516,7 +533,39 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"  {key}: {value:.6g}" if isinstance(value, float) else f"  {key}: {value}")
     for f in r.files.values():
         print(f"wrote {f}")
-    return 0
+
+
+def _check_paths(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Before any run: a missing FMU, or an output path that is a file, would fail only after it (or mid-way,
+    with a traceback)."""
+    missing = missing_fmus(args.fmu_dir, _needed_components(args))
+    if missing:
+        parser.error(f"not found: {', '.join(missing)} (build the FMUs with build_fmu.py, or give --fmu-dir)")
+    if not args.benchmark and Path(args.out).exists() and not Path(args.out).is_dir():
+        parser.error(f"--out {args.out}: exists and is not a folder")
+    if args.stop_time is not None and args.stop_time < STEP_S * (1 - 1e-9):
+        parser.error(f"--stop-time {args.stop_time:g}: at least one communication step, {STEP_S:g} s (it ran "
+                     "no step and wrote a CSV of the start alone)")
+
+
+def _needed_components(args: argparse.Namespace) -> tuple:
+    """The components whose FMU files a run with these options needs (the catenary alone with
+    ``--catenary-only`` or ``--in-turns``), known before the scenario is read."""
+    from co_sim_examples.host.coupling import COMPONENTS
+
+    alone = args.benchmark and (args.catenary_only or args.in_turns)
+    return tuple(c for c in COMPONENTS if c.name == "catenary" or not alone)
+
+
+def _positive_int(text: str) -> int:
+    """``--repeat``: a whole number of at least 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: a whole number of at least 1")
+    return value
 
 
 def stop_time_argument(text: str) -> float:
@@ -535,6 +584,8 @@ def _check_benchmark_options(parser: argparse.ArgumentParser, args: argparse.Nam
     for flag in ("catenary_only", "in_turns"):
         if getattr(args, flag) and not args.benchmark:
             parser.error(f"--{flag.replace('_', '-')} is an option of --benchmark")
+    if args.repeat != 1 and not args.benchmark:
+        parser.error("--repeat is an option of --benchmark")
     if args.in_turns:
         for flag, given in (("--catenary-only", args.catenary_only), ("--repeat", args.repeat != 1),
                             ("--stop-time", args.stop_time is not None)):

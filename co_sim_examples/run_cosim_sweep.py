@@ -33,10 +33,15 @@ from co_sim_examples.run_cosim import stop_time_argument
 
 
 def cosim_case(speed_km_h: float, fmu_dir: str, scenario: str | None, stop_time_s: float | None) -> dict:
-    """One co-simulation at ``speed_km_h`` (a Dask task): its statistics, wall time and the position it reached."""
+    """One co-simulation at ``speed_km_h`` (a Dask task): its statistics, wall time and the position it reached;
+    a case that fails returns ``{"speed_km_h", "error"}`` (its error line), so that the worker logs no
+    traceback for it."""
     from co_sim_examples.run_cosim import run
 
-    r = run(scenario, fmu_dir=fmu_dir, speed_m_s=speed_km_h / 3.6, stop_time_s=stop_time_s)
+    try:
+        r = run(scenario, fmu_dir=fmu_dir, speed_m_s=speed_km_h / 3.6, stop_time_s=stop_time_s)
+    except Exception as err:  # noqa: BLE001 - one failed case does not stop the sweep
+        return {"speed_km_h": speed_km_h, "error": f"{type(err).__name__}: {err}"}
     every = [None if s is None else s.as_dict() for s in r.pantograph_statistics]
     case = {"speed_km_h": speed_km_h, "steps": len(r.time_s) - 1, "wall_time_s": r.wall_time_s,
             "end_position_m": float(r.channels["catsim.pan1.position"][-1]), "statistics": every[0]}
@@ -61,7 +66,12 @@ def sweep(speeds_km_h, *, fmu_dir: str | Path = DIST, scenario: str | Path | Non
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
-        client, cluster = Client(scheduler, timeout="30s"), None
+        try:
+            client, cluster = Client(scheduler, timeout="30s"), None
+        except (ValueError, OSError, TimeoutError) as err:  # an address that is none, or nobody answering
+            raise ValueError(f"--scheduler {scheduler}: no dask scheduler answers there ({type(err).__name__}: "
+                             f"{' '.join(str(err).split())[:200]}); give the address a scheduler prints, "
+                             "tcp://HOST:PORT") from None
     else:
         # ":0": a free port for the scheduler's web server (None still asks for 8787, see catsim_core.study)
         cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
@@ -104,6 +114,17 @@ def write(results: list[dict], out_dir: Path) -> list[Path]:
     return [out_dir / "cosim_sweep.json", out_dir / "cosim_sweep.csv"]
 
 
+def _workers(text: str) -> int:
+    """``--workers``: a whole number of at least 1 (0 meant the machine's cores, silently)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: a whole number of at least 1")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python co_sim_examples/run_cosim_sweep.py [--speeds V1,V2,...] [--scenario F] [--fmu-dir D]
     [--stop-time S] [--workers N] [--scheduler ADDRESS] [--out D]``."""
@@ -112,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", help="scenario TOML (default: the FMU's bundled EN 50318 line)")
     parser.add_argument("--fmu-dir", default=str(DIST), help="folder with the three FMUs (default: dist/)")
     parser.add_argument("--stop-time", type=stop_time_argument, help="simulated time per case (s); default: the whole passage")
-    parser.add_argument("--workers", type=int, help="local worker processes (default: the machine's cores)")
+    parser.add_argument("--workers", type=_workers, help="local worker processes (default: the machine's cores)")
     parser.add_argument("--scheduler", help="a running dask scheduler (tcp://HOST:PORT)")
     parser.add_argument("--out", default=str(ROOT / "results" / "cosim_sweep"), help="output folder")
     args = parser.parse_args(argv)
@@ -134,8 +155,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"run_cosim_sweep: error: {err}", file=sys.stderr)
         return 1
     t0 = time.perf_counter()
-    results = sweep(speeds, fmu_dir=args.fmu_dir, scenario=args.scenario, stop_time_s=args.stop_time,
-                    workers=args.workers, scheduler=args.scheduler)
+    try:
+        results = sweep(speeds, fmu_dir=args.fmu_dir, scenario=args.scenario, stop_time_s=args.stop_time,
+                        workers=args.workers, scheduler=args.scheduler)
+    except ValueError as err:  # a scheduler that is not there
+        print(f"run_cosim_sweep: error: {err}", file=sys.stderr)
+        return 1
     for r in results:
         every = r.get("pantograph_statistics") or [r.get("statistics")]
         for k, s in enumerate(every, start=1):

@@ -195,6 +195,26 @@ OVERRIDE_OF = {"train_speed": "operation.speed_km_h", "temperature_change": "env
 """The scenario key each Real or Integer parameter replaces (``load_scenario`` override)."""
 
 
+def _load_with_parameters(load_scenario, path, chosen: dict[str, float]):
+    """``load_scenario(path)`` with the parameters the master set (``chosen``, by FMI name); a value the loader
+    refuses is named as the master set it (``train_speed = 138.9 m/s``), not as the scenario key it replaces
+    in a file the master never wrote (the FMU's packed scenario)."""
+    from catsim_core.params import ParameterError
+
+    try:
+        return load_scenario(path, values=scenario_values(chosen))
+    except ParameterError as err:
+        by_key = {OVERRIDE_OF[name]: name for name in chosen}
+        name = by_key.get(err.key)
+        if name is None:
+            raise
+        unit = {"train_speed": " m/s", "temperature_change": " K", "cross_wind_speed": " m/s",
+                "static_uplift": " N"}.get(name, "")
+        reason = str(err).split(" [in ")[0]
+        raise ParameterError(f"parameter {name} = {chosen[name]:g}{unit} (it sets the scenario's {err.key}): "
+                             f"{reason}", key=name, value=chosen[name]) from None
+
+
 def scenario_values(values: dict[str, float]) -> dict[str, float]:
     """The scenario values (``load_scenario(..., values=...)``) that the parameter ``values`` (by FMI name) stand
     for, in the scenario's units (the train speed in km/h).
@@ -460,7 +480,7 @@ class CatenaryPantograph(CatsimSlave):
         # to the host's logger as fmi2Warning lines, not to the host process's stderr
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            scenario = load_scenario(path, values=scenario_values(chosen))
+            scenario = _load_with_parameters(load_scenario, path, chosen)
             model = build_model(scenario)
         messages = [str(w.message) for w in caught]
         static = evaluate_static_state(scenario, model)

@@ -43,7 +43,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
@@ -218,6 +218,17 @@ class CatsimSlave(Fmi2Slave):
 
     DEFAULT_DT_S = 1e-3
     STATE_FORMAT = 1
+    # pythonfmu files each message under its status's category and the others under logAll, and its native
+    # library passes those of the categories a master enables: logAll alone shows the information lines only
+    # (its own description, "Log all messages.", said otherwise); no categories at all shows every message
+    log_categories: ClassVar[dict[str, str]] = {
+        "logStatusWarning": "Log messages with fmi2Warning status.",
+        "logStatusDiscard": "Log messages with fmi2Discard status.",
+        "logStatusError": "Log messages with fmi2Error status.",
+        "logStatusFatal": "Log messages with fmi2Fatal status.",
+        "logAll": "Log the information messages (fmi2OK status); the others have their status's category "
+                  "(enable none to log every message)",
+    }
 
     def __init__(self, **kwargs):
         # cheap and free of side effects: the builder instantiates the class once to read start values

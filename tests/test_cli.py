@@ -380,8 +380,8 @@ def test_dewirement_stops_the_run_with_one_line(short_run: dict[str, Any], mode:
     # the static state's working-width warning comes first, then the one error line
     errors = [ln for ln in stderr.strip().splitlines() if not ln.startswith("catsim: warning: ")]
     line = _assert_one_error_line("\n".join(errors))
-    assert re.search(r"pantograph 1 at \d+\.\d\d m, t = \d\.\d{4} s: the contact wire of OCL '.+' is [-+]0\.4\d\d m "
-                     r"from the panhead's centre, beyond the end of its collector \(half width 0\.400 m on that "
+    assert re.search(r"pantograph 1 at \d+\.\d\d m, t = \d\.\d{4} s: the contact wire of OCL '.+' is [-+]0\.4\d{3} m "
+                     r"from the panhead's centre, beyond the end of its collector \(half width 0\.4000 m on that "
                      r"side\)", line), line
     assert "dewirement" in line
     assert (summary.read_bytes(), summary.stat().st_mtime_ns) == before

@@ -380,6 +380,50 @@ def test_a_stop_time_that_is_no_positive_time_is_a_usage_error(value, capsys):
     assert f"argument --stop-time: {value!r}: a simulated time in s, finite and > 0" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(("args", "message"), [
+    (["--fmu-dir", "{tmp}/none", "--stop-time", "0.2"], "not found: {tmp}/none/CatenaryPantograph.fmu, "),
+    (["--stop-time", "0.2", "--out", "{tmp}/a_file"], "--out {tmp}/a_file: exists and is not a folder"),
+    (["--benchmark", "--repeat", "0"], "argument --repeat: '0': a whole number of at least 1"),
+    (["--repeat", "3"], "--repeat is an option of --benchmark"),
+    (["--stop-time", "0.0005"], "--stop-time 0.0005: at least one communication step, 0.001 s"),
+])
+def test_run_cosim_refuses_what_would_fail_only_after_the_run(dist, tmp_path, args, message, capsys):
+    """A missing FMU folder (a FileNotFoundError traceback), an --out that is a file (a FileExistsError traceback
+    after the whole run, the results lost), --repeat 0 (accepted: 'shortest of 0 runs') and --repeat without
+    --benchmark (ignored): each a usage line before any FMU is loaded, exit code 2."""
+    from co_sim_examples.run_cosim import main
+
+    (tmp_path / "a_file").write_text("kept\n")
+    given = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--fmu-dir", str(dist), *given])
+    assert exit_info.value.code == 2
+    assert message.replace("{tmp}", str(tmp_path)) in capsys.readouterr().err
+    assert (tmp_path / "a_file").read_text() == "kept\n"
+
+
+def test_run_cosim_says_a_standing_train_needs_a_stop_time_and_shows_the_fmus_warnings(dist, tmp_path):
+    """A standing train's passage has no end (a ZeroDivisionError traceback before): one line asking for
+    --stop-time. At 420 km/h, 96 % of the wave speed, the catenary FMU warns, and the master now prints that
+    warning (it kept it in its log)."""
+    script = [sys.executable, str(ROOT / "co_sim_examples" / "run_cosim.py"), "--fmu-dir", str(dist), "--no-plots",
+              "--out", str(tmp_path / "o")]
+    standing = tmp_path / "standing.toml"
+    standing.write_text('base = "en50318_2002"\n[operation]\nspeed_km_h = 0.0\n')
+    run = subprocess.run(script + ["--scenario", str(standing)], check=False, capture_output=True, text=True)
+    assert run.returncode == 1 and "Traceback" not in run.stderr, run.stderr
+    assert run.stderr.strip().endswith("(a standing train): the passage from 30 to 570 m has no end; give a stop "
+                                       "time (--stop-time S)"), run.stderr
+    fast = tmp_path / "fast.toml"
+    fast.write_text('base = "en50318_2002"\n[operation]\nspeed_km_h = 420.0\n')
+    run = subprocess.run(script + ["--scenario", str(fast), "--stop-time", "0.05"], check=False, capture_output=True,
+                         text=True)
+    assert run.returncode == 0, run.stderr
+    assert run.stderr.splitlines() == [("run_cosim: warning: catenary: operation.speed_km_h = 420.0 km/h is 96 % of "
+                                       "the contact wire's wave speed (438 km/h); contact quality degrades sharply "
+                                       "above 70 %")], run.stderr
+
+
 @pytest.mark.parametrize("folder", ["jürgen", "pct%41", "a(b)"])
 def test_an_extraction_folder_pythonfmu_cannot_load_from_is_refused_before_instantiation(dist, tmp_path, folder):
     """pythonfmu 0.7.0's native library does not decode a percent-encoded resource URI (but a space's): from such
@@ -437,6 +481,7 @@ def test_a_state_with_a_parameter_outside_its_range_is_refused(dist):
     (["--scenario", "/nonexistent.toml"], "--scenario /nonexistent.toml: no such file"),
     (["--speeds=-5"], "--speeds '-5': comma-separated speeds above 0 km/h"),
     (["--stop-time", "-1"], "argument --stop-time: '-1': a simulated time in s, finite and > 0"),
+    (["--workers", "0"], "argument --workers: '0': a whole number of at least 1"),
 ])
 def test_the_sweep_example_refuses_bad_arguments_before_its_cluster_starts(dist, args, message, capsys):
     """Before, a missing FMU folder or scenario, a negative speed or stop time started the cluster, printed the
@@ -448,6 +493,16 @@ def test_the_sweep_example_refuses_bad_arguments_before_its_cluster_starts(dist,
         main([*fmu_dir, *args])
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_the_sweep_example_answers_a_scheduler_that_is_none_in_one_line(dist, capsys):
+    """``--scheduler notaurl`` ended in distributed's ValueError traceback (``catsim sweep`` gave one line)."""
+    from co_sim_examples.run_cosim_sweep import main
+
+    assert main(["--fmu-dir", str(dist), "--speeds", "250", "--stop-time", "0.05", "--scheduler", "notaurl"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [("run_cosim_sweep: error: --scheduler notaurl: no dask scheduler answers there (ValueError: missing "
+                   "port number in address 'notaurl'); give the address a scheduler prints, tcp://HOST:PORT")]
 
 
 def test_the_master_couples_every_pantograph_and_refuses_a_benchmark_too_short_for_the_last(tmp_path):

@@ -637,6 +637,36 @@ def test_scenario_that_does_not_fit_the_build_is_refused(fmu, two_pantographs, s
                for m in errors), logs
 
 
+def child_parameter_refused(fmu, speed_m_s):
+    """Status of fmi2ExitInitializationMode with the packed scenario and ``train_speed`` set, and the log."""
+    s = _slave(fmu, "speed")
+    s.fmu.setupExperiment(startTime=0.0)
+    s.set({"train_speed": speed_m_s})
+    s.fmu.enterInitializationMode()
+    statuses = []
+    for call, args in ((s.fmu.exitInitializationMode, ()), (s.fmu.doStep, (0.0, 1e-3))):
+        try:
+            call(*args)
+            statuses.append(0)
+        except Exception as err:  # noqa: BLE001
+            statuses.append(getattr(err, "status", -1))
+    logs = list(s.logs)
+    s.free(release=True)
+    return tuple(statuses), logs
+
+
+def test_a_parameter_the_loader_refuses_is_named_as_the_master_set_it(fmu):
+    """train_speed = 138.9 m/s (500 km/h, above the contact wire's wave speed): the log line named
+    ``operation.speed_km_h = 500.0 km/h`` in ``[in /tmp/.../resources/catsim_default_scenario.toml]``, a key and a
+    file the master never wrote; it now names the parameter in its unit and the key it sets."""
+    status, logs = in_fresh_process(child_parameter_refused, fmu, 500.0 / 3.6)
+    assert status[1] == 2, (status, logs)
+    errors = [m for st, _c, m in logs if st >= 2]
+    assert any("parameter train_speed = 138.889 m/s (it sets the scenario's operation.speed_km_h): "
+               "operation.speed_km_h = 500" in m for m in errors), errors
+    assert not any("catsim_default_scenario.toml" in m for m in errors), errors
+
+
 def test_static_state_warnings_reach_the_host_logger(fmu, scenario):
     """30 K warmer between fixed ends: the static tension drops and 300 km/h comes above 70 % of the wave
     speed; the FMU says so in an fmi2Warning log line (status 1) and initialises."""
@@ -993,7 +1023,7 @@ def test_dewirement_is_discarded_with_its_cause(fmu, tmp_path):
     status, msg = in_fresh_process(child_dewirement, fmu, path)
     assert status == 2
     assert re.search(r"discarded: pantograph 1 at \d+\.\d\d m, t = [\d.]+ s: the contact wire of OCL .+ is "
-                     r"[-+]0\.4\d\d m from the panhead's centre.*dewirement", msg), msg
+                     r"[-+]0\.4\d{3} m from the panhead's centre.*dewirement", msg), msg
 
 
 def test_build_reports_scenario_warnings_as_one_line_each(tmp_path):
@@ -1030,3 +1060,17 @@ def test_the_fmus_line_names_follow_the_cores_result_names():
         keys.append(scenario.main_line.key)
     assert in_fresh_process(child_line_identifiers, str(ROOT)) == keys == [
         "EN_50318_2002_reference_catenary", "in_2", "ocl_2nd", "line", "a", "line", "x_y"]
+
+
+def test_the_log_categories_say_what_logall_shows(fmu):
+    """pythonfmu files a warning, a discard and an error under their own status's category and only the other
+    messages under logAll, so a master enabling logAll alone saw no warning or error; its description said
+    'Log all messages.'. The modelDescription now says what each category holds."""
+    import zipfile
+    from xml.etree import ElementTree as ET
+
+    with zipfile.ZipFile(fmu) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    described = {c.get("name"): c.get("description") for c in root.iterfind("LogCategories/Category")}
+    assert set(described) == {"logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal", "logAll"}
+    assert described["logAll"].startswith("Log the information messages (fmi2OK status)")

@@ -151,7 +151,10 @@ def test_a_step_that_never_converges_is_cut_to_a_sixteenth_then_refused() -> Non
     stepper = NonlinearStepper(model.system)
     st = stepper.initial_state()
     before = st.copy()
-    with pytest.raises(NewtonConvergenceError, match=r"dt = 6.25e-05 s"):
+    # the message says the step was cut (it spoke of 'step 1, dt = 6.25e-05 s' as if the run's step were that)
+    with pytest.raises(NewtonConvergenceError, match=r"at sub-step 1 \(the run's step of 0\.001 s cut to 6\.25e-05 "
+                                                     r"s, the shortest sub-step dt/16\) \(t = 0\.000063 s, "
+                                                     r"dt = 6\.25e-05 s\)"):
         stepper.step(st, [PantographInputs()])
     assert st.step == 0
     np.testing.assert_array_equal(st.u, before.u)

@@ -228,8 +228,8 @@ def test_a_dewirement_names_the_collector_reach_on_the_wire_s_side() -> None:
     state = stepper.initial_state()
     with pytest.raises(DewirementError) as caught:
         advance(stepper, state, lambda n: [PantographInputs(base_dy_m=-min(0.95, 10.0 * n * 1e-3))], 100)
-    found = re.search(r"is ([-+]\d\.\d{3}) m from the panhead's centre, beyond the end of its collector \(half "
-                      r"width (\d\.\d{3}) m on that side\)", str(caught.value))
+    found = re.search(r"is ([-+]\d\.\d{4}) m from the panhead's centre, beyond the end of its collector \(half "
+                      r"width (\d\.\d{4}) m on that side\)", str(caught.value))
     assert found, str(caught.value)
     assert abs(float(found[1])) > float(found[2])
 
@@ -283,3 +283,44 @@ def test_the_statistics_look_at_the_supports_of_the_lines_on_the_run_track() -> 
     assert load_scenario(bundled_scenario("koyama2021_crossing")).run_track_lines == (1,)
     assert load_scenario(bundled_scenario("overlap_section")).run_track_lines == (0, 1)
     assert load_scenario(EN).run_track_lines == (0,)
+
+
+def test_a_panhead_thrown_up_through_the_wire_is_said_to_have_left_it_vertically() -> None:
+    """A lift of 30000 V^2 N (pantographs[0].aero_lift_coefficients) throws the EN 50318 panhead up through the wire
+    within 0.1 s. The wire is then within the collector's lateral reach but crosses none of its elements, and the
+    message called that a lateral dewirement ('stagger, wind or lateral motion'); it now says the wire is below
+    the panhead's contact line (by more than VERTICAL_LOSS_M) and that the panhead left it vertically."""
+    import re
+    import warnings
+
+    from catsim_core.solver.errors import DewirementError
+    from catsim_core.solver.search import VERTICAL_LOSS_M
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sc = load_scenario(bundled_scenario("en50318_2002"),
+                           ["operation.end_m=380", "pantographs[0].aero_lift_coefficients=[30000, 0, 0]"])
+    with pytest.raises(DewirementError) as caught:
+        simulate(sc)
+    found = re.search(r"is (\d+\.\d{3}) m below the panhead's contact line, [-+]\d\.\d{3} m from its centre: the "
+                      r"panhead has left the wire vertically", str(caught.value))
+    assert found, str(caught.value)
+    assert float(found[1]) > VERTICAL_LOSS_M and "stagger, wind" not in str(caught.value)
+
+
+@pytest.mark.parametrize(("component", "unit"), [("uz", "m"), ("ry", "rad")])
+def test_a_diverged_dof_is_reported_in_its_own_unit(component: str, unit: str) -> None:
+    """The divergence check named a translation's move as '1.06 (m or rad)'; it now gives the DOF's unit, and
+    says that a load beyond what the linearized line holds (a 1000 N uplift moved a node by 1.06 m) stops a run
+    the same way."""
+    from types import SimpleNamespace
+
+    from catsim_core.solver.errors import StepError
+    from catsim_core.solver.stepping import check_not_diverged
+
+    state = SimpleNamespace(u=np.array([0.0, 0.3, -1.06]), step=700)
+    with pytest.raises(StepError) as caught:
+        check_not_diverged(state, 1e-3, lambda k: f"line DOF {k} ({component} of the node at x = 1.00 m)")
+    text = str(caught.value)
+    assert f"line DOF 2 ({component} of the node at x = 1.00 m) has moved by -1.06 {unit} from the static state" in text
+    assert "t = 0.7000 s" in text and "a load, an uplift, a lift or a base motion" in text

@@ -283,8 +283,11 @@ class NonlinearStepper:
                     and np.array_equal(sol.slack, slack)):
                 counters["state_retries"] = counters.get("state_retries", 0) + 1
             slack, in_c, pen = sol.slack.copy(), sol.in_contact, sol.penetrating
+        run_dt = self.min_dt_s * 2**self.SUBSTEP_LEVELS
+        what = (f"sub-step {prob.step} (the run's step of {run_dt:.6g} s cut to {dt:.6g} s, the shortest "
+                f"sub-step dt/{2**self.SUBSTEP_LEVELS})" if self._is_substepper else f"step {prob.step}")
         raise NewtonConvergenceError(
-            f"Newton-Raphson did not converge in {opts.max_newton_iterations} iterations at step {prob.step} "
+            f"Newton-Raphson did not converge in {opts.max_newton_iterations} iterations at {what} "
             f"(t = {prob.step * dt:.6f} s, dt = {dt:.6g} s): the out-of-balance force over the iteration matrix's "
             f"diagonal is {residual:.3g} m, against solver.newton_tolerance_m = {opts.newton_tolerance_m:.3g} m")
 

@@ -22,6 +22,11 @@ from catsim_core.solver.panhead import PanheadKinematics
 from catsim_core.solver.state import NO_POSE, Pose
 from catsim_core.solver.system import System
 
+VERTICAL_LOSS_M = 0.05
+"""How far above or below the panhead's contact line (m) a wire within its lateral reach that crosses none of its
+contact elements makes the message say the panhead left the wire vertically (a pair's gap stays below a few
+centimetres while in contact)."""
+
 WIRE_SEARCH_RADIUS_M = 5.0
 """How far from a panhead, in plan, a wire is looked for when none crosses it (dewirement or line end)."""
 
@@ -201,18 +206,33 @@ class ContactSearch:
             if spans.size:
                 w = -xa[spans] / (xb[spans] - xa[spans])
                 y = (1 - w) * local[spans, 0, 1] + w * local[spans, 1, 1]
+                # above the panhead's contact nodes as they are (displaced by q), not its static reference
+                z = (1 - w) * local[spans, 0, 2] + w * local[spans, 1, 2] - float(local_head[:, 2].mean())
                 k = int(np.argmin(np.abs(y)))
                 name = line.line_names[int(line.wire_line[cand[spans[k]]])]
                 side = reach_left if y[k] > 0.0 else reach_right
                 if abs(y[k]) > side:
-                    where_wire = f"beyond the end of its collector (half width {side:.3f} m on that side)"
-                else:  # within the lateral reach, but crossing no contact element (between parts, or below one)
-                    where_wire = (f"within its collector's lateral reach ({-reach_right:+.3f} to {reach_left:+.3f} m) "
-                                  "but crossing none of its contact elements")
+                    # four digits: a wire just beyond the end reads 0.6004 against 0.6000, not 0.600 against 0.600
+                    where_wire = f"beyond the end of its collector (half width {side:.4f} m on that side)"
+                    return DewirementError(
+                        f"{where}: the contact wire of OCL {name!r} is {y[k]:+.4f} m from the panhead's centre, "
+                        f"{where_wire}: the panhead has lost the wire (dewirement; stagger, wind or lateral motion "
+                        "beyond the working width)")
+                # within the lateral reach, but crossing no contact element: the panhead has left the wire
+                # vertically (pulled down by a lift or a base motion, or thrown up through it), or the wire runs
+                # between two parts of the panhead
+                if abs(z[k]) > VERTICAL_LOSS_M:
+                    above = "above" if z[k] > 0.0 else "below"
+                    return DewirementError(
+                        f"{where}: the contact wire of OCL {name!r} is {abs(z[k]):.3f} m {above} the panhead's "
+                        f"contact line, {y[k]:+.3f} m from its centre: the panhead has left the wire vertically "
+                        "(an aerodynamic lift, a base motion or an uplift beyond what the wire and the "
+                        "pantograph's stroke hold)")
                 return DewirementError(
-                    f"{where}: the contact wire of OCL {name!r} is {y[k]:+.3f} m from the panhead's centre, "
-                    f"{where_wire}: the panhead has lost the wire (dewirement; stagger, wind or lateral motion "
-                    "beyond the working width)")
+                    f"{where}: the contact wire of OCL {name!r} is {y[k]:+.3f} m from the panhead's centre, within "
+                    f"its collector's lateral reach ({-reach_right:+.3f} to {reach_left:+.3f} m) but crossing none "
+                    "of its contact elements: the panhead has lost the wire (dewirement; stagger, wind or lateral "
+                    "motion beyond the working width)")
         return ContactSearchError(f"{where} has no contact wire over its panhead: it has left the modelled lines")
 
 

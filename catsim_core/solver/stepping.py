@@ -112,6 +112,9 @@ def check_not_diverged(state: State, dt_s: float, describe: Callable[[int], str]
     k = int(np.argmax(np.abs(u)))
     value = float(u[k])
     if not abs(value) <= DIVERGED_DISPLACEMENT:  # NaN fails too
-        raise StepError(f"the run has diverged by t = {state.step * dt_s:.4f} s: {describe(k)} has moved by "
-                        f"{value:.3g} (m or rad) from the static state, beyond the {DIVERGED_DISPLACEMENT:g} m or "
-                        "rad of any passage")
+        what = describe(k)
+        unit = "rad" if " (r" in what else "m"  # describe_dof names the component: ux .. uz, rx .. rz
+        raise StepError(f"the run has diverged by t = {state.step * dt_s:.4f} s: {what} has moved by "
+                        f"{value:.3g} {unit} from the static state, beyond the {DIVERGED_DISPLACEMENT:g} m or "
+                        "rad of any passage (a numerical divergence, or a load, an uplift, a lift or a base "
+                        "motion, that moves the line further than its linearized operators hold)")

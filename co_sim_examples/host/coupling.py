@@ -215,8 +215,20 @@ class ScenarioFacts:
         return coupling(self.pantographs)
 
     def passage_time_s(self, speed_m_s: float | None = None) -> float:
-        """Time (s) from ``start_m`` to ``end_m`` at ``speed_m_s`` (default: the scenario's speed)."""
-        return (self.end_m - self.start_m) / (self.speed_m_s if speed_m_s is None else speed_m_s)
+        """Time (s) from ``start_m`` to ``end_m`` at ``speed_m_s`` (default: the scenario's speed).
+
+        Raises
+        ------
+        ScenarioError
+            At a speed of 0 (a standing train, which the FMU runs): the passage has no end, and a master needs
+            a stop time of its own.
+        """
+        speed = self.speed_m_s if speed_m_s is None else speed_m_s
+        if not speed > 0.0:
+            raise ScenarioError(f"a train speed of {speed:g} m/s (a standing train): the passage from "
+                                f"{self.start_m:g} to {self.end_m:g} m has no end; give a stop time "
+                                "(--stop-time S)")
+        return (self.end_m - self.start_m) / speed
 
 
 _FACTS_CODE = """

@@ -168,6 +168,9 @@ class MasterRun:
         Processor time of the stepping loop (not lengthened while other processes have the processor).
     setup_time_s : float
         Instantiation and initialisation of the FMUs.
+    warnings : tuple of str
+        What the FMUs logged with fmi2Warning, ``<component>: <message>``, each once, in the order logged (a
+        speed near the wave speed, a pantograph past the line's end, ...).
     """
 
     time_s: np.ndarray
@@ -175,6 +178,7 @@ class MasterRun:
     wall_time_s: float
     cpu_time_s: float
     setup_time_s: float
+    warnings: tuple[str, ...] = ()
 
 
 def cosimulate(fmu_dir: str | Path, parameters: Mapping[str, Mapping], *, step_s: float, n_steps: int,
@@ -245,12 +249,14 @@ def cosimulate(fmu_dir: str | Path, parameters: Mapping[str, Mapping], *, step_s
             raise CoSimulationError(failure.function, failure.status, name, failure.time_s,
                                     slaves[name].last_complaint()) from None
     finally:
+        warned = tuple(dict.fromkeys(f"{name}: {text.removeprefix('warning: ')}" for name, s in slaves.items()
+                                     for status, _category, text in s.logs if status == 1))
         for s in slaves.values():
             s.free()
 
     times = start_time_s + step_s * np.arange(n_steps + 1)
     return MasterRun(times, _channels(present, plan, rec, rec_boolean), wall_time_s=wall, cpu_time_s=cpu,
-                     setup_time_s=setup)
+                     setup_time_s=setup, warnings=warned)
 
 
 def _channels(present, plan, rec: np.ndarray, rec_boolean: np.ndarray) -> dict[str, np.ndarray]:
