@@ -329,6 +329,11 @@ def variables(layout: Layout) -> tuple[VarSpec, ...]:
 class CatenaryPantograph(CatsimSlave):
     """Overhead contact line with the scenario's pantographs (catsim_core linearized or nonlinear stepper)."""
 
+    # the initial state is made with the base's pose the inputs give (and the static uplift): an input out of
+    # its range there fails initialisation with its name, as a step's does (a roll of 1.5 rad failed it as a
+    # dewirement, a lift of 1e6 N went into pan1.base_force.z unchecked)
+    CHECK_INPUTS_AT_INIT = True
+
     author = "catsim"
     description = ("catsim: 3D finite-element overhead contact line and pantographs; inputs are the base "
                    "motion and aerodynamic lift of each pantograph, outputs the contact forces and geometry")

@@ -218,6 +218,10 @@ class CatsimSlave(Fmi2Slave):
 
     DEFAULT_DT_S = 1e-3
     STATE_FORMAT = 1
+    CHECK_INPUTS_AT_INIT = False
+    """Whether fmi2ExitInitializationMode refuses inputs outside their range, as fmi2DoStep does: for a slave
+    whose initial state is made from its inputs. Off by default: a master such as libcosim transfers values in
+    initialisation mode that are not yet outputs (NaN), which a step overwrites before it uses them."""
     # pythonfmu files each message under its status's category and the others under logAll, and its native
     # library passes those of the categories a master enables: logAll alone shows the information lines only
     # (its own description, "Log all messages.", said otherwise); no categories at all shows every message
@@ -378,6 +382,10 @@ class CatsimSlave(Fmi2Slave):
                        else f"not a {kind} variable")
                 self.log_error(f"fmi2Set{kind}: {self._what_is(vr)}: {why}; the value {value!r} is ignored")
                 continue
+            if value is None:  # a NULL fmi2String: it became the text 'None' (a scenario file 'None')
+                self.log_error(f"fmi2Set{kind}: {s.name} = NULL: an FMI 2.0 string is never NULL (give \"\" for "
+                               "none); ignored")
+                continue
             try:
                 self.vars[vr].setter(value)
             except Exception as err:  # noqa: BLE001
@@ -421,6 +429,11 @@ class CatsimSlave(Fmi2Slave):
             self.log_error(f"fmi2ExitInitializationMode called in {self.phase.value}; ignored")
             return
         try:
+            # the inputs a master set during initialisation make the initial state (the base's pose, the lift):
+            # refused as a step's are, before it is built (a lift of 1e6 N went into the outputs unchecked)
+            why = self._inputs_refusal("fmi2ExitInitializationMode") if self.CHECK_INPUTS_AT_INIT else None
+            if why is not None:
+                raise ValueError(why)
             dt = float(self._initialise())
         except Exception as err:  # noqa: BLE001 - reported to the host, never raised (see the module docstring)
             # An exception would be fmi2Fatal, and pythonfmu's fmi2FreeInstance of the failed instance then
@@ -467,16 +480,19 @@ class CatsimSlave(Fmi2Slave):
         why = self.clock.check(t, h)
         if why is not None:
             return why
+        return self._inputs_refusal(f"fmi2DoStep({t}, {h})")
+
+    def _inputs_refusal(self, call: str) -> str | None:
+        """Why the Real inputs refuse ``call`` (one not finite, or outside its declared range), or None."""
         values = self._read_checked(self)
         # one pass: NaN fails both comparisons, so this also refuses non-finite inputs
         if all(map(operator.le, self._input_lo, values)) and all(map(operator.le, values, self._input_hi)):
             return None
         for s, v in zip(self._checked_inputs, values):
             if not math.isfinite(v):
-                return f"input {s.name} = {v!r} is not finite; fmi2DoStep({t}, {h}) refused"
+                return f"input {s.name} = {v!r} is not finite; {call} refused"
             if not (s.min is None or v >= s.min) or not (s.max is None or v <= s.max):
-                return (f"input {s.name} = {_with_unit(v, s.unit)} is outside its range {s.range_text()}; "
-                        f"fmi2DoStep({t}, {h}) refused")
+                return f"input {s.name} = {_with_unit(v, s.unit)} is outside its range {s.range_text()}; {call} refused"
         return None
 
     def terminate(self):

@@ -875,6 +875,59 @@ def test_input_outside_its_declared_range_is_refused(fmu, scenario):
     assert (float(dz.min), float(dz.max)) == (-1.0, 1.0)
 
 
+def child_input_out_of_range_at_init(fmu, scenario, name, value):
+    """Status of fmi2ExitInitializationMode and of a step with input ``name`` set in initialisation mode."""
+    s = _slave(fmu, "init_range")
+    s.fmu.setupExperiment(startTime=0.0)
+    s.set({"scenario": str(scenario)})
+    s.fmu.enterInitializationMode()
+    s.set({name: value})
+    statuses = []
+    for call, args in ((s.fmu.exitInitializationMode, ()), (s.fmu.doStep, (0.0, 1e-3))):
+        try:
+            call(*args)
+            statuses.append(0)
+        except Exception as err:  # noqa: BLE001
+            statuses.append(getattr(err, "status", -1))
+    msg = s.messages()
+    s.free(release=True)
+    return tuple(statuses), msg
+
+
+@pytest.mark.parametrize(("name", "value", "text"), [
+    ("pan1.aero_lift", 1e6, "input pan1.aero_lift = 1000000.0 N is outside its range [-1000.0, 1000.0] N"),
+    ("pan1.base.roll", 1.5, "input pan1.base.roll = 1.5 rad is outside its range"),
+])
+def test_an_input_out_of_range_in_initialisation_fails_it_by_name(fmu, scenario, name, value, text):
+    """Inputs set in initialisation mode make the initial state: a lift of 1e6 N went into pan1.base_force.z
+    unchecked, a roll of 1.5 rad failed initialisation as a dewirement. Both now fail it as a step's input does,
+    naming the input, its value and range; the steps are refused with the same reason."""
+    status, msg = in_fresh_process(child_input_out_of_range_at_init, fmu, scenario, name, value)
+    assert status == (0, 2), (status, msg)
+    assert f"initialisation failed: {text}" in msg and "fmi2ExitInitializationMode refused" in msg, msg
+    assert "Dewirement" not in msg
+
+
+def child_null_string(fmu):
+    """fmi2SetString of the scenario with a NULL string, then the scenario parameter's value and the log."""
+    import ctypes
+
+    s = _slave(fmu, "null")
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.fmi2SetString(s.fmu.component, (ctypes.c_uint * 1)(s.vr["scenario"]), 1, (ctypes.c_char_p * 1)(None))
+    value = s.fmu.getString([s.vr["scenario"]])[0]
+    msg = s.messages()
+    s.free(release=True)
+    return value, msg
+
+
+def test_a_null_string_is_refused_not_read_as_none(fmu):
+    """A NULL fmi2String for ``scenario`` became the text 'None' ('scenario file not found: None' at
+    initialisation); it is refused with an error log line and the parameter keeps its value."""
+    value, msg = in_fresh_process(child_null_string, fmu)
+    assert value in (b"", "") and "fmi2SetString: scenario = NULL: an FMI 2.0 string is never NULL" in msg, msg
+
+
 def child_discard_keeps_last_outputs(fmu, scenario):
     """A 5 ms step that runs off the line in its middle: outputs before and after the discarded step."""
     s = _slave(fmu, "keep")
