@@ -310,9 +310,9 @@ def test_a_panhead_thrown_up_through_the_wire_is_said_to_have_left_it_vertically
 
 @pytest.mark.parametrize(("component", "unit"), [("uz", "m"), ("ry", "rad")])
 def test_a_diverged_dof_is_reported_in_its_own_unit(component: str, unit: str) -> None:
-    """The divergence check named a translation's move as '1.06 (m or rad)'; it now gives the DOF's unit, and
-    says that a load beyond what the linearized line holds (a 1000 N uplift moved a node by 1.06 m) stops a run
-    the same way."""
+    """The divergence check named a translation's move as '1.06 (m or rad)'; given the DOF's unit
+    (``LineSystem.dof_unit``, which advance passes) it says it, and that a load beyond what the linearized line
+    holds (a 1000 N uplift moved a node by 1.06 m) stops a run the same way."""
     from types import SimpleNamespace
 
     from catsim_core.solver.errors import StepError
@@ -320,7 +320,15 @@ def test_a_diverged_dof_is_reported_in_its_own_unit(component: str, unit: str) -
 
     state = SimpleNamespace(u=np.array([0.0, 0.3, -1.06]), step=700)
     with pytest.raises(StepError) as caught:
-        check_not_diverged(state, 1e-3, lambda k: f"line DOF {k} ({component} of the node at x = 1.00 m)")
+        check_not_diverged(state, 1e-3, lambda k: f"line DOF {k} ({component} of the node at x = 1.00 m)",
+                           lambda k: unit)
     text = str(caught.value)
     assert f"line DOF 2 ({component} of the node at x = 1.00 m) has moved by -1.06 {unit} from the static state" in text
     assert "t = 0.7000 s" in text and "a load, an uplift, a lift or a base motion" in text
+
+
+def test_the_line_gives_each_dofs_unit_for_the_divergence_message() -> None:
+    """``LineSystem.dof_unit``: metres for the translations, radians for the rotations, by the DOF's component."""
+    line = build_model(load_scenario(bundled_scenario("en50318_2002"))).system.line
+    units = {int(c): line.dof_unit(k) for k, c in enumerate(line.dof_component[:60])}
+    assert units == {0: "m", 1: "m", 2: "m", 3: "rad", 4: "rad", 5: "rad"}

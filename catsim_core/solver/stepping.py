@@ -85,7 +85,8 @@ def advance(stepper: Stepper, state: State, inputs: InputsSource, until_step: in
         while state.step < until_step:
             if state.step % DIVERGENCE_CHECK_STEPS == 0:
                 # before the step, so that a refused step leaves the state where it was, as every StepError does
-                check_not_diverged(state, stepper.system.dt, stepper.system.line.describe_dof)
+                line = stepper.system.line
+                check_not_diverged(state, stepper.system.dt, line.describe_dof, getattr(line, "dof_unit", None))
             step_inputs = fixed if fixed is not None else list(inputs(state.step + 1))  # type: ignore[operator]
             stepper.step(state, step_inputs)
             if after_step is not None:
@@ -93,7 +94,8 @@ def advance(stepper: Stepper, state: State, inputs: InputsSource, until_step: in
     return state
 
 
-def check_not_diverged(state: State, dt_s: float, describe: Callable[[int], str]) -> None:
+def check_not_diverged(state: State, dt_s: float, describe: Callable[[int], str],
+                       unit_of: Callable[[int], str] | None = None) -> None:
     """Raise :class:`StepError` if a line DOF has moved beyond :data:`DIVERGED_DISPLACEMENT` (or is not finite).
 
     :func:`advance` calls it before the step from every ``DIVERGENCE_CHECK_STEPS``-th step: a diverged state
@@ -107,14 +109,15 @@ def check_not_diverged(state: State, dt_s: float, describe: Callable[[int], str]
         The step (s), for the time in the message.
     describe : callable(k) -> str
         Reduced DOF ``k`` in words (:meth:`LineSystem.describe_dof`).
+    unit_of : callable(k) -> str, optional
+        Its unit, ``"m"`` or ``"rad"`` (:meth:`LineSystem.dof_unit`); without it the message says "(m or rad)".
     """
     u = state.u
     k = int(np.argmax(np.abs(u)))
     value = float(u[k])
     if not abs(value) <= DIVERGED_DISPLACEMENT:  # NaN fails too
-        what = describe(k)
-        unit = "rad" if " (r" in what else "m"  # describe_dof names the component: ux .. uz, rx .. rz
-        raise StepError(f"the run has diverged by t = {state.step * dt_s:.4f} s: {what} has moved by "
+        unit = "(m or rad)" if unit_of is None else unit_of(k)
+        raise StepError(f"the run has diverged by t = {state.step * dt_s:.4f} s: {describe(k)} has moved by "
                         f"{value:.3g} {unit} from the static state, beyond the {DIVERGED_DISPLACEMENT:g} m or "
                         "rad of any passage (a numerical divergence, or a load, an uplift, a lift or a base "
                         "motion, that moves the line further than its linearized operators hold)")
