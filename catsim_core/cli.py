@@ -79,6 +79,10 @@ def _error(message: str) -> None:
     print(f"{_PROG}: error: {_one_line(message)}", file=sys.stderr)
 
 
+def _warn(message: str) -> None:
+    print(f"{_PROG}: warning: {_one_line(message)}", file=sys.stderr)
+
+
 def _one_line(message: str) -> str:
     return " ".join(message.split())
 
@@ -402,7 +406,7 @@ def _cmd_wear(args: argparse.Namespace) -> int:
     written = [write_json(out / "wear.json", run.report)]
     plots = not args.no_plots and plotting.plots_available()
     for k, g in enumerate(run.grids):
-        # the main OCL's wear.csv and wear.png; every further worn OCL's wear_<key>.csv and wear_<key>.png
+        # the first worn OCL's wear.csv and wear.png; every further worn OCL's wear_<key>.csv and wear_<key>.png
         stem = "wear" if k == 0 else f"wear_{g.key}"
         table = wear_traffic.wear_table(run, k)
         written.insert(len(written) - 1, _write_columns_csv(out / f"{stem}.csv", table))
@@ -414,6 +418,9 @@ def _cmd_wear(args: argparse.Namespace) -> int:
                 1e3 * g.diameter_m * (1 - r["limit_percent"] / 100), title=f"{Path(args.scenario).name}: contact "
                 f"wire{of} after {r['passages']} passages", window_m=tuple(r["evaluation_window_m"])))
     stale = wear_traffic.remove_stale_cycles(out, len(run.report["cycles"]))
+    for name in run.report["touched_not_worn"]:
+        _warn(f"the pantographs touched OCL {name!r}, which is not on their track (a crossing's wire): its wear is "
+              "not computed, and its contact took its share of the current")
     _print_wear(run.report)
     print(f"wrote {', '.join(p.name for p in written)} and cycles/ to {out}"
           + (f" (removed {stale} cycle folder(s) of an earlier run beyond this run's)" if stale else ""))

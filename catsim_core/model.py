@@ -166,7 +166,8 @@ def _no_equilibrium_hint(scenario: Scenario) -> str:
     """What most likely took the equilibrium away: a wire between fixed ends that a temperature rise has left
     without most of its tension (its share ``EA alpha dT / T``); else where to look. The contact wire, the
     messenger and an auxiliary messenger are held by the terminations (fixed at both ends, or a balance
-    weight keeps the tension); a stitch wire by its two clamps on the messenger, whatever the terminations."""
+    weight keeps the tension); a stitch wire by its two clamps on the messenger, which move apart with the
+    messenger's own expansion where a balance weight lets it grow (then ``EA (alpha_s - alpha_m) dT``)."""
     d_t = scenario.environment.temperature_change_K
     worst = (0.0, "", "")
     for k, ln in enumerate(scenario.ocls):
@@ -178,7 +179,10 @@ def _no_equilibrium_hint(scenario: Scenario) -> str:
         for name, ends in held if d_t > 0.0 else ():
             wire = getattr(ln, name)
             kind = wire.resolved()
-            loss = kind.ea_N * kind.thermal_expansion_1_K * d_t
+            alpha = kind.thermal_expansion_1_K
+            if name == "stitch_wire" and not fixed:  # the clamps ride on a messenger that expands freely
+                alpha -= ln.messenger.resolved().thermal_expansion_1_K
+            loss = kind.ea_N * alpha * d_t
             if loss / wire.tension_N > worst[0]:
                 where = f"{scenario.line_key(k)}.{name}"
                 worst = (loss / wire.tension_N, f"{loss:.0f} N of {where}'s {wire.tension_N:.0f} N tension", ends)

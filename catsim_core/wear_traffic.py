@@ -51,6 +51,8 @@ __all__ = ["PASSAGE_WEAR_FILE", "WearGrid", "WearRun", "passage_wear_task", "run
 
 PASSAGE_WEAR_FILE = "passage_wear.csv"
 """What a cycle's case writes into its folder: the volume its passage wore per bin."""
+NOT_WORN_FILE = "touched_not_worn.txt"
+"""A case's OCLs (one name a line) its pantographs touched off the run's track, whose wear is not computed."""
 
 #: ``progress(passages_done, passages)``, passages done counted in fractions while a cycle runs.
 WearProgress = Callable[[float, int], None]
@@ -100,22 +102,29 @@ class WearGrid:
         return segment_area_m2(depth_m, self.diameter_m) * self.length_m
 
 
-def wear_grid(scenario: Scenario, line: int = 0) -> WearGrid:
+def wear_grid(scenario: Scenario, line: int = 0, station_x_m: np.ndarray | None = None) -> WearGrid:
     """The bins of the contact wire of the scenario's OCL ``line`` (default: the main one): the stations of its
-    mesh (as the model lays them out)."""
+    mesh as the model lays them out (``station_x_m``, the built line's; default: laid out here, which holds
+    no crossing clamp's extra station)."""
     from catsim_core.ocl.layout import stations
 
     params = scenario.ocls[line]
-    st = stations(params, scenario.solver.element_length_m)
+    if station_x_m is None:
+        station_x_m = params.start_m + stations(params, scenario.solver.element_length_m).x_m
     cw = params.contact_wire.resolved()
-    return WearGrid(params.start_m + st.x_m, cw.diameter_m, cw.nominal_area_m2, params.contact_wire.tension_N,
+    return WearGrid(np.asarray(station_x_m, float), cw.diameter_m, cw.nominal_area_m2, params.contact_wire.tension_N,
                     line, params.name, params.key)
 
 
 def wear_grids(scenario: Scenario) -> list[WearGrid]:
-    """The grids of every OCL the pantographs can touch: those on the track they run on
-    (``Scenario.run_track_lines``), the main one first."""
-    return [wear_grid(scenario, k) for k in scenario.run_track_lines]
+    """The grids of the OCLs on the track the pantographs run on (``Scenario.run_track_lines``, in scenario
+    order), on the stations of the built lines (a crossing clamp adds one). A wire the pantograph touches on
+    another track (a crossing's) is not worn: its contact runs along that track, not the run's;
+    :func:`passage_wear_task` says when a passage touched one."""
+    from catsim_core.ocl.network import build_network
+
+    network = build_network(scenario)
+    return [wear_grid(scenario, k, network.lines[k].station_x_m) for k in scenario.run_track_lines]
 
 
 # ------------------------------------------------------------------------------------------------ one passage
@@ -137,24 +146,30 @@ def passage_wear_task(case: Case, keep_timeseries: bool = False) -> dict[str, An
     history = result.history
     rows = []
     lines = list(scenario.run_track_lines)
-    pressing = np.maximum(history.line_contact_force_N[:, :, lines], 0.0)  # (n_t, n_p, worn lines)
+    # the current shares over every wire that presses, worn or not (a crossing's wire takes its share too)
+    pressing = np.maximum(history.line_contact_force_N, 0.0)  # (n_t, n_p, n_lines)
     total = pressing.sum(axis=2)
     with np.errstate(divide="ignore", invalid="ignore"):
-        share = np.where(total[:, :, None] > 0.0, pressing / total[:, :, None], 0.0)
-    for j, line in enumerate(lines):
+        share = np.where(total[:, :, None] > 0.0, pressing / np.where(total > 0.0, total, 1.0)[:, :, None], 0.0)
+    touched = [scenario.ocls[k].name for k in range(pressing.shape[2])
+               if k not in lines and (pressing[:, :, k] > 0.0).any()]
+    for line in lines:
         edges = np.asarray(result.static_profile["lines"][line]["station_x_m"], dtype=float)
         volume = np.zeros(len(edges) - 1)
         for i in range(len(history.pantographs)):
             rate = wear_rate_m2(history.line_contact_force_N[:, i, line], scenario.operation.speed_m_s,
-                                wear.current_A * share[:, i, j], wear)
+                                wear.current_A * share[:, i, line], wear)
             volume += passage_wear_volume_m3(edges, history.position_m[:, i], rate)
         rows.append(np.column_stack([np.full(len(volume), line), edges[:-1], edges[1:], volume]))
     text = io.StringIO()
     np.savetxt(text, np.concatenate(rows), fmt="%.17g", delimiter=",", header="line,x_left_m,x_right_m,volume_m3",
                comments="")
+    files = {PASSAGE_WEAR_FILE: text.getvalue()}
+    if touched:
+        files[NOT_WORN_FILE] = "\n".join(touched) + "\n"
     out: dict[str, Any] = {"case_id": case.case_id,
                            "summary": run_summary(Path(case.scenario), list(case.overrides), scenario, result, shown),
-                           "files": {PASSAGE_WEAR_FILE: text.getvalue()}}
+                           "files": files}
     if keep_timeseries:
         out["timeseries"] = history
         out["sample_every"] = scenario.output.sample_every
@@ -224,7 +239,7 @@ class WearRun:
     Attributes
     ----------
     grids : list of WearGrid
-        One per worn OCL (:func:`wear_grids`), the main one first.
+        One per worn OCL (:func:`wear_grids`), in scenario order.
     volumes_m3 : list of ndarray (n,)
         Volume worn off each bin after the run (including a scenario's worn wire at the start), per grid.
     rates_m3 : list of ndarray (n,)
@@ -240,17 +255,17 @@ class WearRun:
 
     @property
     def grid(self) -> WearGrid:
-        """The main OCL's grid."""
+        """The first worn OCL's grid (the main one's where it lies on the run's track)."""
         return self.grids[0]
 
     @property
     def volume_m3(self) -> np.ndarray:
-        """The main OCL's worn volumes."""
+        """The first worn OCL's worn volumes."""
         return self.volumes_m3[0]
 
     @property
     def rate_m3(self) -> np.ndarray:
-        """The main OCL's volumes per passage."""
+        """The first worn OCL's volumes per passage."""
         return self.rates_m3[0]
 
 
@@ -288,6 +303,7 @@ def run_wear(scenario_file: str | Path, passages: int, out_dir: str | Path, *, o
     limit = [g.volume_m3(np.full(len(g.x_m), wear.limit_percent / 100.0 * g.diameter_m)) for g in grids]
     section = [g.section_area_m2 * g.length_m for g in grids]
     done, stopped = 0, None
+    touched: set[str] = set()
     reached: list[tuple[int, int] | None] = [None] * len(grids)  # per grid: the passage and bin at the limit
     cycles: list[dict[str, Any]] = []
     rate = [np.zeros(len(g.x_m)) for g in grids]
@@ -300,7 +316,7 @@ def run_wear(scenario_file: str | Path, passages: int, out_dir: str | Path, *, o
                 progress(start + fraction * n, passages)
 
         rate = _cycle_rate(file, overrides, scenario, grids, depth, Path(out_dir) / "cycles" / f"{len(cycles):03d}",
-                           workers=workers, serial=serial, progress=in_cycle)
+                           workers=workers, serial=serial, progress=in_cycle, touched_not_worn=touched)
         for g in range(len(grids)):
             if reached[g] is None:
                 p, k = _first_limit(limit[g] - volume[g], rate[g], inside[g])
@@ -327,13 +343,16 @@ def run_wear(scenario_file: str | Path, passages: int, out_dir: str | Path, *, o
             break
     lines = [_report(scenario, wear, grids[g], volume[g], rate[g], done, reached[g], inside[g], limit[g], window)
              for g in range(len(grids))]
-    return WearRun(grids, volume, rate, _overall(lines, wear, done, cycles, window, stopped, scenario))
+    report = _overall(lines, wear, done, cycles, window, stopped, scenario)
+    report["touched_not_worn"] = sorted(touched)
+    return WearRun(grids, volume, rate, report)
 
 
 def _overall(lines: list[dict[str, Any]], wear: WearParams, passages: int, cycles: list[dict[str, Any]],
              window: tuple[float, float], stopped: str | None, scenario: Scenario) -> dict[str, Any]:
     """The content of ``wear.json``: the figures of the line that reaches the limit first (else of the most
-    worn), ``first_limit_line`` naming it, and every worn line's own in ``lines``."""
+    worn; all of one line, so that its wear, height and stress go together), ``first_limit_line`` naming it,
+    and every worn line's own in ``lines``."""
     reaching = [k for k, ln in enumerate(lines) if ln["passages_to_limit"] is not None]
     first = (min(reaching, key=lambda k: lines[k]["passages_to_limit"]) if reaching
              else max(range(len(lines)), key=lambda k: lines[k]["max_wear_mm"]))
@@ -342,7 +361,7 @@ def _overall(lines: list[dict[str, Any]], wear: WearParams, passages: int, cycle
         "passages": passages,
         "law": wear.law,
         "limit_percent": wear.limit_percent,
-        "max_wear_mm": max(ln["max_wear_mm"] for ln in lines),
+        "max_wear_mm": head["max_wear_mm"],
         "first_limit_x_m": head["first_limit_x_m"],
         "first_limit_line": head["line"] if reaching else None,
         "passages_to_limit": head["passages_to_limit"],
@@ -375,9 +394,9 @@ def remove_stale_cycles(out_dir: str | Path, n_cycles: int) -> int:
 
 def _cycle_rate(file: Path, overrides: list[str], scenario: Scenario, grids: list[WearGrid],
                 depths_m: list[np.ndarray] | None, folder: Path, *, workers: int | None, serial: bool,
-                progress: Callable[[float], None] | None) -> list[np.ndarray]:
+                progress: Callable[[float], None] | None, touched_not_worn: set[str]) -> list[np.ndarray]:
     """The volume per passage of the traffic mix (m^3 per bin) of every grid, from one cycle's study in
-    ``folder``."""
+    ``folder``; the OCLs a passage touched off the run's track are added to ``touched_not_worn``."""
     cases = _cycle_cases(file, overrides, scenario, grids, depths_m)
     # results.csv has a pantograph column of its own: the traffic's is traffic_pantograph
     study = Study(file, file, f"wear cycle of {file.name}", ("traffic", "speed_km_h", "traffic_pantograph", "share"),
@@ -395,6 +414,9 @@ def _cycle_rate(file: Path, overrides: list[str], scenario: Scenario, grids: lis
     for c in cases:
         for g, v in enumerate(_read_passage_wear(folder / "cases" / c.case_id / PASSAGE_WEAR_FILE, grids)):
             rate[g] += c.values["share"] * v
+        other = folder / "cases" / c.case_id / NOT_WORN_FILE
+        if other.is_file():
+            touched_not_worn.update(other.read_text().split("\n")[:-1])
     return rate
 
 

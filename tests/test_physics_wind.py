@@ -12,6 +12,8 @@ so the tolerance is 2e-4. The blow-off lengthens the wire by
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -72,3 +74,21 @@ def test_no_wind_no_load() -> None:
     st, u = _blown_wire(EnvironmentParams())
     assert not st.external_load_N.any()
     assert np.abs(u).max() < 1e-9
+
+
+def test_the_wind_on_a_wire_at_an_angle_to_x_acts_across_it() -> None:
+    """One 10 m element at 30 degrees to X in plan, a 25 m/s wind along +Y: the drag per metre
+    ``q = rho v^2 C_d d / 2`` on the length seen by the wind, ``L cos(30)``, acts across the element (the
+    cross-flow principle): no part along it, and ``q L cos(30)^3`` along Y. Before, the whole ``q L cos(30)``
+    acted along Y, and its along-wire part went into the tension of a wire free along the track."""
+    from catsim_core.ocl.layout import wind_load
+    from catsim_core.scenario import EnvironmentParams
+
+    env = EnvironmentParams(cross_wind_speed_m_s=25.0)
+    theta, length, d = math.radians(30.0), 10.0, 0.012
+    e = np.array([math.cos(theta), math.sin(theta), 0.0])
+    f = wind_load(np.array([[0.0, 0.0, 5.0], [*(length * e[:2]), 5.0]]), np.array([[0, 1]]), np.array([d]), env)
+    total = f.reshape(2, 6)[:, :3].sum(axis=0)
+    q = 0.5 * env.air_density_kg_m3 * 25.0**2 * env.wire_drag_coefficient * d
+    assert abs(total @ e) < 1e-12 * q * length
+    assert total[1] == pytest.approx(q * length * math.cos(theta) ** 3, rel=1e-12)

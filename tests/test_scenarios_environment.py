@@ -263,9 +263,10 @@ def test_warm_line_with_fixed_ends_collects_far_worse_at_300_km_h_than_the_refer
 
 
 def test_a_stitch_wire_a_warm_day_leaves_slack_is_named_as_the_reason() -> None:
-    """The stitched line 50 K warm: the stitch wire's ``EA alpha dT`` = 3.6e6 * 17e-6 * 50 = 3060 N is more than its
-    2800 N, whatever the terminations (its ends are its clamps on the messenger). The message named the
-    messenger's 10200 N of 16000 N, though the plain line keeps its equilibrium at +60 K."""
+    """The stitched line (fixed ends) 50 K warm: the stitch wire's ``EA alpha dT`` = 3.6e6 * 17e-6 * 50 = 3060 N is
+    more than its 2800 N (its ends are its clamps on the messenger, fixed with it). The message named the
+    messenger's 10200 N of 16000 N, though the plain line keeps its equilibrium at +60 K. With a compensated
+    start the messenger expands freely and takes the clamps with it: the same case then has an equilibrium."""
     from catsim_core.solver.statics import StaticConvergenceError
 
     with pytest.raises(StaticConvergenceError) as err, warnings.catch_warnings():
@@ -275,6 +276,11 @@ def test_a_stitch_wire_a_warm_day_leaves_slack_is_named_as_the_reason() -> None:
     text = str(err.value)
     assert "takes 3060 N of line.stitch_wire's 2800 N tension between its clamps on the messenger" in text
     assert "(EA alpha dT, 109 %)" in text and "messenger's" not in text
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        build_model(load_scenario(bundled_scenario("en50318_stitched"),
+                                  ["environment.temperature_change_K=50", "operation.speed_km_h=150",
+                                   'line.termination_start="compensated"']))
 
 
 def test_no_weight_is_refused_and_a_line_tables_key_is_its_own() -> None:

@@ -288,7 +288,9 @@ def test_at_an_overlap_both_wires_wear_and_share_the_current(tmp_path, capsys) -
     assert "OCL 'out': largest wear" in printed and "OCL 'in': largest wear" in printed
     report = json.loads((out / "wear.json").read_text())
     assert [ln["line"] for ln in report["lines"]] == ["out", "in"] and report["first_limit_line"] in ("out", "in")
-    assert report["max_wear_mm"] == max(ln["max_wear_mm"] for ln in report["lines"]) > 0.0
+    head = next(ln for ln in report["lines"] if ln["line"] == report["first_limit_line"])
+    assert report["max_wear_mm"] == head["max_wear_mm"] > 0.0  # the top-level figures are of one line
+    assert report["new_wire"] == head["new_wire"] and report["touched_not_worn"] == []
     case = next((out / "cycles" / "000" / "cases").iterdir())
     data = np.loadtxt(case / "passage_wear.csv", delimiter=",", skiprows=1)
     worn = {int(j): data[data[:, 0] == j, 3].sum() for j in (0, 1)}
@@ -319,3 +321,23 @@ def _quiet_load(path, overrides):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return load_scenario(path, overrides=overrides)
+
+
+def test_on_a_crossing_the_run_tracks_wire_wears_and_the_other_is_named(tmp_path, capsys) -> None:
+    """The crossing case: the pantograph runs on the side line's track and touches the main line's wire near the
+    crossing. The side line's bins are its built stations, with the crossing clamp's extra one (the layout's
+    own stations lacked it, and the first passage failed with 'its bins ... are not those of the wire's
+    mesh'); the main wire is not worn (its contact runs along another track) and the run says so in one
+    warning line and in wear.json."""
+    from catsim_core.cli import main
+
+    out = tmp_path / "out"
+    code = main(["wear", str(bundled_scenario("koyama2021_crossing")), "--passages", "1", "--out", str(out),
+                 "--serial", "--no-plots"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    report = json.loads((out / "wear.json").read_text())
+    assert [ln["line"] for ln in report["lines"]] == ["side"] and report["touched_not_worn"] == ["main"]
+    warned = [ln for ln in captured.err.splitlines() if ln.startswith("catsim: warning: the pantographs touched")]
+    assert len(warned) == 1 and "OCL 'main', which is not on their track" in warned[0], captured.err
+    assert report["max_wear_mm"] > 0.0

@@ -1561,8 +1561,11 @@ def wind_load(positions_m: np.ndarray, nodes: np.ndarray, diameter_m: np.ndarray
 
     The drag per unit length is ``q = rho v^2 C_d d / 2`` (air density, the environment's
     ``cross_wind_speed_m_s``, ``wire_drag_coefficient`` and the wire's diameter); it acts on the element's
-    length projected on the plane normal to the wind, ``hypot(dx, dz)``. The load is that of the design
-    geometry and keeps its direction (no follower load).
+    length projected on the plane normal to the wind, ``hypot(dx, dz)``, and across the wire: the part of
+    ``q hypot(dx, dz) Y`` along the element is left out (the cross-flow principle: a yawed cylinder's drag
+    is normal to it; with the whole force along Y, a wire at an angle to X took the along-wire part into its
+    tension once its supports were free along the track). The load is that of the design geometry and keeps
+    its direction (no follower load).
 
     Parameters
     ----------
@@ -1577,7 +1580,8 @@ def wind_load(positions_m: np.ndarray, nodes: np.ndarray, diameter_m: np.ndarray
     Returns
     -------
     ndarray (6 n_nodes,)
-        Nodal forces (N), on the Y DOFs only; zeros without wind.
+        Nodal forces (N) on the translations: along Y, and along X and Z the part that turns the force
+        across an element at an angle to X; zeros without wind.
     """
     f = np.zeros(DOF_PER_NODE * len(positions_m))
     v = environment.cross_wind_speed_m_s
@@ -1586,6 +1590,9 @@ def wind_load(positions_m: np.ndarray, nodes: np.ndarray, diameter_m: np.ndarray
     d = positions_m[nodes[:, 1]] - positions_m[nodes[:, 0]]
     exposed = np.hypot(d[:, 0], d[:, 2])
     q = 0.5 * environment.air_density_kg_m3 * v**2 * environment.wire_drag_coefficient * diameter_m * exposed
+    e = d / np.linalg.norm(d, axis=1, keepdims=True)
+    force = q[:, None] * (np.array([0.0, 1.0, 0.0]) - e[:, 1:2] * e)  # q Y less its part along the element
     for end in (0, 1):
-        np.add.at(f, DOF_PER_NODE * nodes[:, end] + 1, 0.5 * q)
+        for k in range(3):
+            np.add.at(f, DOF_PER_NODE * nodes[:, end] + k, 0.5 * force[:, k])
     return f

@@ -120,4 +120,4 @@ def check_not_diverged(state: State, dt_s: float, describe: Callable[[int], str]
         raise StepError(f"the run has diverged by t = {state.step * dt_s:.4f} s: {describe(k)} has moved by "
                         f"{value:.3g} {unit} from the static state, beyond the {DIVERGED_DISPLACEMENT:g} m or "
                         "rad of any passage (a numerical divergence, or a load, an uplift, a lift or a base "
-                        "motion, that moves the line further than its linearized operators hold)")
+                        "motion, that moves the line further than the model of small motions holds)")

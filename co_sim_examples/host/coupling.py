@@ -210,6 +210,10 @@ class ScenarioFacts:
     last_offset_m: float = 0.0
     offsets_m: tuple[float, ...] = (0.0,)
 
+    def __post_init__(self) -> None:
+        if len(self.offsets_m) != self.pantographs:
+            raise ValueError(f"ScenarioFacts: {len(self.offsets_m)} offsets_m for {self.pantographs} pantographs")
+
     def coupling(self) -> tuple[tuple[Component, ...], tuple[Connection, ...]]:
         """The components and connections of this scenario's pantographs (:func:`coupling`)."""
         return coupling(self.pantographs)
