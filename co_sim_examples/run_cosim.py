@@ -489,7 +489,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--stop-time", type=stop_time_argument, help="simulated time (s); default: the whole passage")
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument("--benchmark", action="store_true", help="time the co-simulation against the core")
-    parser.add_argument("--repeat", type=_positive_int, default=1,
+    parser.add_argument("--repeat", type=positive_int_argument, default=1,
                         help="with --benchmark: alternate the two runs this many times, keep the shortest of each")
     parser.add_argument("--catenary-only", action="store_true",
                         help="with --benchmark: CatenaryPantograph alone (no car body, no tunnel), the FMU's own cost")
@@ -557,8 +557,8 @@ def _needed_components(args: argparse.Namespace) -> tuple:
     return tuple(c for c in COMPONENTS if c.name == "catenary" or not alone)
 
 
-def _positive_int(text: str) -> int:
-    """``--repeat``: a whole number of at least 1."""
+def positive_int_argument(text: str) -> int:
+    """``--repeat`` (and the sweep's ``--workers``): a whole number of at least 1."""
     try:
         value = int(text)
     except ValueError:

@@ -29,7 +29,7 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from co_sim_examples.host.coupling import DIST, ROOT, ScenarioError, missing_fmus, scenario_facts
-from co_sim_examples.run_cosim import stop_time_argument
+from co_sim_examples.run_cosim import positive_int_argument, stop_time_argument
 
 
 def cosim_case(speed_km_h: float, fmu_dir: str, scenario: str | None, stop_time_s: float | None) -> dict:
@@ -114,17 +114,6 @@ def write(results: list[dict], out_dir: Path) -> list[Path]:
     return [out_dir / "cosim_sweep.json", out_dir / "cosim_sweep.csv"]
 
 
-def _workers(text: str) -> int:
-    """``--workers``: a whole number of at least 1 (0 meant the machine's cores, silently)."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r}: a whole number of at least 1")
-    return value
-
-
 def main(argv: list[str] | None = None) -> int:
     """``python co_sim_examples/run_cosim_sweep.py [--speeds V1,V2,...] [--scenario F] [--fmu-dir D]
     [--stop-time S] [--workers N] [--scheduler ADDRESS] [--out D]``."""
@@ -133,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", help="scenario TOML (default: the FMU's bundled EN 50318 line)")
     parser.add_argument("--fmu-dir", default=str(DIST), help="folder with the three FMUs (default: dist/)")
     parser.add_argument("--stop-time", type=stop_time_argument, help="simulated time per case (s); default: the whole passage")
-    parser.add_argument("--workers", type=_workers, help="local worker processes (default: the machine's cores)")
+    parser.add_argument("--workers", type=positive_int_argument, help="local worker processes (default: the machine's cores)")
     parser.add_argument("--scheduler", help="a running dask scheduler (tcp://HOST:PORT)")
     parser.add_argument("--out", default=str(ROOT / "results" / "cosim_sweep"), help="output folder")
     args = parser.parse_args(argv)

@@ -261,12 +261,8 @@ def child_two_pantographs(fmu, scenario, n, pan2_inputs):
     return runs
 
 
-def child_mismatch(fmu, scenario):
-    """Status of fmi2ExitInitializationMode with a scenario that does not fit the build, and the log."""
-    s = _slave(fmu, "mismatch")
-    s.fmu.setupExperiment(startTime=0.0)
-    s.set({"scenario": str(scenario)})
-    s.fmu.enterInitializationMode()
+def _exit_init_and_step(s) -> tuple:
+    """The statuses of fmi2ExitInitializationMode and of a first 1 ms step (0: OK, else the FMI status)."""
     statuses = []
     for call, args in ((s.fmu.exitInitializationMode, ()), (s.fmu.doStep, (0.0, 1e-3))):
         try:
@@ -274,9 +270,19 @@ def child_mismatch(fmu, scenario):
             statuses.append(0)
         except Exception as err:  # noqa: BLE001
             statuses.append(getattr(err, "status", -1))
+    return tuple(statuses)
+
+
+def child_mismatch(fmu, scenario):
+    """Status of fmi2ExitInitializationMode with a scenario that does not fit the build, and the log."""
+    s = _slave(fmu, "mismatch")
+    s.fmu.setupExperiment(startTime=0.0)
+    s.set({"scenario": str(scenario)})
+    s.fmu.enterInitializationMode()
+    statuses = _exit_init_and_step(s)
     logs = list(s.logs)
     s.free(release=True)
-    return tuple(statuses), logs
+    return statuses, logs
 
 
 def child_warm_line(fmu, scenario):
@@ -643,16 +649,10 @@ def child_parameter_refused(fmu, speed_m_s):
     s.fmu.setupExperiment(startTime=0.0)
     s.set({"train_speed": speed_m_s})
     s.fmu.enterInitializationMode()
-    statuses = []
-    for call, args in ((s.fmu.exitInitializationMode, ()), (s.fmu.doStep, (0.0, 1e-3))):
-        try:
-            call(*args)
-            statuses.append(0)
-        except Exception as err:  # noqa: BLE001
-            statuses.append(getattr(err, "status", -1))
+    statuses = _exit_init_and_step(s)
     logs = list(s.logs)
     s.free(release=True)
-    return tuple(statuses), logs
+    return statuses, logs
 
 
 def test_a_parameter_the_loader_refuses_is_named_as_the_master_set_it(fmu):
@@ -882,16 +882,10 @@ def child_input_out_of_range_at_init(fmu, scenario, name, value):
     s.set({"scenario": str(scenario)})
     s.fmu.enterInitializationMode()
     s.set({name: value})
-    statuses = []
-    for call, args in ((s.fmu.exitInitializationMode, ()), (s.fmu.doStep, (0.0, 1e-3))):
-        try:
-            call(*args)
-            statuses.append(0)
-        except Exception as err:  # noqa: BLE001
-            statuses.append(getattr(err, "status", -1))
+    statuses = _exit_init_and_step(s)
     msg = s.messages()
     s.free(release=True)
-    return tuple(statuses), msg
+    return statuses, msg
 
 
 @pytest.mark.parametrize(("name", "value", "text"), [
