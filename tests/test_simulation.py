@@ -311,7 +311,7 @@ def test_a_panhead_thrown_up_through_the_wire_is_said_to_have_left_it_vertically
 @pytest.mark.parametrize(("component", "unit"), [("uz", "m"), ("ry", "rad")])
 def test_a_diverged_dof_is_reported_in_its_own_unit(component: str, unit: str) -> None:
     """The divergence check named a translation's move as '1.06 (m or rad)'; given the DOF's unit
-    (``LineSystem.dof_unit``, which advance passes) it says it, and that a load beyond what the linearized line
+    (``stepping.dof_unit``, which advance passes) it says it, and that a load beyond what the linearized line
     holds (a 1000 N uplift moved a node by 1.06 m) stops a run the same way."""
     from types import SimpleNamespace
 
@@ -328,7 +328,9 @@ def test_a_diverged_dof_is_reported_in_its_own_unit(component: str, unit: str) -
 
 
 def test_the_line_gives_each_dofs_unit_for_the_divergence_message() -> None:
-    """``LineSystem.dof_unit``: metres for the translations, radians for the rotations, by the DOF's component."""
+    """``stepping.dof_unit``: metres for the translations, radians for the rotations, by the DOF's component."""
+    from catsim_core.solver.stepping import dof_unit
+
     line = build_model(load_scenario(bundled_scenario("en50318_2002"))).system.line
-    units = {int(c): line.dof_unit(k) for k, c in enumerate(line.dof_component[:60])}
+    units = {int(c): dof_unit(line, k) for k, c in enumerate(line.dof_component[:60])}
     assert units == {0: "m", 1: "m", 2: "m", 3: "rad", 4: "rad", 5: "rad"}

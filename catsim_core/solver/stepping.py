@@ -20,7 +20,7 @@ from catsim_core.solver.blas import OneBlasThread
 from catsim_core.solver.errors import StepError
 from catsim_core.solver.kernels import LineKernels
 from catsim_core.solver.state import PantographInputs, State
-from catsim_core.solver.system import System
+from catsim_core.solver.system import LineSystem, System
 
 InputsSource = Callable[[int], Sequence[PantographInputs]] | Sequence[PantographInputs]
 """The inputs of the step to ``t = n dt``: a callable of ``n``, or one list for every step."""
@@ -86,12 +86,18 @@ def advance(stepper: Stepper, state: State, inputs: InputsSource, until_step: in
             if state.step % DIVERGENCE_CHECK_STEPS == 0:
                 # before the step, so that a refused step leaves the state where it was, as every StepError does
                 line = stepper.system.line
-                check_not_diverged(state, stepper.system.dt, line.describe_dof, getattr(line, "dof_unit", None))
+                unit = (lambda k, line=line: dof_unit(line, k)) if hasattr(line, "dof_component") else None
+                check_not_diverged(state, stepper.system.dt, line.describe_dof, unit)
             step_inputs = fixed if fixed is not None else list(inputs(state.step + 1))  # type: ignore[operator]
             stepper.step(state, step_inputs)
             if after_step is not None:
                 after_step(state)
     return state
+
+
+def dof_unit(line: LineSystem, k: int) -> str:
+    """The unit of the line's reduced DOF ``k``: ``"m"`` for a translation, ``"rad"`` for a rotation."""
+    return "m" if int(line.dof_component[k]) < 3 else "rad"
 
 
 def check_not_diverged(state: State, dt_s: float, describe: Callable[[int], str],
@@ -110,7 +116,7 @@ def check_not_diverged(state: State, dt_s: float, describe: Callable[[int], str]
     describe : callable(k) -> str
         Reduced DOF ``k`` in words (:meth:`LineSystem.describe_dof`).
     unit_of : callable(k) -> str, optional
-        Its unit, ``"m"`` or ``"rad"`` (:meth:`LineSystem.dof_unit`); without it the message says "(m or rad)".
+        Its unit, ``"m"`` or ``"rad"`` (:func:`dof_unit`); without it the message says "(m or rad)".
     """
     u = state.u
     k = int(np.argmax(np.abs(u)))

@@ -191,10 +191,6 @@ class LineSystem:
         name = ("ux", "uy", "uz", "rx", "ry", "rz")[int(self.dof_component[k])]
         return f"line DOF {k} ({name} of the node at x = {x:.2f} m, y = {y:+.3f} m, z = {z:.3f} m)"
 
-    def dof_unit(self, k: int) -> str:
-        """The unit of reduced DOF ``k``: ``"m"`` for a translation, ``"rad"`` for a rotation."""
-        return "m" if int(self.dof_component[k]) < 3 else "rad"
-
     def clamp_stiffness(self, taut: np.ndarray | None = None) -> sp.csr_matrix:
         """Stiffness of the vertical dropper clamp springs in reduced DOFs (N/m), (n, n).
 
