@@ -334,3 +334,25 @@ def test_the_line_gives_each_dofs_unit_for_the_divergence_message() -> None:
     line = build_model(load_scenario(bundled_scenario("en50318_2002"))).system.line
     units = {int(c): dof_unit(line, k) for k, c in enumerate(line.dof_component[:60])}
     assert units == {0: "m", 1: "m", 2: "m", 3: "rad", 4: "rad", 5: "rad"}
+
+
+def test_a_panhead_pulled_down_to_its_base_stops_the_run_with_the_reason() -> None:
+    """A downward lift of 30000 V^2 N pulls the EN 50318 panhead off the wire and down: the models have no lower
+    stop, and the panhead fell on (in the FMU below the rail within 3 s, with the wire still over the strip in
+    plan, so no contact-search error came). The run now stops at the first check after the panhead reaches its
+    base (base_height_m 3.9 m), naming the pantograph, the time and both heights."""
+    import re
+    import warnings
+
+    from catsim_core.solver.errors import StepError
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sc = load_scenario(bundled_scenario("en50318_2002"),
+                           ["operation.end_m=380", "pantographs[0].aero_lift_coefficients=[-30000, 0, 0]"])
+    with pytest.raises(StepError) as caught:
+        simulate(sc)
+    found = re.search(r"^pantograph 1 at t = (\d\.\d{4}) s: its panhead is at (-?\d+\.\d{3}) m, down to its base "
+                      r"\(3\.900 m\): pulled down beyond its stroke", str(caught.value))
+    assert found, str(caught.value)
+    assert float(found[2]) <= 3.9 and float(found[1]) <= 0.2

@@ -88,11 +88,31 @@ def advance(stepper: Stepper, state: State, inputs: InputsSource, until_step: in
                 line = stepper.system.line
                 unit = (lambda k, line=line: dof_unit(line, k)) if hasattr(line, "dof_component") else None
                 check_not_diverged(state, stepper.system.dt, line.describe_dof, unit)
+                check_panheads_above_bases(state, stepper.system)
             step_inputs = fixed if fixed is not None else list(inputs(state.step + 1))  # type: ignore[operator]
             stepper.step(state, step_inputs)
             if after_step is not None:
                 after_step(state)
     return state
+
+
+def check_panheads_above_bases(state: State, system: System) -> None:
+    """Raise :class:`StepError` if a panhead has come down to its pantograph's base or below.
+
+    A pantograph cannot fold further than onto its base, but the models have no lower stop: pulled down (a
+    downward aerodynamic lift beyond the static uplift, a base motion), a panhead that has left the wire falls
+    on with nothing to hold it (an FMU run took one below the rail within 3 s, and the wire stayed over the
+    strip in plan, so the contact search never lost it). :func:`advance` checks every
+    :data:`DIVERGENCE_CHECK_STEPS` steps, with the divergence.
+    """
+    for i, ps in enumerate(getattr(system, "pantographs", ())):
+        head = float(state.head_reference_m[i] + state.q[i][ps.model.head_dof])
+        base = ps.model.base_height_m
+        if not head > base:  # NaN fails too
+            raise StepError(f"pantograph {i + 1} at t = {state.step * system.dt:.4f} s: its panhead is at {head:.3f} "
+                            f"m, down to its base ({base:.3f} m): pulled down beyond its stroke (a downward "
+                            "aerodynamic lift or a base motion larger than the static uplift holds); the "
+                            "pantograph models have no lower stop")
 
 
 def dof_unit(line: LineSystem, k: int) -> str:
