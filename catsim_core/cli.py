@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import math
 import os
 import re
@@ -391,6 +392,8 @@ def _cmd_wear(args: argparse.Namespace) -> int:
     from catsim_core import wear_traffic
 
     overrides = list(args.set or [])
+    if args.serial and args.workers is not None:
+        raise ValueError("--serial runs the passages in this process; --workers would start local workers: give one")
     if not args.serial:
         try:
             import dask.distributed  # noqa: F401
@@ -403,21 +406,25 @@ def _cmd_wear(args: argparse.Namespace) -> int:
     with _ProgressBar("passages") as bar:
         run = wear_traffic.run_wear(args.scenario, args.passages, out, overrides=overrides, workers=args.workers,
                                     serial=args.serial, progress=lambda done, n: bar(round(done), n))
-    written = [write_json(out / "wear.json", run.report)]
+    earlier = _earlier_wear_files(out)
+    written: list[Path] = []
     plots = not args.no_plots and plotting.plots_available()
     for k, g in enumerate(run.grids):
         # the first worn OCL's wear.csv and wear.png; every further worn OCL's wear_<key>.csv and wear_<key>.png
         stem = "wear" if k == 0 else f"wear_{g.key}"
         table = wear_traffic.wear_table(run, k)
-        written.insert(len(written) - 1, _write_columns_csv(out / f"{stem}.csv", table))
+        written.append(_write_columns_csv(out / f"{stem}.csv", table))
         if plots:
             r = run.report
-            of = f" of OCL {g.name!r}" if len(run.grids) > 1 else ""
+            of = f" of OCL {g.name!r}" if len(run.grids) > 1 or g.line > 0 else ""
             written.append(plotting.plot_wear(
                 out / f"{stem}.png", table["x_m"], table["residual_height_mm"], 1e3 * g.diameter_m,
                 1e3 * g.diameter_m * (1 - r["limit_percent"] / 100), title=f"{Path(args.scenario).name}: contact "
                 f"wire{of} after {r['passages']} passages", window_m=tuple(r["evaluation_window_m"])))
+    run.report["files"] = [p.name for p in written]  # what a later run into this folder may replace
+    written.insert(0, write_json(out / "wear.json", run.report))
     stale = wear_traffic.remove_stale_cycles(out, len(run.report["cycles"]))
+    _remove_stale_wear_files(out, earlier, written)
     for name in run.report["touched_not_worn"]:
         _warn(f"the pantographs touched OCL {name!r}, which is not on their track (a crossing's wire): its wear is "
               "not computed, and its contact took its share of the current")
@@ -430,9 +437,27 @@ def _cmd_wear(args: argparse.Namespace) -> int:
     return 0
 
 
+def _earlier_wear_files(out: Path) -> list[str]:
+    """The files an earlier ``catsim wear`` into ``out`` wrote, by its wear.json's ``files`` (none if it has no
+    such list, or there is none)."""
+    try:
+        files = json.loads((out / "wear.json").read_text()).get("files", [])
+    except (OSError, ValueError, AttributeError):
+        return []
+    return [f for f in files if isinstance(f, str) and "/" not in f and f.startswith("wear")]
+
+
+def _remove_stale_wear_files(out: Path, earlier: list[str], written: list[Path]) -> None:
+    """An earlier run's wear_<key>.csv and .png of lines this run has not (or its plots, where this run draws
+    none) would read as this run's beside its wear.json: those its wear.json listed go (no other file)."""
+    for name in set(earlier) - {p.name for p in written}:
+        (out / name).unlink(missing_ok=True)
+
+
 def _print_wear(report: Mapping[str, Any]) -> None:
     window = report["evaluation_window_m"]
-    print(f"{report['passages']} passages in {len(report['cycles'])} update cycles; in {window[0]:g} .. "
+    n, cycles = report["passages"], len(report["cycles"])
+    print(f"{n} passage{'s' if n != 1 else ''} in {cycles} update cycle{'s' if cycles != 1 else ''}; in {window[0]:g} .. "
           f"{window[1]:g} m: largest wear {report['max_wear_mm']:.3f} mm "
           f"({100 * report['max_wear_mm'] / report['new_wire']['height_mm']:.2f} % of "
           f"{report['new_wire']['height_mm']:g} mm), stress at the tension up to "

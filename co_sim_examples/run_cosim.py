@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -118,7 +119,8 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, speed
     Parameters
     ----------
     scenario : path, optional
-        Scenario TOML for CatenaryPantograph; default: the bundled EN 50318 line.
+        Scenario TOML for CatenaryPantograph; default: the one the catenary FMU was built from
+        (:func:`~co_sim_examples.host.coupling.master_scenario`; the bundled EN 50318 line for a default build).
     fmu_dir : path
         Folder with CatenaryPantograph.fmu, CarBody.fmu, TunnelAero.fmu (``python build_fmu.py``).
     speed_m_s : float, optional
@@ -195,6 +197,11 @@ def write_results(result: CoSimResult, out_dir: Path, *, plots: bool = False) ->
         files["plot"] = plot_contact_force(result, out_dir / "contact_force.png")
         for k in range(2, len(result.pantograph_statistics) + 1):
             files[f"plot_pan{k}"] = plot_contact_force(result, out_dir / f"contact_force_pan{k}.png", k)
+    # an earlier run's plots of pantographs this run has not (or of a run with plots, this one without): only
+    # the names this function writes, no other file
+    for old in out_dir.glob("contact_force*.png"):
+        if re.fullmatch(r"contact_force(_pan\d+)?\.png", old.name) and old not in files.values():
+            old.unlink()
     return files
 
 
@@ -483,7 +490,7 @@ def main(argv: list[str] | None = None) -> int:
     """``python co_sim_examples/run_cosim.py [--scenario F] [--fmu-dir D] [--out D] [--stop-time S]
     [--no-plots] [--benchmark [--repeat N] [--catenary-only] | --benchmark --in-turns]``."""
     parser = argparse.ArgumentParser(description="catsim co-simulation with a car body and a tunnel (fmpy)")
-    parser.add_argument("--scenario", help="scenario TOML (default: bundled EN 50318 line)")
+    parser.add_argument("--scenario", help="scenario TOML (default: the one the catenary FMU was built from; the bundled EN 50318 line for a default build)")
     parser.add_argument("--fmu-dir", default=str(DIST), help="folder with the three FMUs (default: dist/)")
     parser.add_argument("--out", default=str(ROOT / "results" / "cosim"), help="output folder")
     parser.add_argument("--stop-time", type=stop_time_argument, help="simulated time (s); default: the whole passage")

@@ -119,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     [--stop-time S] [--workers N] [--scheduler ADDRESS] [--out D]``."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--speeds", default="200,250,300", help="comma-separated speeds in km/h")
-    parser.add_argument("--scenario", help="scenario TOML (default: the FMU's bundled EN 50318 line)")
+    parser.add_argument("--scenario", help="scenario TOML (default: the one the catenary FMU was built from; the bundled EN 50318 line for a default build)")
     parser.add_argument("--fmu-dir", default=str(DIST), help="folder with the three FMUs (default: dist/)")
     parser.add_argument("--stop-time", type=stop_time_argument, help="simulated time per case (s); default: the whole passage")
     parser.add_argument("--workers", type=positive_int_argument, help="local worker processes (default: the machine's cores)")
@@ -159,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"F_m {s['mean_N']:.1f} N, sigma {s['std_N']:.1f} N, contact loss {s['contact_loss_percent']:.2f} %"))
     for path in write(results, Path(args.out)):
         print(f"wrote {path}")
-    print(f"{len(results)} co-simulations in {time.perf_counter() - t0:.1f} s")
+    print(f"{len(results)} co-simulation{'s' if len(results) != 1 else ''} in {time.perf_counter() - t0:.1f} s")
     return 1 if all("error" in r for r in results) else 0
 
 

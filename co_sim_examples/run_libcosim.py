@@ -132,7 +132,11 @@ def run(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST, ssp: 
     ssp = Path(ssp)
     try:
         t_setup = time.perf_counter()
-        execution = CosimExecution.from_ssp_file(str(ssp), step_size=step_ns)
+        try:
+            execution = CosimExecution.from_ssp_file(str(ssp), step_size=step_ns)
+        except AssertionError:  # libcosimpy asserts on an archive it cannot read
+            raise RuntimeError(f"libcosim: cannot make an execution from {ssp} (not an SSP archive of this "
+                               "coupling; python -m co_sim_examples.host.ssp writes one)") from None
         observer, where = _observe(execution, n_steps)
         setup = time.perf_counter() - t_setup
         t_loop = time.perf_counter()
@@ -194,7 +198,7 @@ def _time_series(observer, where: dict[str, tuple[int, int]], n_steps: int):
 def main(argv: list[str] | None = None) -> int:
     """``python co_sim_examples/run_libcosim.py [--scenario F] [--ssp A] [--stop-time S]``."""
     parser = argparse.ArgumentParser(description="catsim co-simulation with a car body and a tunnel (libcosim)")
-    parser.add_argument("--scenario", help="scenario TOML (default: bundled EN 50318 line)")
+    parser.add_argument("--scenario", help="scenario TOML (default: the one the catenary FMU was built from; the bundled EN 50318 line for a default build)")
     parser.add_argument("--ssp", help="run this SSP archive instead of writing one")
     parser.add_argument("--stop-time", type=stop_time_argument, default=0.3, help="simulated time (s)")
     args = parser.parse_args(argv)

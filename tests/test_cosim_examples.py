@@ -533,6 +533,8 @@ def test_the_master_couples_every_pantograph_and_refuses_a_benchmark_too_short_f
     assert run.stdout.startswith("2040 steps of 0.001 s"), run.stdout
     assert "\npan1:\n  mean_N: " in run.stdout and "\npan2:\n  mean_N: " in run.stdout, run.stdout
     assert (tmp_path / "o" / "contact_force.png").is_file() and (tmp_path / "o" / "contact_force_pan2.png").is_file()
+    (tmp_path / "o" / "contact_force_pan3.png").write_bytes(b"an earlier run's")  # of a run of three pantographs
+    (tmp_path / "o" / "contact_force_notes.png").write_bytes(b"the user's")
     header = (tmp_path / "o" / "cosim.csv").read_text().splitlines()[0].split(",")
     data = np.loadtxt(tmp_path / "o" / "cosim.csv", delimiter=",", skiprows=1)
     ch = {name: data[:, k] for k, name in enumerate(header)}
@@ -560,6 +562,11 @@ def test_the_master_couples_every_pantograph_and_refuses_a_benchmark_too_short_f
         # the CSV holds repr() digits: the FMU's numbers to the last bit
         np.testing.assert_allclose(fmu, forces[k - 1][:len(fmu)], rtol=1e-9, atol=1e-9, err_msg=f"pan{k}")
     assert np.abs(ch["catsim.pan2.contact_force"] - ch["catsim.pan1.contact_force"]).max() > 1.0
+    # again into the folder, without plots: the earlier plots go (they would read as this run's), not the user's
+    run = subprocess.run(script + ["--out", str(tmp_path / "o"), "--no-plots", "--stop-time", "0.05"], check=False,
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    assert sorted(p.name for p in (tmp_path / "o").glob("*.png")) == ["contact_force_notes.png"]
     run = subprocess.run(script + ["--benchmark", "--stop-time", "0.5"], check=False, capture_output=True, text=True,
                          cwd=tmp_path)
     assert run.returncode == 1 and run.stderr.strip().splitlines()[-1] == (

@@ -481,3 +481,36 @@ def test_a_3d_pantograph_file_is_found_beside_its_scenario_and_packed_into_the_f
         packed = archive.read("resources/catsim_default_scenario.toml").decode()
     assert 'frame3d = "catsim_frame3d_0_my_frame.toml"' in packed
     assert coupling.scenario_facts(None, dist).pantographs == 1
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--fmu-dir", "{tmp}/none"], "not found: {tmp}/none/CatenaryPantograph.fmu"),
+    (["--out", "{tmp}"], "--out {tmp}: is a folder; give the archive's file name"),
+    (["--scenario", "{tmp}/none.toml"], "--scenario {tmp}/none.toml: no such file"),
+    (["--stop-time", "-1"], "argument --stop-time: '-1': a simulated time in s, finite and > 0"),
+])
+def test_the_ssp_writer_refuses_bad_arguments_in_one_line(dist, tmp_path, args, message, capsys):
+    """``python -m co_sim_examples.host.ssp`` ended in tracebacks for a missing FMU folder, an --out that is a folder
+    or a missing scenario, and wrote stopTime="-1.0" for a negative stop time."""
+    from co_sim_examples.host.ssp import main
+
+    given = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    fmu_dir = [] if "--fmu-dir" in args else ["--fmu-dir", str(dist)]
+    with pytest.raises(SystemExit) as exit_info:
+        main([*fmu_dir, "--out", str(tmp_path / "x.ssp"), *given])
+    assert exit_info.value.code == 2
+    assert message.replace("{tmp}", str(tmp_path)) in capsys.readouterr().err
+
+
+def test_the_ssp_writer_refuses_a_scenario_of_other_pantographs_than_the_fmus(dist, tmp_path, capsys):
+    """A two-pantograph scenario with FMUs built for one: the SSD had pan2's car body and tunnel connected to
+    inputs the FMU lacks; now one line says so."""
+    from co_sim_examples.host.ssp import main
+
+    two_mass = "masses_kg = [7.2, 15.0], stiffnesses_N_m = [4200.0, 50.0], dampings_Ns_m = [10.0, 90.0], " \
+               "static_uplift_N = 120.0"
+    two = tmp_path / "two.toml"
+    two.write_text(f'base = "en50318_2002"\npantographs = [{{name = "a", {two_mass}}}, {{name = "b", offset_m = 100.0, '
+                   f'{two_mass}}}]\noperation.start_m = 130.0\n')
+    assert main(["--fmu-dir", str(dist), "--out", str(tmp_path / "x.ssp"), "--scenario", str(two)]) == 1
+    assert "the scenario has 2 pantograph(s) but" in capsys.readouterr().err and not (tmp_path / "x.ssp").exists()

@@ -164,3 +164,15 @@ def test_run_libcosim_refuses_bad_arguments_before_libcosim_starts(args, message
         main(args)
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
+
+
+@needs_libcosim
+def test_run_libcosim_answers_a_file_that_is_no_ssp_in_one_line(tmp_path):
+    """A scenario TOML given as --ssp: libcosimpy's AssertionError traceback; now one line, exit code 1."""
+    not_ssp = tmp_path / "two.toml"
+    not_ssp.write_text('base = "en50318_2002"\n')
+    code, err = in_fresh_process(child_libcosim_main, not_ssp)
+    assert code == 1, err
+    assert err.strip().splitlines()[-1].startswith(f"run_libcosim: error: libcosim: cannot make an execution from "
+                                                   f"{not_ssp} (not an SSP archive of this coupling")
+    assert "Traceback" not in err

@@ -341,3 +341,29 @@ def test_on_a_crossing_the_run_tracks_wire_wears_and_the_other_is_named(tmp_path
     warned = [ln for ln in captured.err.splitlines() if ln.startswith("catsim: warning: the pantographs touched")]
     assert len(warned) == 1 and "OCL 'main', which is not on their track" in warned[0], captured.err
     assert report["max_wear_mm"] > 0.0
+
+
+def test_a_rerun_into_the_folder_replaces_the_earlier_runs_own_files_only(tmp_path, capsys) -> None:
+    """The overlap worn (wear.csv and wear_in.csv, with plots), then the crossing worn into the same folder: the
+    overlap's wear_in.csv and wear_in.png went on reading as this run's. wear.json now lists the files a run
+    wrote, and a later run removes those it does not write again; a user's own wear_notes.csv stays. --serial
+    with --workers is refused (the workers were ignored)."""
+    from catsim_core.cli import main
+
+    out = tmp_path / "out"
+    (out).mkdir()
+    (out / "wear_notes.csv").write_text("mine\n")
+    short = ["--set", "operation.start_m=170", "--set", "operation.end_m=250", "--set", "output.statistics_start_m=180",
+             "--set", "output.statistics_end_m=240"]
+    assert main(["wear", str(bundled_scenario("overlap_section")), "--passages", "1", "--out", str(out), "--serial",
+                 *short]) == 0
+    first = json.loads((out / "wear.json").read_text())["files"]
+    assert {"wear.csv", "wear_in.csv"} <= set(first) and (out / "wear_in.csv").is_file()
+    assert main(["wear", str(bundled_scenario("koyama2021_crossing")), "--passages", "1", "--out", str(out),
+                 "--serial", "--no-plots"]) == 0
+    assert not (out / "wear_in.csv").exists() and not (out / "wear_in.png").exists() and not (out / "wear.png").exists()
+    assert (out / "wear_notes.csv").read_text() == "mine\n"
+    assert json.loads((out / "wear.json").read_text())["files"] == ["wear.csv"]
+    capsys.readouterr()
+    assert main(["wear", str(EN50318), "--passages", "1", "--out", str(out), "--serial", "--workers", "2"]) == 2
+    assert "--serial runs the passages in this process; --workers would start local workers" in capsys.readouterr().err

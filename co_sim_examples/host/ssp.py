@@ -25,7 +25,7 @@
 It validates against the SSP 1.0 schemas (those fmpy ships; a test checks it). The archive is deterministic:
 fixed entry order and dates, floats written with ``repr`` (exact round trip), so the same inputs give a
 byte-identical file. A ``scenario`` is written as an absolute path (the FMU reads it from the file system,
-not from the archive); without one the FMU uses its bundled EN 50318 line.
+not from the archive); without one the FMU uses the scenario it was built from.
 """
 
 from __future__ import annotations
@@ -44,6 +44,7 @@ from co_sim_examples.host.coupling import (
     ROOT,
     Component,
     Connection,
+    ScenarioError,
     component_parameters,
     scenario_facts,
 )
@@ -221,7 +222,7 @@ def write_ssp(dest: str | Path, fmu_dir: str | Path = DIST, scenario: str | Path
     fmu_dir : path
         Folder with the three FMUs, copied into the archive.
     scenario : path, optional
-        The catenary's scenario; default: the FMU's bundled EN 50318 line.
+        The catenary's scenario; default: the one the catenary FMU was built from.
     speed_m_s : float, optional
         Default: the scenario's.
     car_parameters, aero_parameters : mapping, optional
@@ -241,6 +242,12 @@ def write_ssp(dest: str | Path, fmu_dir: str | Path = DIST, scenario: str | Path
     speed = facts.speed_m_s if speed_m_s is None else float(speed_m_s)
     if stop_time_s is None:
         stop_time_s = facts.passage_time_s(speed)
+    catenary_vars = _model_variables(fmu_dir / "CatenaryPantograph.fmu")[0]
+    built_for = sum(1 for name in catenary_vars if name.startswith("pan") and name.endswith(".contact_force")
+                    and name.count(".") == 1)
+    if built_for != facts.pantographs:
+        raise ScenarioError(f"the scenario has {facts.pantographs} pantograph(s) but {fmu_dir / 'CatenaryPantograph.fmu'} "
+                            f"was built for {built_for}; rebuild it with build_fmu.py --scenario FILE")
     components, connections = facts.coupling()  # a car body and a tunnel per pantograph
     params = component_parameters(facts, scenario, speed_m_s=speed, car_parameters=car_parameters,
                                   aero_parameters=aero_parameters, components=[c.name for c in components])
@@ -261,13 +268,31 @@ def write_ssp(dest: str | Path, fmu_dir: str | Path = DIST, scenario: str | Path
 
 
 def main(argv: list[str] | None = None) -> int:
+    from co_sim_examples.host.coupling import missing_fmus
+    from co_sim_examples.run_cosim import stop_time_argument
+
     parser = argparse.ArgumentParser(description="write the SSP of the catsim three-FMU co-simulation")
-    parser.add_argument("--out", default=str(ROOT / "co_sim_examples" / "cosim.ssp"))
-    parser.add_argument("--fmu-dir", default=str(DIST))
-    parser.add_argument("--scenario", help="scenario TOML (default: the FMU's bundled EN 50318 line)")
-    parser.add_argument("--stop-time", type=float, help="DefaultExperiment stop time (s); default: the passage")
+    parser.add_argument("--out", default=str(ROOT / "co_sim_examples" / "cosim.ssp"),
+                        help="the archive to write (default: co_sim_examples/cosim.ssp)")
+    parser.add_argument("--fmu-dir", default=str(DIST), help="folder with the three FMUs (default: dist/)")
+    parser.add_argument("--scenario", help="scenario TOML (default: the one the catenary FMU was built from; "
+                                           "the bundled EN 50318 line for a default build)")
+    parser.add_argument("--stop-time", type=stop_time_argument,
+                        help="DefaultExperiment stop time (s); default: the passage")
     args = parser.parse_args(argv)
-    print(f"wrote {write_ssp(args.out, args.fmu_dir, args.scenario, stop_time_s=args.stop_time)}")
+    # before the archive: each would end in a traceback from deep in the writer
+    missing = missing_fmus(args.fmu_dir)
+    if missing:
+        parser.error(f"not found: {', '.join(missing)} (build the FMUs with build_fmu.py, or give --fmu-dir)")
+    if Path(args.out).is_dir():
+        parser.error(f"--out {args.out}: is a folder; give the archive's file name (e.g. {Path(args.out) / 'cosim.ssp'})")
+    if args.scenario and not Path(args.scenario).is_file():
+        parser.error(f"--scenario {args.scenario}: no such file")
+    try:
+        print(f"wrote {write_ssp(args.out, args.fmu_dir, args.scenario, stop_time_s=args.stop_time)}")
+    except ScenarioError as err:  # the loader's message, or a scenario that does not fit the FMU
+        print(f"ssp: error: {err}", file=sys.stderr)
+        return 1
     return 0
 
 
