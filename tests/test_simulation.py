@@ -291,21 +291,28 @@ def test_a_panhead_thrown_up_through_the_wire_is_said_to_have_left_it_vertically
     message called that a lateral dewirement ('stagger, wind or lateral motion'); it now says the wire is below
     the panhead's contact line (by more than VERTICAL_LOSS_M) and that the panhead left it vertically."""
     import re
-    import warnings
 
     from catsim_core.solver.errors import DewirementError
     from catsim_core.solver.search import VERTICAL_LOSS_M
 
+    text = _stopped_by_a_lift(30000.0, DewirementError)
+    found = re.search(r"is (\d+\.\d{3}) m below the panhead's contact line, [-+]\d\.\d{3} m from its centre: the "
+                      r"panhead has left the wire vertically", text)
+    assert found, text
+    assert float(found[1]) > VERTICAL_LOSS_M and "stagger, wind" not in text
+
+
+def _stopped_by_a_lift(coefficient: float, error: type) -> str:
+    """The message of ``error`` that stops an EN 50318 run (to 380 m) under a lift of ``coefficient`` V^2 N."""
+    import warnings
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         sc = load_scenario(bundled_scenario("en50318_2002"),
-                           ["operation.end_m=380", "pantographs[0].aero_lift_coefficients=[30000, 0, 0]"])
-    with pytest.raises(DewirementError) as caught:
+                           ["operation.end_m=380", f"pantographs[0].aero_lift_coefficients=[{coefficient}, 0, 0]"])
+    with pytest.raises(error) as caught:
         simulate(sc)
-    found = re.search(r"is (\d+\.\d{3}) m below the panhead's contact line, [-+]\d\.\d{3} m from its centre: the "
-                      r"panhead has left the wire vertically", str(caught.value))
-    assert found, str(caught.value)
-    assert float(found[1]) > VERTICAL_LOSS_M and "stagger, wind" not in str(caught.value)
+    return str(caught.value)
 
 
 @pytest.mark.parametrize(("component", "unit"), [("uz", "m"), ("ry", "rad")])
@@ -342,17 +349,11 @@ def test_a_panhead_pulled_down_to_its_base_stops_the_run_with_the_reason() -> No
     plan, so no contact-search error came). The run now stops at the first check after the panhead reaches its
     base (base_height_m 3.9 m), naming the pantograph, the time and both heights."""
     import re
-    import warnings
 
     from catsim_core.solver.errors import StepError
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        sc = load_scenario(bundled_scenario("en50318_2002"),
-                           ["operation.end_m=380", "pantographs[0].aero_lift_coefficients=[-30000, 0, 0]"])
-    with pytest.raises(StepError) as caught:
-        simulate(sc)
+    text = _stopped_by_a_lift(-30000.0, StepError)
     found = re.search(r"^pantograph 1 at t = (\d\.\d{4}) s: its panhead is at (-?\d+\.\d{3}) m, down to its base "
-                      r"\(3\.900 m\): pulled down beyond its stroke", str(caught.value))
-    assert found, str(caught.value)
+                      r"\(3\.900 m\): pulled down beyond its stroke", text)
+    assert found, text
     assert float(found[2]) <= 3.9 and float(found[1]) <= 0.2
