@@ -43,7 +43,7 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from co_sim_examples.host.coupling import DIST, ScenarioError, coupling, missing_fmus, real_channels
+from co_sim_examples.host.coupling import DIST, ScenarioError, coupling, missing_fmus, pantographs_of, real_channels
 from co_sim_examples.host.ssp import write_ssp
 from co_sim_examples.run_cosim import stop_time_argument
 
@@ -158,9 +158,7 @@ def channels_of(variables: dict[str, dict]) -> dict[str, tuple[str, str]]:
     """The recorded Real channels of an execution whose slaves have ``variables`` (slave name -> {variable name:
     ...}): those of :func:`~co_sim_examples.host.coupling.coupling` for as many pantographs as the catenary has
     (``pan<k>.contact_force``), of the components there are."""
-    n = 1
-    while f"pan{n + 1}.contact_force" in variables.get("catenary", {}):
-        n += 1
+    n = max(1, pantographs_of(variables.get("catenary", {})))
     return {name: (comp, var) for name, (comp, var) in real_channels(coupling(n)[0]).items() if comp in variables}
 
 

@@ -147,7 +147,8 @@ def test_each_car_body_starts_where_its_pantograph_does(tmp_path):
     car bodies take the same extra parameters, both tunnels theirs; a component the coupling lacks is named."""
     facts = coupling.ScenarioFacts(speed_m_s=50.0, start_m=130.0, end_m=300.0, statistics_start_m=150.0,
                                    statistics_end_m=200.0, filter_cutoff_Hz=20.0, time_step_s=1e-3, pantographs=2,
-                                   last_offset_m=100.0, offsets_m=(0.0, 100.0))
+                                   offsets_m=(0.0, 100.0))
+    assert facts.last_offset_m == 100.0
     names = [c.name for c in facts.coupling()[0]]
     params = component_parameters(facts, None, car_parameters={"mass": 3.0e4}, aero_parameters={"tunnel_start": 5.0},
                                   components=names)

@@ -103,6 +103,16 @@ def tunnel_name(k: int) -> str:
     return "tunnel_aero" if k == 1 else f"tunnel_aero_{k}"
 
 
+def pantographs_of(variable_names) -> int:
+    """How many pantographs a CatenaryPantograph FMU with these variables was built for: its ``pan1``, ``pan2``,
+    ... numbered in turn, each with a ``pan<k>.contact_force``."""
+    names = set(variable_names)
+    k = 0
+    while f"pan{k + 1}.contact_force" in names:
+        k += 1
+    return k
+
+
 def channel_prefixes(k: int) -> tuple[str, str]:
     """The channel prefixes of pantograph ``k``'s car body and tunnel in the masters' results: ``car``, ``aero``
     for the first, ``car<k>``, ``aero<k>`` for the others."""
@@ -193,8 +203,6 @@ class ScenarioFacts:
     time_step_s : float
         The core's time step.
     pantographs : int
-    last_offset_m : float
-        How far the last pantograph runs behind the first (m).
     offsets_m : tuple of float
         How far each pantograph runs behind the first (m; 0 for the first).
     """
@@ -207,12 +215,16 @@ class ScenarioFacts:
     filter_cutoff_Hz: float
     time_step_s: float
     pantographs: int
-    last_offset_m: float = 0.0
     offsets_m: tuple[float, ...] = (0.0,)
 
     def __post_init__(self) -> None:
         if len(self.offsets_m) != self.pantographs:
             raise ValueError(f"ScenarioFacts: {len(self.offsets_m)} offsets_m for {self.pantographs} pantographs")
+
+    @property
+    def last_offset_m(self) -> float:
+        """How far the last pantograph runs behind the first (m)."""
+        return max(self.offsets_m)
 
     def coupling(self) -> tuple[tuple[Component, ...], tuple[Connection, ...]]:
         """The components and connections of this scenario's pantographs (:func:`coupling`)."""
@@ -243,7 +255,7 @@ op, out = sc.operation, sc.output
 print(json.dumps({"speed_m_s": op.speed_m_s, "start_m": op.start_m, "end_m": op.end_m,
                   "statistics_start_m": out.statistics_start_m, "statistics_end_m": out.statistics_end_m,
                   "filter_cutoff_Hz": out.filter_cutoff_Hz, "time_step_s": sc.solver.time_step_s,
-                  "pantographs": len(sc.pantographs), "last_offset_m": max(p.offset_m for p in sc.pantographs),
+                  "pantographs": len(sc.pantographs),
                   "offsets_m": [p.offset_m for p in sc.pantographs]}))
 """
 

@@ -46,6 +46,7 @@ from co_sim_examples.host.coupling import (
     Connection,
     ScenarioError,
     component_parameters,
+    pantographs_of,
     scenario_facts,
 )
 
@@ -243,8 +244,7 @@ def write_ssp(dest: str | Path, fmu_dir: str | Path = DIST, scenario: str | Path
     if stop_time_s is None:
         stop_time_s = facts.passage_time_s(speed)
     catenary_vars = _model_variables(fmu_dir / "CatenaryPantograph.fmu")[0]
-    built_for = sum(1 for name in catenary_vars if name.startswith("pan") and name.endswith(".contact_force")
-                    and name.count(".") == 1)
+    built_for = pantographs_of(catenary_vars)
     if built_for != facts.pantographs:
         raise ScenarioError(f"the scenario has {facts.pantographs} pantograph(s) but {fmu_dir / 'CatenaryPantograph.fmu'} "
                             f"was built for {built_for}; rebuild it with build_fmu.py --scenario FILE")
