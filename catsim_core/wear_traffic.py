@@ -102,15 +102,10 @@ class WearGrid:
         return segment_area_m2(depth_m, self.diameter_m) * self.length_m
 
 
-def wear_grid(scenario: Scenario, line: int = 0, station_x_m: np.ndarray | None = None) -> WearGrid:
-    """The bins of the contact wire of the scenario's OCL ``line`` (default: the main one): the stations of its
-    mesh as the model lays them out (``station_x_m``, the built line's; default: laid out here, which holds
-    no crossing clamp's extra station)."""
-    from catsim_core.ocl.layout import stations
-
+def wear_grid(scenario: Scenario, line: int, station_x_m: np.ndarray) -> WearGrid:
+    """The bins of the contact wire of the scenario's OCL ``line``: the stations of its mesh as the built line
+    has them (``station_x_m``, with a crossing clamp's extra station)."""
     params = scenario.ocls[line]
-    if station_x_m is None:
-        station_x_m = params.start_m + stations(params, scenario.solver.element_length_m).x_m
     cw = params.contact_wire.resolved()
     return WearGrid(np.asarray(station_x_m, float), cw.diameter_m, cw.nominal_area_m2, params.contact_wire.tension_N,
                     line, params.name, params.key)
@@ -149,8 +144,7 @@ def passage_wear_task(case: Case, keep_timeseries: bool = False) -> dict[str, An
     # the current shares over every wire that presses, worn or not (a crossing's wire takes its share too)
     pressing = np.maximum(history.line_contact_force_N, 0.0)  # (n_t, n_p, n_lines)
     total = pressing.sum(axis=2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        share = np.where(total[:, :, None] > 0.0, pressing / np.where(total > 0.0, total, 1.0)[:, :, None], 0.0)
+    share = np.where(total[:, :, None] > 0.0, pressing / np.where(total > 0.0, total, 1.0)[:, :, None], 0.0)
     touched = [scenario.ocls[k].name for k in range(pressing.shape[2])
                if k not in lines and (pressing[:, :, k] > 0.0).any()]
     for line in lines:
@@ -252,21 +246,6 @@ class WearRun:
     volumes_m3: list[np.ndarray]
     rates_m3: list[np.ndarray]
     report: dict[str, Any]
-
-    @property
-    def grid(self) -> WearGrid:
-        """The first worn OCL's grid (the main one's where it lies on the run's track)."""
-        return self.grids[0]
-
-    @property
-    def volume_m3(self) -> np.ndarray:
-        """The first worn OCL's worn volumes."""
-        return self.volumes_m3[0]
-
-    @property
-    def rate_m3(self) -> np.ndarray:
-        """The first worn OCL's volumes per passage."""
-        return self.rates_m3[0]
 
 
 def _first_limit(need_m3: np.ndarray, rate_m3: np.ndarray, inside: np.ndarray) -> tuple[float, int]:

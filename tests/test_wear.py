@@ -92,10 +92,10 @@ def test_section_update_keeps_the_wire_volume_less_the_worn_volume() -> None:
     """The worn line's contact wire: sum over elements of A_0 (EA / EA_new) L equals A_0 sum L less the worn
     volume, and its mass the new mass less rho_A / A_0 times the worn volume, to rounding."""
     from catsim_core.ocl.layout import node_numbers, stations, wire_elements, worn_elements
-    from catsim_core.wear_traffic import wear_grid
+    from catsim_core.wear_traffic import wear_grids
 
     sc = _scenario()
-    grid = wear_grid(sc)
+    grid = wear_grids(sc)[0]
     rng = np.random.default_rng(4)
     volume = grid.volume_m3(rng.uniform(0.0, 3e-3, len(grid.x_m)))
     residual = 1e3 * (grid.diameter_m - grid.depth_m(volume))
