@@ -253,14 +253,19 @@ def stations(line: LineParams, element_length_m: float, extra_m=()) -> Stations:
                                                                         np.array(clamp_after, int)], axis=1))
 
 
+def support_positions_m(line: LineParams) -> np.ndarray:
+    """Where the line's supports are along its track (m), (n_spans + 1,)."""
+    return line.start_m + line.span_length_m * np.arange(line.n_spans + 1)
+
+
 def registration_points(line: LineParams, alignment: Alignment) -> tuple[np.ndarray, np.ndarray]:
     """Contact wire and messenger positions at every support (m), each (n_sup, 3).
 
     The track's centre line at the support, moved sideways (horizontally, normal to the track) by the
     stagger and up by the height above rail.
     """
-    n_sup = line.n_spans + 1
-    s_sup = line.start_m + line.span_length_m * np.arange(n_sup)
+    s_sup = support_positions_m(line)
+    n_sup = len(s_sup)
     sign = np.where(np.arange(n_sup) % 2 == 0, 1.0, -1.0)
     stagger = np.array(line.stagger_at_supports_m) if line.stagger_at_supports_m else line.stagger_m * sign
     m_stagger = stagger if line.messenger_stagger_m is None else line.messenger_stagger_m * sign
@@ -1198,8 +1203,8 @@ def support_axes(line: LineParams, alignment: Alignment) -> np.ndarray:
     direction in plan at the support), lateral (to its left, horizontal) and vertical (+Z). The first and last
     support keep the global X, Y, Z: their wires' end nodes are held there in global DOFs (and a compensated
     end's tensioning device pulls along X; :func:`terminations`)."""
-    n_sup = line.n_spans + 1
-    s_sup = line.start_m + line.span_length_m * np.arange(n_sup)
+    s_sup = support_positions_m(line)
+    n_sup = len(s_sup)
     tangent = np.atleast_3d(alignment.frame(s_sup, cant=False))[..., 0].reshape(n_sup, 3)
     run = tangent * np.array([1.0, 1.0, 0.0])
     run /= np.linalg.norm(run, axis=1, keepdims=True)
