@@ -103,8 +103,7 @@ def outputs(system: System, state: State) -> Outputs:
         if rank > best[i]:
             best[i] = rank
             point_m[i] = point
-    head = np.array([state.head_reference_m[i] + state.q[i][pan.model.head_dof]
-                     for i, pan in enumerate(system.pantographs)])
+    head = panhead_heights_m(system, state)
     uplift, dropper_force = line.support_uplift_and_dropper_force(u)
     return Outputs(
         position_m=system.plan.pantograph_x_m(state.step),
@@ -115,6 +114,13 @@ def outputs(system: System, state: State) -> Outputs:
         dropper_force_N=dropper_force,
         n_slack=int(np.count_nonzero(state.slack)),
     )
+
+
+def panhead_heights_m(system: System, state: State) -> np.ndarray:
+    """Height of each panhead reference point (top of the strips) above rail (m), (n_p,): its static place plus
+    the head's displacement."""
+    return np.array([state.head_reference_m[i] + state.q[i][pan.model.head_dof]
+                     for i, pan in enumerate(system.pantographs)])
 
 
 def _nan(shape: int | tuple[int, ...]) -> np.ndarray:

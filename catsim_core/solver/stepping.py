@@ -19,6 +19,7 @@ import numpy as np
 from catsim_core.solver.blas import OneBlasThread
 from catsim_core.solver.errors import StepError
 from catsim_core.solver.kernels import LineKernels
+from catsim_core.solver.outputs import panhead_heights_m
 from catsim_core.solver.state import PantographInputs, State
 from catsim_core.solver.system import LineSystem, System
 
@@ -105,8 +106,9 @@ def check_panheads_above_bases(state: State, system: System) -> None:
     strip in plan, so the contact search never lost it). :func:`advance` checks every
     :data:`DIVERGENCE_CHECK_STEPS` steps, with the divergence.
     """
-    for i, ps in enumerate(getattr(system, "pantographs", ())):
-        head = float(state.head_reference_m[i] + state.q[i][ps.model.head_dof])
+    if not getattr(system, "pantographs", ()):
+        return
+    for i, (ps, head) in enumerate(zip(system.pantographs, panhead_heights_m(system, state).tolist())):
         base = ps.model.base_height_m
         if not head > base:  # NaN fails too
             raise StepError(f"pantograph {i + 1} at t = {state.step * system.dt:.4f} s: its panhead is at {head:.3f} "
