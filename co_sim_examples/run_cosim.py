@@ -243,7 +243,8 @@ def plot_contact_force(result: CoSimResult, path: Path, k: int = 1) -> Path:
 
 
 def benchmark(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST,
-              stop_time_s: float | None = None, repeat: int = 1, catenary_only: bool = False) -> dict[str, Any]:
+              stop_time_s: float | None = None, repeat: int = 1, catenary_only: bool = False,
+              facts: ScenarioFacts | None = None) -> dict[str, Any]:
     """Wall time of the three-FMU co-simulation and of the direct catsim_core run of the same scenario.
 
     With ``catenary_only`` the co-simulation is CatenaryPantograph alone under the same master (no car body,
@@ -260,7 +261,8 @@ def benchmark(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST,
     time of each counts (the least disturbed by other processes), and each round's own overhead gives the
     median and the range over the rounds: two runs made one after the other share the machine's load of the
     moment, which on a shared machine moves a single run by 15 % or more. The processor times are reported as
-    well.
+    well. ``facts``: ``scenario_facts(scenario, fmu_dir)``, if the caller has read them (each reading starts an
+    interpreter).
 
     Returns
     -------
@@ -281,7 +283,7 @@ def benchmark(scenario: str | Path | None = None, *, fmu_dir: str | Path = DIST,
     from concurrent.futures import ProcessPoolExecutor
 
     if stop_time_s is not None:  # before any round: the direct run's window must be one every pantograph crosses
-        facts = scenario_facts(scenario, fmu_dir)
+        facts = facts or scenario_facts(scenario, fmu_dir)
         if stop_time_s * facts.speed_m_s <= facts.last_offset_m:
             shortest = math.ceil(1e3 * facts.last_offset_m / facts.speed_m_s) / 1e3
             raise ScenarioError(f"--stop-time {stop_time_s:g} s: the run would end before the last pantograph "
@@ -512,7 +514,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.benchmark:
             _print_benchmark(benchmark(args.scenario, fmu_dir=args.fmu_dir, stop_time_s=args.stop_time,
-                                       repeat=args.repeat, catenary_only=args.catenary_only), args.repeat)
+                                       repeat=args.repeat, catenary_only=args.catenary_only, facts=facts),
+                             args.repeat)
             return 0
         r = run(args.scenario, fmu_dir=args.fmu_dir, stop_time_s=args.stop_time, out_dir=args.out,
                 plots=not args.no_plots, facts=facts)
